@@ -1,0 +1,34 @@
+# Everything a fresh machine needs is installed by these targets.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+export EGL_PLATFORM ?= surfaceless
+
+.PHONY: setup system-deps venv serve test test-unit test-api scenes bench clean
+
+setup: system-deps venv
+
+# Mesa's EGL (llvmpipe) for headless OpenGL; skipped when already present.
+system-deps:
+	@if ! ldconfig -p | grep -q libEGL_mesa; then \
+	  apt-get update -qq && apt-get install -y -qq --no-install-recommends \
+	    libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 ; fi
+
+venv: $(VENV)/.installed
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+scenes: venv
+	$(PY) scenes/make_scenes.py
+
+serve: setup
+	$(PY) -m service
+
+test: setup
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf $(VENV) test-artifacts .pytest_cache

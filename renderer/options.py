@@ -1,0 +1,121 @@
+"""Render and bake options shared by the CLI, the library and the service, validated in one place."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+from .errors import BadOption
+
+REFLECTION_MODES = ("none", "sky", "probes", "parallax")
+LIGHTING_MODES = ("lights", "lights+probes")
+STRATEGIES = ("gs", "instanced", "multipass", "auto")
+TONEMAPS = ("none", "aces", "reinhard")
+DEBUG_VIEWS = ("boxes", "weights", "coverage")
+LAYOUTS = ("faces", "cube", "latlong", "cross")
+BAKE_FORMATS = ("exr", "png")
+
+MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
+MAX_BOUNCES = 4
+
+
+def _choice(name: str, value, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise BadOption(f"{name} must be one of {', '.join(allowed)} (got {value!r})")
+
+
+def _int_range(name: str, value, low: int, high: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise BadOption(f"{name} must be an integer (got {value!r})")
+    if not low <= value <= high:
+        raise BadOption(f"{name} must be between {low} and {high} (got {value})")
+
+
+def check_time(value) -> float | None:
+    """A time code: None (the stage's start) or a finite number."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadOption(f"time must be a number (got {value!r})")
+    if not math.isfinite(value):
+        raise BadOption(f"time must be finite (got {value})")
+    return float(value)
+
+
+@dataclass
+class RenderOptions:
+    time: float | None = None  # None: the stage's startTimeCode
+    camera: str | None = None  # None: the first camera, or a default framing the bounds
+    width: int = 1280
+    height: int = 720
+    reflections: str = "parallax"
+    lighting: str = "lights"
+    bounces: int = 1
+    probe_size: int | None = None  # overrides probe:resolution for every probe
+    strategy: str = "auto"
+    exposure: float = 0.0  # EV, PNG only: pixel * 2^exposure before the tonemap
+    tonemap: str = "aces"
+    debug: str | None = None
+    msaa: int = 4
+
+    def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
+        self.time = check_time(self.time)
+        _int_range("width", self.width, 1, max_side)
+        _int_range("height", self.height, 1, max_side)
+        _choice("reflections", self.reflections, REFLECTION_MODES)
+        _choice("lighting", self.lighting, LIGHTING_MODES)
+        _int_range("bounces", self.bounces, 1, MAX_BOUNCES)
+        if self.probe_size is not None:
+            _int_range("probe_size", self.probe_size, 1, max_probe_size)
+        _choice("strategy", self.strategy, STRATEGIES)
+        if isinstance(self.exposure, bool) or not isinstance(self.exposure, (int, float)) or not math.isfinite(self.exposure):
+            raise BadOption(f"exposure must be a finite number (got {self.exposure!r})")
+        _choice("tonemap", self.tonemap, TONEMAPS)
+        if self.debug is not None:
+            _choice("debug", self.debug, DEBUG_VIEWS)
+        if self.msaa not in (1, 2, 4, 8):
+            raise BadOption(f"msaa must be 1, 2, 4 or 8 (got {self.msaa!r})")
+        return self
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class BakeOptions:
+    probe: str | None = None  # a probe prim path, or
+    position: tuple[float, float, float] | None = None  # a capture position in stage coordinates
+    time: float | None = None
+    size: int | None = None  # face size; default probe:resolution (256 for a position)
+    layout: str = "faces"
+    format: str = "exr"
+    mips: bool = False
+    strategy: str = "auto"
+    float32: bool = False  # EXR pixel type: half by default
+    render: RenderOptions = field(default_factory=RenderOptions)  # reflections/bounces/lighting
+
+    def validate(self, max_size: int = 4096) -> "BakeOptions":
+        if (self.probe is None) == (self.position is None):
+            raise BadOption("give exactly one of probe or position")
+        if self.position is not None:
+            pos = tuple(self.position)
+            if len(pos) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pos):
+                raise BadOption(f"position must be three finite numbers X,Y,Z (got {self.position!r})")
+            self.position = tuple(float(v) for v in pos)
+        self.time = check_time(self.time)
+        if self.size is not None:
+            _int_range("size", self.size, 1, max_size)
+        _choice("layout", self.layout, LAYOUTS)
+        _choice("format", self.format, BAKE_FORMATS)
+        if self.format == "png" and self.layout in ("cube", "latlong"):
+            raise BadOption(f"layout {self.layout} is EXR only")
+        _choice("strategy", self.strategy, STRATEGIES)
+        self.render.time = self.time
+        self.render.strategy = self.strategy
+        self.render.validate()
+        return self
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["render"] = {k: d["render"][k] for k in ("reflections", "lighting", "bounces")}
+        return d

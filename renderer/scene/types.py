@@ -1,0 +1,193 @@
+"""Plain scene data: what the USD loader yields and the renderer consumes. No GL in here.
+
+Conventions used throughout:
+- The render world is Y-up (a Z-up stage is rotated by (x, y, z) -> (x, z, -y) on load).
+- Matrices are float32 4x4 for column vectors: p_world = M @ [x, y, z, 1].
+- Colours are linear Rec.709 RGB float triples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class TextureRef:
+    """A UsdUVTexture input: resolved file path, how to read it, and its scale/bias (rgba)."""
+
+    file: str
+    color_space: str = "auto"  # "auto" | "sRGB" | "raw"; auto: 8-bit -> sRGB, float -> linear
+    wrap_s: str = "repeat"  # "repeat" | "clamp" | "mirror" | "black"
+    wrap_t: str = "repeat"
+    scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    bias: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    channel: str = "rgb"  # which output the shader input is connected to: rgb | r | g | b | a
+
+
+@dataclass(frozen=True)
+class Material:
+    """UsdPreviewSurface inputs (defaults are UsdPreviewSurface's own)."""
+
+    path: str = ""
+    diffuse: Vec3 = (0.18, 0.18, 0.18)
+    emissive: Vec3 = (0.0, 0.0, 0.0)
+    metallic: float = 0.0
+    roughness: float = 0.5
+    opacity: float = 1.0
+    ior: float = 1.5
+    specular_color: Vec3 = (0.0, 0.0, 0.0)
+    use_specular_workflow: bool = False
+    # input name ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity") -> texture
+    textures: dict[str, TextureRef] = field(default_factory=dict)
+    # True when no material is bound: diffuse comes from the gprim's displayColor
+    from_display_color: bool = False
+
+
+@dataclass
+class MeshGeometry:
+    """Triangulated geometry in object space, one vertex per face corner where attributes are
+    faceVarying (so all attributes share one index buffer).
+
+    `version` changes whenever the arrays change (time-sampled points); the GPU side re-uploads
+    only then. Static geometry keeps one object and one version for the stage's lifetime.
+    """
+
+    key: str  # unique: the prim path (or the prototype's path for instances)
+    positions: np.ndarray  # (V, 3) float32
+    normals: np.ndarray  # (V, 3) float32, unit length
+    indices: np.ndarray  # (T, 3) uint32, counter-clockwise front faces (right-handed)
+    uvs: np.ndarray | None = None  # (V, 2) float32
+    colors: np.ndarray | None = None  # (V, 3) float32 displayColor per vertex
+    version: int = 0
+    bounds_min: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    bounds_max: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.indices.shape[0])
+
+
+@dataclass
+class DrawItem:
+    """One visible gprim (or one instance of it) at the evaluated time."""
+
+    path: str  # prim path; for PointInstancer instances "<instancer>[i]/<proto path>"
+    geometry_key: str
+    world: np.ndarray  # (4, 4) float32 object -> world
+    material: Material
+    double_sided: bool = False
+    reflection_amount: float | None = None  # `reflection:amount`, overrides Fresnel weight
+    world_bounds_min: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    world_bounds_max: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+
+    @property
+    def reflective(self) -> bool:
+        """SPEC §2: metallic >= 0.5 or reflection:amount > 0."""
+        return self.material.metallic >= 0.5 or (self.reflection_amount or 0.0) > 0.0
+
+    @property
+    def world_center(self) -> np.ndarray:
+        return 0.5 * (self.world_bounds_min + self.world_bounds_max)
+
+
+@dataclass
+class Light:
+    """A UsdLux light other than DomeLight.
+
+    `radiance` is color * intensity * 2^exposure (already divided by area when normalize is on):
+    the radiance of a sphere/rect light's surface, or the irradiance a distant light delivers to
+    a surface facing it.
+    """
+
+    path: str
+    type: str  # "distant" | "sphere" | "rect"
+    radiance: Vec3
+    position: Vec3 = (0.0, 0.0, 0.0)  # world
+    direction: Vec3 = (0.0, 0.0, -1.0)  # world, the way light travels (the prim's -Z)
+    radius: float = 0.5  # sphere light radius, world units
+    width: float = 1.0  # rect light size, world units
+    height: float = 1.0
+    angle: float = 0.53  # distant light angular diameter, degrees
+    world: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+
+
+@dataclass
+class Sky:
+    """The DomeLight: constant radiance, or radiance times a lat-long texture."""
+
+    path: str
+    radiance: Vec3  # color * intensity * 2^exposure
+    texture_file: str | None = None
+    # world -> dome-local rotation (3x3) applied to a direction before the lat-long lookup
+    world_to_local: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
+
+
+@dataclass
+class Camera:
+    """A UsdGeom.Camera. Aperture and focal length are in the same (tenth of scene unit) units;
+    only their ratios matter for perspective. The horizontal aperture fits the image width."""
+
+    path: str
+    world: np.ndarray  # (4, 4) float32 camera -> world; looks down its -Z, up +Y
+    projection: str = "perspective"  # or "orthographic"
+    focal_length: float = 50.0
+    horizontal_aperture: float = 20.955
+    vertical_aperture: float = 15.2908
+    horizontal_offset: float = 0.0
+    vertical_offset: float = 0.0
+    near: float = 1.0
+    far: float = 1000000.0
+
+
+@dataclass
+class ProbeDef:
+    """A reflection probe (SPEC §2). Boxes are in the probe prim's local space; `world` maps them
+    to the render world (an oriented box when rotated)."""
+
+    path: str
+    position: np.ndarray  # (3,) float32 capture position, render world
+    world: np.ndarray  # (4, 4) float32 probe local -> render world
+    box_min: np.ndarray | None = None  # parallax proxy box, local; None = infinite
+    box_max: np.ndarray | None = None
+    influence_min: np.ndarray | None = None  # defaults to the proxy box
+    influence_max: np.ndarray | None = None
+    blend_distance: float = 0.5
+    priority: int = 0
+    resolution: int = 256
+    near: float = 0.05
+    far: float = 1000.0
+    update: str = "everyFrame"  # everyFrame | once | everyNFrames | timeSliced
+    interval: int = 1
+    owner: str | None = None  # gprim path hidden from this probe's capture
+    automatic: bool = False
+    applies_to: str | None = None  # automatic probes shade only this gprim
+
+    @property
+    def bounded(self) -> bool:
+        return self.influence_min is not None and self.influence_max is not None
+
+
+@dataclass
+class SceneFrame:
+    """Everything the renderer needs for one time code."""
+
+    time: float
+    time_held: bool  # True when the time lies outside [start, end]: USD's held values
+    geometries: dict[str, MeshGeometry]
+    items: list[DrawItem]
+    lights: list[Light]
+    sky: Sky | None
+    cameras: dict[str, Camera]  # path -> camera, in traversal order
+    probes: list[ProbeDef]
+    bounds_min: np.ndarray
+    bounds_max: np.ndarray
+    # stage -> render world (identity for Y-up; the Z-up rotation otherwise)
+    stage_to_world: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+
+    @property
+    def triangle_count(self) -> int:
+        return sum(self.geometries[i.geometry_key].triangle_count for i in self.items)
