@@ -1,0 +1,238 @@
+"""Evaluating a scanned stage at one time code into a SceneFrame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from pxr import Usd, UsdGeom
+
+from ..errors import TooLarge
+from .assets import TextureCatalog
+from .cameras import read_camera
+from .lights import read_light
+from .materials import MaterialReader, display_color_material
+from .mesh import SkipGprim, build_mesh, estimated_triangles
+from .probes import automatic_probes, read_probe
+from .shapes import build_shape
+from .traversal import GprimSource, InstancerSource, Subtree
+from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky
+from .xform import from_gf, transform_bounds
+
+F32 = np.float32
+
+
+class GeometryStore:
+    """MeshGeometry per key for the stage's lifetime: static geometry is built once (one object, one
+    version); animated geometry is rebuilt, as a new object with a new version, at each new time."""
+
+    def __init__(self, problems: list[str], max_triangles: int | None):
+        self.problems = problems
+        self.max_triangles = max_triangles
+        self._entries: dict[str, tuple[float, MeshGeometry | None]] = {}
+        self._last_version = 0
+
+    def get(self, gprim: GprimSource, time: float) -> MeshGeometry | None:
+        entry = self._entries.get(gprim.key)
+        if entry is not None and (not gprim.animated or entry[0] == time):
+            return entry[1]
+        geometry = self._build(gprim, time)
+        self._entries[gprim.key] = (time, geometry)
+        return geometry
+
+    def _build(self, gprim: GprimSource, time: float) -> MeshGeometry | None:
+        code = Usd.TimeCode(time)
+        try:
+            if gprim.is_mesh:
+                mesh = UsdGeom.Mesh(gprim.source)
+                estimate = estimated_triangles(mesh, code)
+                if self.max_triangles is not None and estimate > self.max_triangles:
+                    raise TooLarge(f"mesh {gprim.key} has {estimate} triangles, over the limit of {self.max_triangles}")
+                arrays = build_mesh(mesh, code, gprim.uv_primvar, self.problems)
+            else:
+                arrays = build_shape(gprim.source, code)
+        except (SkipGprim, TypeError, ValueError) as error:
+            self.problems.append(f"{gprim.key}: {error}; skipped")
+            return None
+        self._last_version += 1
+        return arrays.to_geometry(gprim.key, self._last_version)
+
+
+@dataclass
+class _Resolved:
+    """A gprim's per-frame state, shared by every instance of it."""
+
+    gprim: GprimSource
+    geometry: MeshGeometry
+    world: np.ndarray  # float64, relative to the frame it was resolved in
+    material: Material
+    double_sided: bool
+    reflection_amount: float | None
+
+
+class FrameBuilder:
+    def __init__(
+        self,
+        time: float,
+        stage_to_world: np.ndarray,
+        up_axis: str,
+        geometries: GeometryStore,
+        materials: MaterialReader,
+        textures: TextureCatalog,
+        problems: list[str],
+        max_triangles: int | None,
+    ):
+        self.time = time
+        self.code = Usd.TimeCode(time)
+        self.xforms = UsdGeom.XformCache(self.code)
+        self.stage_to_world = stage_to_world
+        self.up_axis = up_axis
+        self.store = geometries
+        self.materials = materials
+        self.textures = textures
+        self.problems = problems
+        self.max_triangles = max_triangles
+        self.items: list[DrawItem] = []
+        self.geometries: dict[str, MeshGeometry] = {}
+        self.triangles = 0
+        self._resolved: dict[int, list[_Resolved]] = {}
+
+    def stage_world(self, prim: Usd.Prim) -> np.ndarray:
+        """Local -> render world (the Z-up rotation included)."""
+        return self.stage_to_world @ from_gf(self.xforms.GetLocalToWorldTransform(prim))
+
+    def build(self, top: Subtree, time_held: bool) -> SceneFrame:
+        self._emit(top, self.stage_world, "", None, np.eye(4))
+        lights, sky = self._lights(top)
+        cameras = {str(p.GetPath()): read_camera(UsdGeom.Camera(p), self.stage_world(p), self.code) for p in top.cameras}
+        probes = self._probes(top)
+        if self.items:
+            bounds_min = np.min([i.world_bounds_min for i in self.items], axis=0)
+            bounds_max = np.max([i.world_bounds_max for i in self.items], axis=0)
+        else:
+            bounds_min = bounds_max = np.zeros(3, F32)
+        return SceneFrame(
+            time=self.time,
+            time_held=time_held,
+            geometries=self.geometries,
+            items=self.items,
+            lights=lights,
+            sky=sky,
+            cameras=cameras,
+            probes=probes + automatic_probes(self.items, probes),
+            bounds_min=bounds_min.astype(F32),
+            bounds_max=bounds_max.astype(F32),
+            stage_to_world=self.stage_to_world.astype(F32),
+        )
+
+    # -- gprims and instances --------------------------------------------------------------------
+
+    def _visible(self, prim: Usd.Prim, root: Usd.Prim | None) -> bool:
+        """Inherited visibility, from `prim` up to `root` (a prototype's root) or the stage's root."""
+        while prim and prim.GetPath() != (root.GetParent().GetPath() if root else None):
+            if prim.GetAttribute(UsdGeom.Tokens.visibility).Get(self.code) == UsdGeom.Tokens.invisible:
+                return False
+            prim = prim.GetParent()
+        return True
+
+    def _resolve(self, subtree: Subtree, world_of: Callable, root: Usd.Prim | None) -> list[_Resolved]:
+        """Visible gprims of a subtree with geometry, transform and material, once per frame."""
+        cached = self._resolved.get(id(subtree))
+        if cached is not None:
+            return cached
+        resolved = []
+        for gprim in subtree.gprims:
+            if not self._visible(gprim.prim, root):
+                continue
+            geometry = self.store.get(gprim, self.time)
+            if geometry is None:
+                continue
+            amount_attr = gprim.prim.GetAttribute("reflection:amount")
+            resolved.append(
+                _Resolved(
+                    gprim=gprim,
+                    geometry=geometry,
+                    world=world_of(gprim.prim),
+                    material=self._material(gprim, geometry),
+                    double_sided=bool(UsdGeom.Gprim(gprim.prim).GetDoubleSidedAttr().Get(self.code)),
+                    reflection_amount=float(amount_attr.Get(self.code)) if amount_attr and amount_attr.HasValue() else None,
+                )
+            )
+        self._resolved[id(subtree)] = resolved
+        return resolved
+
+    def _material(self, gprim: GprimSource, geometry: MeshGeometry) -> Material:
+        if gprim.material is not None:
+            return self.materials.read(gprim.material, self.code)
+        return display_color_material(UsdGeom.Gprim(gprim.prim), self.code, geometry.colors is not None)
+
+    def _emit(self, subtree: Subtree, world_of: Callable, prefix: str, root: Usd.Prim | None, parent: np.ndarray):
+        for r in self._resolve(subtree, world_of, root):
+            world = parent @ r.world
+            self.triangles += r.geometry.triangle_count
+            if self.max_triangles is not None and self.triangles > self.max_triangles:
+                raise TooLarge(f"the scene has over {self.max_triangles} triangles")
+            lo, hi = transform_bounds(world, r.geometry.bounds_min, r.geometry.bounds_max)
+            self.geometries[r.gprim.key] = r.geometry
+            self.items.append(
+                DrawItem(
+                    path=prefix + str(r.gprim.prim.GetPath()),
+                    geometry_key=r.gprim.key,
+                    world=world.astype(F32),
+                    material=r.material,
+                    double_sided=r.double_sided,
+                    reflection_amount=r.reflection_amount,
+                    world_bounds_min=lo.astype(F32),
+                    world_bounds_max=hi.astype(F32),
+                )
+            )
+        for source in subtree.instancers:
+            prim = source.instancer.GetPrim()
+            if self._visible(prim, root):
+                self._emit_instances(source, parent @ world_of(prim), prefix + str(prim.GetPath()))
+
+    def _emit_instances(self, source: InstancerSource, instancer_world: np.ndarray, path: str) -> None:
+        """PointInstancer: instance i draws prototype protoIndices[i] with the instance's transform
+        (positions, orientations, scales at the time, the prototype root's own transform included);
+        invisibleIds and inactiveIds mask instances out."""
+        instancer = source.instancer
+        proto_indices = instancer.GetProtoIndicesAttr().Get(self.code)
+        transforms = instancer.ComputeInstanceTransformsAtTime(
+            self.code, self.code, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask
+        )
+        if proto_indices is None or len(transforms) != len(proto_indices):
+            self.problems.append(f"{path}: protoIndices and positions disagree (or are missing); instances skipped")
+            return
+        mask = instancer.ComputeMaskAtTime(self.code)
+        for i, (transform, proto) in enumerate(zip(transforms, proto_indices)):
+            if mask and not mask[i]:
+                continue
+            if not 0 <= proto < len(source.prototypes) or source.prototypes[proto] is None:
+                self.problems.append(f"{path}: protoIndex {proto} names no prototype; those instances are skipped")
+                continue
+            root, subtree = source.prototypes[proto]
+            self._emit(subtree, self._relative_to(root), f"{path}[{i}]", root, instancer_world @ from_gf(transform))
+
+    def _relative_to(self, root: Usd.Prim) -> Callable:
+        """prim -> its transform into the prototype root's frame (the root's own transform excluded)."""
+        return lambda prim: from_gf(self.xforms.ComputeRelativeTransform(prim, root)[0])
+
+    # -- lights, probes --------------------------------------------------------------------------
+
+    def _lights(self, top: Subtree) -> tuple[list[Light], Sky | None]:
+        lights, sky = [], None
+        for prim in top.lights:
+            if not self._visible(prim, None):
+                continue
+            light = read_light(prim, self.stage_world(prim), self.code, self.up_axis, self.textures)
+            if not isinstance(light, Sky):
+                lights.append(light)
+            elif sky is None:
+                sky = light
+            else:
+                self.problems.append(f"{light.path}: a second DomeLight; {sky.path} is the sky")
+        return lights, sky
+
+    def _probes(self, top: Subtree) -> list[ProbeDef]:
+        return [read_probe(prim, self.stage_world(prim), self.problems) for prim in top.probes]

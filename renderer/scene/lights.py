@@ -1,0 +1,96 @@
+"""UsdLux lights -> Light / Sky (current `inputs:` attribute names).
+
+Units: radiance = color · intensity · 2^exposure. With `inputs:normalize` on, a SphereLight's
+radiance is divided by its world surface area 4πr² and a RectLight's by its world area w·h, so
+that its emitted power no longer depends on its size. A DistantLight's value is already an
+irradiance and a DomeLight's a radiance per direction: normalize leaves both unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pxr import Usd, UsdLux
+
+from .assets import TextureCatalog, asset_attribute_path
+from .types import Light, Sky
+from .xform import axis_scales, transform_direction, transform_points
+
+LIGHT_TYPES = {"DistantLight": "distant", "SphereLight": "sphere", "RectLight": "rect", "DomeLight": "dome", "DomeLight_1": "dome"}
+
+# lat-long texture pole +Y -> dome-local +Z, for a DomeLight_1 whose pole axis is Z: rotation of +90° about X
+_POLE_Y_TO_Z = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=np.float64)
+
+
+def light_type(prim: Usd.Prim) -> str | None:
+    """"distant" | "sphere" | "rect" | "dome" for a supported light; None for anything else."""
+    return LIGHT_TYPES.get(prim.GetTypeName())
+
+
+def is_light(prim: Usd.Prim) -> bool:
+    return prim.HasAPI(UsdLux.LightAPI)
+
+
+def _radiance(light: UsdLux.LightAPI, time) -> np.ndarray:
+    color = np.asarray(light.GetColorAttr().Get(time), dtype=np.float64)
+    intensity = light.GetIntensityAttr().Get(time)
+    exposure = light.GetExposureAttr().Get(time)
+    return color * intensity * 2.0**exposure
+
+
+def _rotation(world: np.ndarray) -> np.ndarray:
+    """The nearest rotation to the 3x3 part (scale and shear removed by polar decomposition)."""
+    u, _, vt = np.linalg.svd(world[:3, :3])
+    rotation = u @ vt
+    if np.linalg.det(rotation) < 0:
+        rotation = u @ np.diag([1.0, 1.0, -1.0]) @ vt
+    return rotation
+
+
+def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: TextureCatalog) -> Light | Sky:
+    """A supported light (see light_type) with `world` its local -> render-world matrix."""
+    kind = light_type(prim)
+    api = UsdLux.LightAPI(prim)
+    radiance = _radiance(api, time)
+    normalize = bool(api.GetNormalizeAttr().Get(time))
+    path = str(prim.GetPath())
+    if kind == "dome":
+        rotation = _rotation(world)
+        pole_axis = prim.GetAttribute("poleAxis").Get(time) if prim.HasAttribute("poleAxis") else "Y"
+        if pole_axis == "Z" or (pole_axis == "scene" and up_axis == "Z"):
+            rotation = rotation @ _POLE_Y_TO_Z
+        file_attr = prim.GetAttribute("inputs:texture:file")
+        file = asset_attribute_path(file_attr, time) if file_attr else None
+        if file is not None and not textures.check(file, path):
+            file = None
+        return Sky(
+            path=path,
+            radiance=tuple(float(c) for c in radiance),
+            texture_file=file,
+            world_to_local=rotation.T.astype(np.float32),
+        )
+    scale = axis_scales(world)
+    light = Light(
+        path=path,
+        type=kind,
+        radiance=(0.0, 0.0, 0.0),
+        position=tuple(float(c) for c in transform_points(world, np.zeros((1, 3)))[0]),
+        direction=tuple(float(c) for c in transform_direction(world, (0.0, 0.0, -1.0))),
+        world=world.astype(np.float32),
+    )
+    if kind == "sphere":
+        light.radius = float(UsdLux.SphereLight(prim).GetRadiusAttr().Get(time) * scale.mean())
+        area = 4.0 * math.pi * light.radius**2
+    elif kind == "rect":
+        rect = UsdLux.RectLight(prim)
+        light.width = float(rect.GetWidthAttr().Get(time) * scale[0])
+        light.height = float(rect.GetHeightAttr().Get(time) * scale[1])
+        area = light.width * light.height
+    else:
+        light.angle = float(UsdLux.DistantLight(prim).GetAngleAttr().Get(time))
+        area = 1.0
+    if normalize and area > 0:
+        radiance = radiance / area
+    light.radiance = tuple(float(c) for c in radiance)
+    return light

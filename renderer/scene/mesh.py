@@ -1,0 +1,252 @@
+"""UsdGeom.Mesh -> triangle arrays: fan triangulation, primvar expansion, normals.
+
+Output layout: one vertex per USD point while every attribute is constant/vertex/varying; one
+vertex per face corner as soon as any attribute is uniform or faceVarying, so that all attributes
+share a single index buffer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pxr import UsdGeom
+
+from .types import MeshGeometry
+
+
+class SkipGprim(Exception):
+    """A gprim that cannot be drawn; the message is the problem line reported for it."""
+
+
+@dataclass
+class GeometryArrays:
+    positions: np.ndarray  # (V, 3) float32
+    normals: np.ndarray  # (V, 3) float32, unit
+    indices: np.ndarray  # (T, 3) uint32, counter-clockwise front faces
+    uvs: np.ndarray | None = None  # (V, 2) float32
+    colors: np.ndarray | None = None  # (V, 3) float32
+
+    def to_geometry(self, key: str, version: int) -> MeshGeometry:
+        used = self.positions[self.indices.ravel()] if self.indices.size else self.positions
+        return MeshGeometry(
+            key=key,
+            positions=self.positions,
+            normals=self.normals,
+            indices=self.indices,
+            uvs=self.uvs,
+            colors=self.colors,
+            version=version,
+            bounds_min=used.min(axis=0).astype(np.float32),
+            bounds_max=used.max(axis=0).astype(np.float32),
+        )
+
+
+@dataclass
+class Topology:
+    """Triangulated face-vertex topology. Corners are face-vertex slots (USD's faceVarying index)."""
+
+    corner_point: np.ndarray  # (N,) point index of each corner
+    corner_face: np.ndarray  # (N,) face index of each corner
+    triangles: np.ndarray  # (T, 3) corner indices, counter-clockwise
+    point_count: int
+    face_count: int
+
+
+@dataclass
+class Primvar:
+    values: np.ndarray  # flattened (indexed primvars expanded)
+    interpolation: str  # constant | uniform | vertex | varying | faceVarying
+
+
+def triangulate(counts, indices, point_count: int, holes=(), left_handed: bool = False) -> Topology:
+    """Fan-triangulate polygons: face f with corners s..s+n-1 gives (s, s+k, s+k+1), k = 1..n-2.
+    Faces with fewer than 3 corners, hole faces and triangles repeating a point are dropped;
+    leftHanded meshes get their winding reversed."""
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+    corner_point = np.asarray(indices, dtype=np.int64).reshape(-1)
+    if counts.size == 0 or corner_point.size == 0:
+        raise SkipGprim("has no faces")
+    if (counts < 0).any():
+        raise SkipGprim("has negative faceVertexCounts")
+    if int(counts.sum()) != corner_point.size:
+        raise SkipGprim(f"faceVertexCounts sum to {int(counts.sum())} but there are {corner_point.size} faceVertexIndices")
+    if corner_point.min() < 0 or corner_point.max() >= point_count:
+        raise SkipGprim(f"faceVertexIndices reach {int(corner_point.max())} (or below 0) with {point_count} points")
+
+    face_start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    tris_per_face = np.maximum(counts - 2, 0)
+    hole_list = np.asarray(holes, dtype=np.int64).reshape(-1)
+    hole_list = hole_list[(hole_list >= 0) & (hole_list < counts.size)]
+    tris_per_face[hole_list] = 0
+    face_of_tri = np.repeat(np.arange(counts.size), tris_per_face)
+    first_tri_of_face = np.concatenate([[0], np.cumsum(tris_per_face)[:-1]])
+    k = np.arange(face_of_tri.size) - first_tri_of_face[face_of_tri] + 1
+    start = face_start[face_of_tri]
+    triangles = np.stack([start, start + k, start + k + 1], axis=1)
+
+    p = corner_point[triangles]
+    distinct = (p[:, 0] != p[:, 1]) & (p[:, 1] != p[:, 2]) & (p[:, 0] != p[:, 2])
+    triangles = triangles[distinct]
+    if triangles.size == 0:
+        raise SkipGprim("has no non-degenerate faces")
+    if left_handed:
+        triangles = triangles[:, [0, 2, 1]]
+    return Topology(
+        corner_point=corner_point,
+        corner_face=np.repeat(np.arange(counts.size), counts),
+        triangles=triangles,
+        point_count=point_count,
+        face_count=int(counts.size),
+    )
+
+
+def _expected_length(interpolation: str, topo: Topology) -> int:
+    return {
+        "constant": 1,
+        "uniform": topo.face_count,
+        "vertex": topo.point_count,
+        "varying": topo.point_count,
+        "faceVarying": topo.corner_point.size,
+    }[interpolation]
+
+
+def read_primvar(primvar: UsdGeom.Primvar, time, topo: Topology, problems: list[str], where: str) -> Primvar | None:
+    """A primvar's values at `time`, indices applied, checked against the topology."""
+    if not primvar or not primvar.HasValue():
+        return None
+    values = primvar.Get(time)
+    if values is None or len(values) == 0:
+        return None
+    values = np.asarray(values, dtype=np.float64)
+    name = primvar.GetPrimvarName()
+    if primvar.IsIndexed():
+        indices = np.asarray(primvar.GetIndices(time), dtype=np.int64)
+        if indices.size and (indices.min() < 0 or indices.max() >= len(values)):
+            problems.append(f"{where}: primvar {name} has indices outside its {len(values)} values; ignored")
+            return None
+        values = values[indices]
+    return _checked(values, primvar.GetInterpolation(), topo, problems, where, name)
+
+
+def _checked(values: np.ndarray, interpolation: str, topo: Topology, problems, where, name) -> Primvar | None:
+    if interpolation not in ("constant", "uniform", "vertex", "varying", "faceVarying"):
+        problems.append(f"{where}: {name} has unknown interpolation {interpolation!r}; ignored")
+        return None
+    expected = _expected_length(interpolation, topo)
+    if len(values) != expected:
+        problems.append(f"{where}: {name} has {len(values)} {interpolation} values, expected {expected}; ignored")
+        return None
+    if not np.isfinite(values).all():
+        problems.append(f"{where}: {name} has NaN or infinite values; ignored")
+        return None
+    return Primvar(values, interpolation)
+
+
+def area_weighted_normals(points: np.ndarray, point_triangles: np.ndarray) -> np.ndarray:
+    """Per-point normals: sum of the adjacent triangles' cross products (|cross| = 2·area), normalised."""
+    a, b, c = (points[point_triangles[:, i]] for i in range(3))
+    face_normals = np.cross(b - a, c - a)
+    normals = np.zeros_like(points)
+    for i in range(3):
+        np.add.at(normals, point_triangles[:, i], face_normals)
+    return normalized(normals)
+
+
+def normalized(vectors: np.ndarray, fallback=(0.0, 1.0, 0.0)) -> np.ndarray:
+    length = np.linalg.norm(vectors, axis=1, keepdims=True)
+    safe = length[:, 0] > 1e-20
+    out = np.tile(np.asarray(fallback, dtype=vectors.dtype), (len(vectors), 1))
+    out[safe] = vectors[safe] / length[safe]
+    return out
+
+
+def _per_vertex(primvar: Primvar, topo: Topology, per_corner: bool) -> np.ndarray:
+    """Values for each output vertex: a point (point layout) or a corner (corner layout)."""
+    interp = primvar.interpolation
+    if not per_corner:
+        if interp == "constant":
+            return np.repeat(primvar.values[:1], topo.point_count, axis=0)
+        return primvar.values  # vertex / varying
+    source = {
+        "constant": np.zeros_like(topo.corner_point),
+        "uniform": topo.corner_face,
+        "vertex": topo.corner_point,
+        "varying": topo.corner_point,
+        "faceVarying": np.arange(topo.corner_point.size),
+    }[interp]
+    return primvar.values[source]
+
+
+def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, problems: list[str], where: str) -> Primvar | None:
+    """`primvars:normals` wins over the `normals` attribute (USD's rule)."""
+    primvar = UsdGeom.PrimvarsAPI(mesh.GetPrim()).GetPrimvar("normals")
+    if primvar and primvar.HasAuthoredValue():
+        return read_primvar(primvar, time, topo, problems, where)
+    attr = mesh.GetNormalsAttr()
+    if not attr.HasAuthoredValue():
+        return None
+    values = attr.Get(time)
+    if values is None or len(values) == 0:
+        return None
+    return _checked(np.asarray(values, np.float64), mesh.GetNormalsInterpolation(), topo, problems, where, "normals")
+
+
+def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, problems: list[str]) -> GeometryArrays:
+    """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn."""
+    points = mesh.GetPointsAttr().Get(time)
+    if points is None or len(points) == 0:
+        raise SkipGprim("has no points")
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(points).all():
+        raise SkipGprim("has NaN or infinite points")
+    topo = triangulate(
+        mesh.GetFaceVertexCountsAttr().Get(time) or [],
+        mesh.GetFaceVertexIndicesAttr().Get(time) or [],
+        len(points),
+        holes=mesh.GetHoleIndicesAttr().Get(time) or [],
+        left_handed=mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded,
+    )
+    where = str(mesh.GetPath())
+    primvars = UsdGeom.PrimvarsAPI(mesh.GetPrim())
+    normals = read_normals(mesh, time, topo, problems, where)
+    uvs = read_primvar(primvars.GetPrimvar(uv_primvar), time, topo, problems, where)
+    if uvs is None and uv_primvar != "st":
+        uvs = read_primvar(primvars.GetPrimvar("st"), time, topo, problems, where)
+    if uvs is not None and uvs.values.shape[1:] != (2,):
+        problems.append(f"{where}: primvar {uv_primvar} is not float2; ignored")
+        uvs = None
+    colors = read_primvar(primvars.GetPrimvar("displayColor"), time, topo, problems, where)
+    if colors is not None and (colors.interpolation == "constant" or colors.values.shape[1:] != (3,)):
+        colors = None  # a constant displayColor is the material's diffuse (materials.py)
+
+    attributes = [a for a in (normals, uvs, colors) if a is not None]
+    per_corner = any(a.interpolation in ("uniform", "faceVarying") for a in attributes)
+    point_triangles = topo.corner_point[topo.triangles]
+    if per_corner:
+        positions = points[topo.corner_point]
+        indices = topo.triangles
+    else:
+        positions = points
+        indices = point_triangles
+    if normals is not None:
+        vertex_normals = normalized(_per_vertex(normals, topo, per_corner))
+    else:
+        smooth = area_weighted_normals(points, point_triangles)
+        vertex_normals = smooth[topo.corner_point] if per_corner else smooth
+    return GeometryArrays(
+        positions=positions.astype(np.float32),
+        normals=vertex_normals.astype(np.float32),
+        indices=indices.astype(np.uint32),
+        uvs=None if uvs is None else _per_vertex(uvs, topo, per_corner).astype(np.float32),
+        colors=None if colors is None else _per_vertex(colors, topo, per_corner).astype(np.float32),
+    )
+
+
+def estimated_triangles(mesh: UsdGeom.Mesh, time) -> int:
+    """Σ max(n − 2, 0) over faceVertexCounts: the triangle count before building anything."""
+    counts = mesh.GetFaceVertexCountsAttr().Get(time)
+    if counts is None:
+        return 0
+    return int(np.maximum(np.asarray(counts, dtype=np.int64) - 2, 0).sum())
+

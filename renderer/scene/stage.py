@@ -1,0 +1,198 @@
+"""open_scene / StageScene: open a USD stage once, with its diagnostics collected, its assets
+confined to the scene folder, and evaluate it at any time code into a SceneFrame."""
+
+from __future__ import annotations
+
+import os
+import re
+import threading
+
+import numpy as np
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdUtils
+
+from ..errors import InvalidScene, NotFound
+from ..options import check_time
+from .assets import TextureCatalog, asset_attribute_path, confine
+from .frame import FrameBuilder, GeometryStore
+from .lights import light_type
+from .materials import MaterialReader
+from .probes import probe_info
+from .traversal import StageScanner
+from .types import SceneFrame
+from .xform import stage_to_world_matrix
+
+# Tf diagnostic delegates see every thread's diagnostics: stages open one at a time
+_OPEN_LOCK = threading.Lock()
+# "Error in 'Func' at line N in file F : 'message'" entries of a Tf.ErrorException (messages may span lines)
+_TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]*: '(.*?)'(?=\s*Error in '|\s*$)", re.DOTALL)
+_INTERNAL_NAMESPACE = re.compile(r"pxrInternal_v\w+?__pxrReserved__::")
+# USD's trailing context naming an in-memory address: different on every run
+_STAGE_CONTEXT = re.compile(r"\s*\(instantiating stage on stage @[^)]*\)\s*$")
+_ASSET_TYPES = (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray)
+
+
+class ProblemList(list):
+    """Problem lines in the order they arose, each kept once."""
+
+    def append(self, line: str) -> None:
+        if line not in self:
+            super().append(line)
+
+
+def _tf_error_lines(error: Exception) -> list[str]:
+    lines = [_INTERNAL_NAMESPACE.sub("", " ".join(m.group(1).split())) for m in _TF_ERROR.finditer(str(error))]
+    return lines or [str(error).strip()]
+
+
+def _diagnostic_lines(delegate: UsdUtils.CoalescingDiagnosticDelegate) -> list[str]:
+    return [_STAGE_CONTEXT.sub("", d.commentary) for d in delegate.TakeUncoalescedDiagnostics()]
+
+
+def open_scene(
+    path: str,
+    *,
+    asset_root: str | None = None,
+    max_texture_size: int = 8192,
+    max_triangles: int | None = None,
+) -> "StageScene":
+    """Open a USD scene. NotFound: no such file. InvalidScene: unreadable, or an asset (layer,
+    texture) outside `asset_root`, or a texture over `max_texture_size` texels a side.
+    TooLarge: over `max_triangles` triangles at the start time."""
+    return StageScene(path, asset_root=asset_root, max_texture_size=max_texture_size, max_triangles=max_triangles)
+
+
+class StageScene:
+    """One opened stage. evaluate() is cheap for static content: geometry, materials and the
+    stage walk are kept between calls. Not thread-safe: one caller at a time."""
+
+    def __init__(self, path: str, *, asset_root: str | None, max_texture_size: int, max_triangles: int | None):
+        self.path = os.path.abspath(path)
+        self.problems: list[str] = ProblemList()
+        self.asset_root = asset_root
+        self.max_triangles = max_triangles
+        if not os.path.isfile(self.path):
+            raise NotFound(f"scene file {path} not found")
+        confine(self.path, asset_root, "scene file")
+        with _OPEN_LOCK:
+            delegate = UsdUtils.CoalescingDiagnosticDelegate()
+            try:
+                self._load(max_texture_size)
+            except InvalidScene as error:
+                error.problems.extend(_diagnostic_lines(delegate))
+                raise
+            finally:
+                for line in _diagnostic_lines(delegate):
+                    self.problems.append(line)
+                del delegate  # unregisters it, even while a traceback holds this frame
+
+    def _load(self, max_texture_size: int) -> None:
+        self._stage = self._open()
+        self._check_confined()
+        self.up_axis = self._read_up_axis()
+        self.stage_to_world = stage_to_world_matrix(self.up_axis)
+        self._textures = TextureCatalog(self.asset_root, max_texture_size, self.problems)
+        self._materials = MaterialReader(self._textures, self.problems)
+        self._geometries = GeometryStore(self.problems, self.max_triangles)
+        self._top = StageScanner(self._materials, self.problems).scan(self._stage.GetPseudoRoot())
+        self._default_frame = self.evaluate(None)
+
+    # -- opening ---------------------------------------------------------------------------------
+
+    def _open(self) -> Usd.Stage:
+        try:
+            stage = Usd.Stage.Open(self.path, Usd.Stage.LoadAll)
+        except Tf.ErrorException as error:
+            lines = _tf_error_lines(error)
+            raise InvalidScene(f"unreadable USD {self.path}: {lines[0]}", problems=lines) from None
+        if stage is None:
+            raise InvalidScene(f"unreadable USD {self.path}")
+        return stage
+
+    def _check_confined(self) -> None:
+        """Every layer the stage composed (sublayers, references, payloads, clips) and every asset
+        path authored on any prim must lie inside asset_root."""
+        if self.asset_root is None:
+            return
+        for layer in self._stage.GetUsedLayers():
+            if not layer.anonymous:
+                confine(layer.realPath or layer.identifier, self.asset_root, "layer")
+        everything = Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)
+        for prim in Usd.PrimRange.Stage(self._stage, everything):
+            for attr in prim.GetAttributes():
+                if attr.GetTypeName() in _ASSET_TYPES:
+                    self._confine_asset_attribute(attr)
+
+    def _confine_asset_attribute(self, attr: Usd.Attribute) -> None:
+        times = [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]
+        for time in times:
+            if attr.GetTypeName() == Sdf.ValueTypeNames.Asset:
+                path = asset_attribute_path(attr, time)
+                if path:
+                    confine(path, self.asset_root, f"asset {attr.GetPath()}")
+            else:
+                for value in attr.Get(time) or []:
+                    path = value.resolvedPath or value.path
+                    if path:
+                        confine(path, self.asset_root, f"asset {attr.GetPath()}")
+
+    def _read_up_axis(self) -> str:
+        axis = str(UsdGeom.GetStageUpAxis(self._stage))
+        if axis not in ("Y", "Z"):
+            self.problems.append(f"upAxis {axis!r} is neither Y nor Z; Y used")
+            return "Y"
+        return axis
+
+    # -- stage metadata --------------------------------------------------------------------------
+
+    @property
+    def time_range(self) -> tuple[float, float]:
+        """(startTimeCode, endTimeCode); (0, 0) when unauthored."""
+        return float(self._stage.GetStartTimeCode()), float(self._stage.GetEndTimeCode())
+
+    @property
+    def fps(self) -> float:
+        return float(self._stage.GetTimeCodesPerSecond())
+
+    @property
+    def meters_per_unit(self) -> float:
+        return float(UsdGeom.GetStageMetersPerUnit(self._stage))
+
+    # -- evaluation ------------------------------------------------------------------------------
+
+    def evaluate(self, time: float | None = None) -> SceneFrame:
+        """The scene at a time code (None: startTimeCode). A time outside an authored
+        [start, end] gives USD's held values and time_held=True. NaN/inf: BadOption."""
+        time = check_time(time)
+        start, end = self.time_range
+        if time is None:
+            time = start
+        time_held = self._stage.HasAuthoredTimeCodeRange() and not start <= time <= end
+        builder = FrameBuilder(
+            time,
+            self.stage_to_world,
+            self.up_axis,
+            self._geometries,
+            self._materials,
+            self._textures,
+            self.problems,
+            self.max_triangles,
+        )
+        return builder.build(self._top, time_held)
+
+    def info(self) -> dict:
+        """SPEC §5 `info`, positions and boxes in stage coordinates, at the start time."""
+        frame = self._default_frame
+        world_to_stage = np.linalg.inv(self.stage_to_world)
+        shown = {light.path for light in frame.lights} | ({frame.sky.path} if frame.sky else set())
+        lights = [{"path": str(p.GetPath()), "type": light_type(p)} for p in self._top.lights if str(p.GetPath()) in shown]
+        return {
+            "time_range": list(self.time_range),
+            "fps": self.fps,
+            "up_axis": self.up_axis,
+            "meters_per_unit": self.meters_per_unit,
+            "cameras": list(frame.cameras),
+            "lights": lights,
+            "probes": [probe_info(p, world_to_stage) for p in frame.probes],
+            "reflective": [item.path for item in frame.items if item.reflective],
+            "triangles": frame.triangle_count,
+        }

@@ -1,0 +1,52 @@
+"""Matrix helpers shared by the loader: USD's row-vector matrices to column-vector numpy, the
+Z-up rotation, and transforming points and boxes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Z-up stage -> Y-up render world: (x, y, z) -> (x, z, -y)
+Z_UP_TO_Y_UP = np.array(
+    [[1, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]], dtype=np.float64
+)
+
+
+def stage_to_world_matrix(up_axis: str) -> np.ndarray:
+    """The rotation applied to every stage-space position (identity for a Y-up stage)."""
+    return Z_UP_TO_Y_UP.copy() if up_axis == "Z" else np.eye(4)
+
+
+def from_gf(matrix) -> np.ndarray:
+    """Gf.Matrix4d (row vectors, p' = p·M) -> float64 4x4 for column vectors (p' = M·p)."""
+    return np.array(matrix, dtype=np.float64).T
+
+
+def transform_points(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply an affine 4x4 to (N, 3) points."""
+    return points @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def transform_direction(matrix: np.ndarray, direction) -> np.ndarray:
+    """Rotate/scale a direction by the 3x3 part and normalise it."""
+    d = matrix[:3, :3] @ np.asarray(direction, dtype=np.float64)
+    length = np.linalg.norm(d)
+    return d / length if length > 0 else d
+
+
+def transform_bounds(matrix: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounds of a transformed box (its eight corners)."""
+    lo, hi = np.asarray(box_min, np.float64), np.asarray(box_max, np.float64)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    moved = transform_points(matrix, corners)
+    return moved.min(axis=0), moved.max(axis=0)
+
+
+def axis_scales(matrix: np.ndarray) -> np.ndarray:
+    """Length of each transformed basis axis: the world scale along local X, Y, Z."""
+    return np.linalg.norm(matrix[:3, :3], axis=0)
+
+
+def translation_matrix(position) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, 3] = position
+    return m
