@@ -1,0 +1,95 @@
+"""Frame camera matrices from UsdGeom.Camera values (GL clip space, column vectors)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene.types import Camera
+
+DEFAULT_FOV_X_DEG = 54.4  # a 35 mm lens on a 36 mm aperture
+
+
+@dataclass
+class ViewSetup:
+    """What a frame pass needs: view, projection, their product and the eye position."""
+
+    view: np.ndarray
+    projection: np.ndarray
+    eye: np.ndarray
+
+    @property
+    def view_projection(self) -> np.ndarray:
+        return (self.projection.astype(np.float64) @ self.view.astype(np.float64)).astype(np.float32)
+
+
+def camera_view(camera: Camera, width: int, height: int) -> ViewSetup:
+    """USD camera model: the horizontal aperture fits the image width, so
+    tan(fov_x / 2) = aperture_h / (2 focal) and tan(fov_y / 2) = tan(fov_x / 2) * height / width;
+    apertures and offsets share units (tenths of a scene unit for orthographic extents)."""
+    world = np.asarray(camera.world, np.float64)
+    view = np.linalg.inv(world)
+    aspect = width / height
+    near, far = float(camera.near), float(camera.far)
+    half_w_over_focal = camera.horizontal_aperture / (2.0 * camera.focal_length)
+    # offsets shift the image centre: in NDC, 2 * offset / aperture (horizontal aperture for both axes after fit)
+    shift_x = 2.0 * camera.horizontal_offset / camera.horizontal_aperture
+    shift_y = 2.0 * camera.vertical_offset / (camera.horizontal_aperture / aspect)
+    projection = np.zeros((4, 4), np.float64)
+    if camera.projection == "orthographic":
+        half_width = camera.horizontal_aperture * 0.1 / 2.0
+        half_height = half_width / aspect
+        projection[0, 0] = 1.0 / half_width
+        projection[1, 1] = 1.0 / half_height
+        projection[2, 2] = -2.0 / (far - near)
+        projection[2, 3] = -(far + near) / (far - near)
+        projection[0, 3] = -shift_x
+        projection[1, 3] = -shift_y
+        projection[3, 3] = 1.0
+    else:
+        projection[0, 0] = 1.0 / half_w_over_focal
+        projection[1, 1] = aspect / half_w_over_focal
+        projection[0, 2] = shift_x
+        projection[1, 2] = shift_y
+        projection[2, 2] = (far + near) / (near - far)
+        projection[2, 3] = 2.0 * far * near / (near - far)
+        projection[3, 2] = -1.0
+    return ViewSetup(view.astype(np.float32), projection.astype(np.float32), world[:3, 3].astype(np.float32))
+
+
+def default_camera(bounds_min: np.ndarray, bounds_max: np.ndarray) -> Camera:
+    """A camera that frames the scene's bounding sphere from the front-right, above (+X, +Y, +Z)."""
+    lo = np.asarray(bounds_min, np.float64)
+    hi = np.asarray(bounds_max, np.float64)
+    if not np.all(np.isfinite(lo)) or not np.all(hi >= lo):
+        lo, hi = np.full(3, -1.0), np.full(3, 1.0)
+    centre = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
+    half_fov = math.radians(DEFAULT_FOV_X_DEG) / 2.0
+    # the sphere fits the vertical field of a 16:9 frame: distance = r / sin(fov_y / 2)
+    half_fov_y = math.atan(math.tan(half_fov) * 9.0 / 16.0)
+    distance = radius / math.sin(half_fov_y)
+    direction = np.array([0.5, 0.45, 1.0])
+    direction /= np.linalg.norm(direction)
+    eye = centre + direction * distance
+    world = look_at_inverse(eye, centre, np.array([0.0, 1.0, 0.0]))
+    focal = 36.0 / (2.0 * math.tan(half_fov))
+    return Camera(path="<default>", world=world.astype(np.float32), focal_length=focal, horizontal_aperture=36.0,
+                  vertical_aperture=20.25, near=max(distance - radius, 1e-3) * 0.05, far=(distance + radius) * 2.0)
+
+
+def look_at_inverse(eye, target, up) -> np.ndarray:
+    """Camera -> world matrix of a camera at `eye` looking at `target` (its -Z axis)."""
+    eye = np.asarray(eye, np.float64)
+    forward = np.asarray(target, np.float64) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, up)
+    if np.linalg.norm(right) < 1e-9:
+        right = np.cross(forward, np.array([0.0, 0.0, 1.0]))
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, forward)
+    world = np.eye(4)
+    world[:3, 0], world[:3, 1], world[:3, 2], world[:3, 3] = right, true_up, -forward, eye
+    return world

@@ -1,0 +1,331 @@
+"""RenderEngine: owns one EGL context and every GPU resource made on it; renders frames and bakes
+probes of USD scenes. Not thread-safe: call it from the thread that created it."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import moderngl
+import numpy as np
+
+from .camera import ViewSetup, camera_view, default_camera
+from .cubemap.capture import STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, measure_strategies, opaque_first, set_draw_state
+from .cubemap.prefilter import Prefilter
+from .errors import BadOption, NotFound
+from .gl.context import check_gl, create_gl_context
+from .gl.framebuffer import CubeTarget
+from .gl.timing import PhaseTimer, QueryPool
+from .gpu_scene import GpuScene
+from .options import RenderOptions
+from .passes.forward import (TARGET_FRAME, DummyTextures, Environment, ForwardPrograms, ShadowInfo,
+                             bind_environment, bind_item, gl_matrix)
+from .passes.shadow import DistantShadowPass
+from .passes.sky import SkyEnvironment, SkyPrograms
+from .probes import ProbeSystem
+from .scene.stage import StageScene, open_scene
+from .scene.types import SceneFrame
+
+PROBE_MODES = ("probes", "parallax")
+AUTO_MEASURE_FACE_SIZE = 64
+DEFAULT_SCENE_CACHE_BYTES = 2 << 30
+
+
+@dataclass
+class FrameResult:
+    image: np.ndarray  # (H, W, 4) float32 linear radiance, row 0 = top
+    stats: dict
+    frame: SceneFrame | None = None
+
+
+@dataclass
+class LoadedScene:
+    """One scene's stage and everything this engine built for it."""
+
+    stage: StageScene
+    mtime: float
+    gpu: GpuScene
+    sky: SkyEnvironment
+    probes: ProbeSystem
+    auto_strategy: str | None = None
+    auto_timings: dict = field(default_factory=dict)
+    frame_index: int = 0
+
+    @property
+    def nbytes(self) -> int:
+        return self.gpu.nbytes + self.sky.nbytes + sum(p.nbytes for p in self.probes.probes.values())
+
+    def release(self) -> None:
+        self.probes.release()
+        self.sky.release()
+        self.gpu.release()
+
+
+class FrameTarget:
+    """Multisampled RGBA16F colour + depth, resolved into a single-sample RGBA16F texture."""
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int, samples: int):
+        self.size = (width, height)
+        self.samples = samples
+        self.color = ctx.renderbuffer((width, height), 4, samples=samples, dtype="f2")
+        self.depth = ctx.depth_renderbuffer((width, height), samples=samples)
+        self.fbo = ctx.framebuffer([self.color], self.depth)
+        self.resolved = ctx.texture((width, height), 4, dtype="f2")
+        self.resolve_fbo = ctx.framebuffer([self.resolved])
+
+    def release(self) -> None:
+        for obj in (self.fbo, self.resolve_fbo, self.color, self.depth, self.resolved):
+            obj.release()
+
+
+class RenderEngine:
+    def __init__(self, device_index: int | None = None, scene_cache_bytes: int = DEFAULT_SCENE_CACHE_BYTES,
+                 max_texture_size: int = 8192, max_triangles: int | None = None):
+        self.ctx = create_gl_context(device_index)
+        self.gl_renderer = self.ctx.info["GL_RENDERER"]
+        self.gl_vendor = self.ctx.info["GL_VENDOR"]
+        self.scene_cache_bytes = scene_cache_bytes
+        self.max_texture_size = max_texture_size
+        self.max_triangles = max_triangles
+        self.dummy = DummyTextures(self.ctx)
+        self.forward = ForwardPrograms(self.ctx)
+        self.sky_programs = SkyPrograms(self.ctx)
+        self.prefilter = Prefilter(self.ctx)
+        self.capture = CubeCapture(self.ctx, self.forward, self.dummy)
+        self.shadow = DistantShadowPass(self.ctx)
+        self.queries = QueryPool(self.ctx)
+        self.scenes: OrderedDict[str, LoadedScene] = OrderedDict()
+        self._frame_target: FrameTarget | None = None
+        check_gl(self.ctx, "engine start-up")
+
+    # -- scenes ---------------------------------------------------------------------------------
+
+    def load(self, scene_path: str, asset_root: str | None = None) -> LoadedScene:
+        """The cached scene, (re)loaded when new or changed on disk; least recently used first out."""
+        path = str(Path(scene_path).resolve())
+        try:
+            mtime = os.stat(path).st_mtime
+        except OSError:
+            raise NotFound(f"scene file not found: {scene_path}") from None
+        loaded = self.scenes.get(path)
+        if loaded is not None and loaded.mtime == mtime:
+            self.scenes.move_to_end(path)
+            return loaded
+        if loaded is not None:
+            self.evict(path)
+        stage = open_scene(path, asset_root=asset_root, max_texture_size=self.max_texture_size,
+                           max_triangles=self.max_triangles)
+        first = stage.evaluate(None)
+        sky = SkyEnvironment(self.ctx, first.sky, self.sky_programs)
+        probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.base.read_faces())
+        loaded = LoadedScene(stage, mtime, GpuScene(self.ctx), sky, probes)
+        self.scenes[path] = loaded
+        self._enforce_cache_budget()
+        check_gl(self.ctx, f"load {Path(path).name}")
+        return loaded
+
+    def info(self, scene_path: str, asset_root: str | None = None) -> dict:
+        return self.load(scene_path, asset_root).stage.info()
+
+    def evict(self, scene_path: str) -> None:
+        path = str(Path(scene_path).resolve())
+        loaded = self.scenes.pop(path, None)
+        if loaded is not None:
+            loaded.release()
+            self.ctx.gc()
+
+    def _enforce_cache_budget(self) -> None:
+        while len(self.scenes) > 1 and sum(s.nbytes for s in self.scenes.values()) > self.scene_cache_bytes:
+            self.evict(next(iter(self.scenes)))
+
+    # -- frames ---------------------------------------------------------------------------------
+
+    def render(self, scene_path: str, options: RenderOptions, asset_root: str | None = None) -> FrameResult:
+        """One frame: a sequence of one, so every probe captures all of its faces."""
+        return next(self.render_sequence(scene_path, [options.time], options, asset_root))
+
+    def render_sequence(self, scene_path: str, times: list, options: RenderOptions,
+                        asset_root: str | None = None) -> Iterator[FrameResult]:
+        """Frames at `times`, probe update schedules holding from frame to frame."""
+        options.validate()
+        load_start = time.perf_counter()
+        loaded = self.load(scene_path, asset_root)
+        load_ms = (time.perf_counter() - load_start) * 1e3
+        for index, time_code in enumerate(times):
+            loaded.frame_index = index
+            yield self._render_frame(loaded, time_code, options, load_ms if index == 0 else 0.0)
+
+    def _render_frame(self, loaded: LoadedScene, time_code, options: RenderOptions, load_ms: float) -> FrameResult:
+        ctx = self.ctx
+        timer = PhaseTimer(ctx, self.queries)
+        timer.add("load", load_ms)
+        with timer.phase("animate"):
+            frame = loaded.stage.evaluate(time_code)
+            loaded.gpu.sync(frame)
+        camera = self._camera(frame, options.camera)
+        view = camera_view(camera, options.width, options.height)
+        strategy = self._strategy(loaded, frame, options)
+        self._prepare_programs(options, strategy)
+        rough = any(item.material.roughness > 0.0 or "roughness" in item.material.textures for item in frame.items)
+        if rough and options.reflections != "none":
+            loaded.sky.ensure_prefiltered(self.prefilter)
+        captured: dict[str, list[str]] = {}
+        shadow = None
+        with timer.phase("capture"):
+            shadow = self._shadow(frame, loaded)
+            if options.reflections in PROBE_MODES and frame.probes:
+                captured = self._capture_probes(loaded, frame, options, strategy, shadow)
+        with timer.phase("shade"):
+            target = self._target(options.width, options.height, options.msaa)
+            self._shade(loaded, frame, view, options, shadow, target)
+        with timer.phase("readback"):
+            raw = target.resolved.read(alignment=1)
+            image = np.frombuffer(raw, np.float16).reshape(options.height, options.width, 4)[::-1].astype(np.float32)
+        gpu_ms = timer.finish()
+        phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in ("load", "animate", "capture", "shade", "readback")}
+        phases["encode"] = 0.0
+        stats = {
+            "frame_ms": round(sum(v for k, v in phases.items() if k != "load"), 3),
+            "phases_ms": phases,
+            "gpu_ms": {k: round(v, 3) for k, v in gpu_ms.items()},
+            "strategy": strategy,
+            "gl_renderer": self.gl_renderer,
+            "captured_faces": captured,
+            "time": frame.time,
+            "time_held": frame.time_held,
+            "camera": camera.path,
+            "triangles": frame.triangle_count,
+            "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
+        }
+        return FrameResult(image=image, stats=stats, frame=frame)
+
+    def _camera(self, frame: SceneFrame, name: str | None):
+        if name:
+            if name not in frame.cameras:
+                raise NotFound(f"no camera prim {name} (cameras: {', '.join(frame.cameras) or 'none'})")
+            return frame.cameras[name]
+        if frame.cameras:
+            return next(iter(frame.cameras.values()))
+        return default_camera(frame.bounds_min, frame.bounds_max)
+
+    def _prepare_programs(self, options: RenderOptions, strategy: str) -> None:
+        """Compile what this frame needs before its clock starts (frame_ms excludes compilation)."""
+        self.forward.get(TARGET_FRAME, options.reflections, options.lighting)
+        if options.reflections in PROBE_MODES:
+            for mode in {"sky", options.reflections}:
+                self.forward.get(STRATEGY_TARGET[strategy], mode, options.lighting)
+
+    def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
+        if options.strategy != "auto":
+            return options.strategy
+        if loaded.auto_strategy is None:
+            loaded.auto_timings = self._measure_strategies(loaded, frame, options)
+            loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.get)
+        return loaded.auto_strategy
+
+    def _measure_strategies(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> dict[str, float]:
+        """Capture the scene around its first probe (or its centre) at a small face size with each
+        strategy, interleaved, and keep the medians (ms)."""
+        loaded.gpu.sync(frame)
+        position = frame.probes[0].position if frame.probes else 0.5 * (frame.bounds_min + frame.bounds_max)
+        target = CubeTarget(self.ctx, AUTO_MEASURE_FACE_SIZE, "auto-strategy")
+        env = self._environment(loaded, frame, position, None)
+        draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items])
+        for strategy in STRATEGIES:
+            self.forward.get(STRATEGY_TARGET[strategy], "sky", options.lighting)
+
+        def run(strategy: str) -> None:
+            self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", options.lighting)
+            self.ctx.finish()
+
+        try:
+            run("multipass")  # warm caches before measuring
+            return measure_strategies(run)
+        finally:
+            target.release()
+
+    def _environment(self, loaded: LoadedScene, frame: SceneFrame, eye, shadow: ShadowInfo | None) -> Environment:
+        return Environment(lights=frame.lights, sky_cube=loaded.sky.cube, sky_levels=loaded.sky.levels,
+                           sky_sh=loaded.sky.sh, shadow=shadow, eye=np.asarray(eye, np.float32), dummy=self.dummy)
+
+    def _shadow(self, frame: SceneFrame, loaded: LoadedScene) -> ShadowInfo | None:
+        index = next((k for k, light in enumerate(frame.lights[:16]) if light.type == "distant"), None)
+        if index is None or not frame.items:
+            return None
+        view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
+        self.shadow.render(view_projection, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items])
+        return ShadowInfo(index, self.shadow.depth, view_projection, texel)
+
+    def _capture_probes(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,
+                        shadow: ShadowInfo | None, extra_probes=(), force_mips: bool = False, need_sh: bool = False) -> dict:
+        probes = loaded.probes
+        definitions = list(frame.probes) + list(extra_probes)
+        probes.sync(definitions, options.probe_size, sets=2 if options.bounces > 1 else 1)
+        rough_reflective = force_mips or any(
+            item.reflective and (item.material.roughness > 0.0 or "roughness" in item.material.textures) for item in frame.items)
+        return probes.run(strategy, frame.items, loaded.gpu.geometries,
+                          lambda position: self._environment(loaded, frame, position, shadow),
+                          loaded.gpu.texture, options.reflections, options.lighting, options.bounces,
+                          loaded.frame_index, need_sh=need_sh or options.lighting == "lights+probes",
+                          rough_needed=rough_reflective)
+
+    def _target(self, width: int, height: int, samples: int) -> FrameTarget:
+        target = self._frame_target
+        if target is None or target.size != (width, height) or target.samples != samples:
+            if target is not None:
+                target.release()
+            self._frame_target = target = FrameTarget(self.ctx, width, height, samples)
+        return target
+
+    def _shade(self, loaded: LoadedScene, frame: SceneFrame, view: ViewSetup, options: RenderOptions,
+               shadow: ShadowInfo | None, target: FrameTarget) -> None:
+        ctx = self.ctx
+        target.fbo.use()
+        ctx.viewport = (0, 0, *target.size)
+        target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.front_face = "ccw"
+        program = self.forward.get(TARGET_FRAME, options.reflections, options.lighting)
+        bind_environment(program, self._environment(loaded, frame, view.eye, shadow))
+        program["u_viewProj"].value = gl_matrix(view.view_projection)
+        use_probes = options.reflections in PROBE_MODES
+        draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
+                                          loaded.probes.bindings_for(item) if use_probes else [])
+                              for item in frame.items])
+        opaque = [d for d in draws if not _transparent(d.item)]
+        for draw in opaque:
+            set_draw_state(ctx, draw.item)
+            bind_item(program, draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
+            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        loaded.sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
+        for draw in draws[len(opaque):]:
+            set_draw_state(ctx, draw.item)
+            bind_item(program, draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
+            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+        ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
+
+    # -- lifetime -------------------------------------------------------------------------------
+
+    def live_gl_objects(self) -> int:
+        """GL objects moderngl still tracks on this context (its `objects` registry)."""
+        return len(self.ctx.objects)
+
+    def close(self) -> None:
+        for path in list(self.scenes):
+            self.evict(path)
+        if self._frame_target is not None:
+            self._frame_target.release()
+        for owner in (self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
+            owner.release()
+        self.ctx.gc()
+        self.ctx.release()
+
+
+def _transparent(item) -> bool:
+    return item.material.opacity < 1.0 or "opacity" in item.material.textures

@@ -1,0 +1,101 @@
+"""The headless EGL OpenGL context and the few raw GL entry points moderngl does not wrap.
+
+One context has one owner thread (the RenderEngine's). moderngl's garbage collection is set to
+`context_gc`, so GL objects are only released when the owner calls `ctx.gc()`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+
+import moderngl
+
+from ..errors import RenderError
+
+GL_NO_ERROR = 0
+GL_FRAMEBUFFER = 0x8D40
+GL_COLOR_ATTACHMENT0 = 0x8CE0
+GL_DEPTH_ATTACHMENT = 0x8D00
+GL_FRAMEBUFFER_COMPLETE = 0x8CD5
+GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x884F
+GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x8515
+
+REQUIRED_GL_VERSION = 430
+
+
+class GLFailure(RenderError):
+    """The driver reported an error; the message names the pass that caused it."""
+
+    category = "gl"
+
+
+def create_gl_context(device_index: int | None = None) -> moderngl.Context:
+    """An OpenGL 4.3+ core context through EGL, with no window or X server.
+
+    `device_index` picks an EGL device on machines with several GPUs (None: the platform default,
+    which honours GLCONTEXT_DEVICE_INDEX). Mesa needs EGL_PLATFORM=surfaceless, set here if unset.
+    """
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    kwargs = {"standalone": True, "backend": "egl", "require": REQUIRED_GL_VERSION}
+    if device_index is not None:
+        kwargs["device_index"] = int(device_index)
+    try:
+        ctx = moderngl.create_context(**kwargs)
+    except Exception as exc:  # the driver's own message is the useful part
+        raise GLFailure(f"cannot create an EGL OpenGL {REQUIRED_GL_VERSION // 100}.{REQUIRED_GL_VERSION % 100 // 10} context: {exc}") from exc
+    ctx.gc_mode = "context_gc"
+    raw = RawGL.get()
+    raw.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)
+    return ctx
+
+
+class RawGL:
+    """ctypes bindings, resolved through eglGetProcAddress, for layered framebuffer attachment."""
+
+    _instance: "RawGL | None" = None
+
+    @classmethod
+    def get(cls) -> "RawGL":
+        if cls._instance is None:
+            cls._instance = cls()
+        return cls._instance
+
+    def __init__(self):
+        egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+        egl.eglGetProcAddress.restype = ctypes.c_void_p
+        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+
+        def bind(name: str, restype, *argtypes):
+            address = egl.eglGetProcAddress(name.encode())
+            if not address:
+                raise GLFailure(f"the GL driver has no {name}")
+            return ctypes.CFUNCTYPE(restype, *argtypes)(address)
+
+        u = ctypes.c_uint
+        self.glGenFramebuffers = bind("glGenFramebuffers", None, ctypes.c_int, ctypes.POINTER(u))
+        self.glDeleteFramebuffers = bind("glDeleteFramebuffers", None, ctypes.c_int, ctypes.POINTER(u))
+        self.glBindFramebuffer = bind("glBindFramebuffer", None, u, u)
+        self.glFramebufferTexture = bind("glFramebufferTexture", None, u, u, u, ctypes.c_int)
+        self.glFramebufferTextureLayer = bind("glFramebufferTextureLayer", None, u, u, u, ctypes.c_int, ctypes.c_int)
+        self.glCheckFramebufferStatus = bind("glCheckFramebufferStatus", u, u)
+        self.glEnable = bind("glEnable", None, u)
+        self.glGetError = bind("glGetError", u)
+        self.glGetIntegerv = bind("glGetIntegerv", None, u, ctypes.POINTER(ctypes.c_int))
+
+    def gen_framebuffer(self) -> int:
+        fbo = ctypes.c_uint(0)
+        self.glGenFramebuffers(1, ctypes.byref(fbo))
+        return fbo.value
+
+    def delete_framebuffer(self, fbo: int) -> None:
+        handle = ctypes.c_uint(fbo)
+        self.glDeleteFramebuffers(1, ctypes.byref(handle))
+
+
+def check_gl(ctx: moderngl.Context, pass_name: str) -> None:
+    """Raise GLFailure naming `pass_name` if the driver has an error pending."""
+    error = ctx.error
+    if error != "GL_NO_ERROR":
+        raise GLFailure(f"OpenGL error {error} in pass '{pass_name}'")

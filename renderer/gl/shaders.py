@@ -1,0 +1,90 @@
+"""Shader files: `shaders/<domain>_<name>.<stage>` with `#include "file.glsl"`, injected
+`#define`s and `#line` directives, so a compile error names the file and line it came from.
+
+Each expanded file is given a source-string number; `#line L N` resets the driver's counter, and
+compile logs ("0:12(3): error" or "ERROR: 3:12") are rewritten back to "file.glsl:12".
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import moderngl
+
+from ..errors import RenderError
+
+SHADER_DIR = Path(os.environ.get("PROBE_SHADERS_DIR", Path(__file__).resolve().parents[2] / "shaders"))
+GLSL_VERSION = "#version 430 core"
+_INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
+_LOG_LOCATION = re.compile(r"(?:(\d+):(\d+)\(\d+\)|ERROR:\s*(\d+):(\d+))")
+
+
+class ShaderError(RenderError):
+    category = "gl"
+
+
+class ShaderSource:
+    """One stage's expanded source and the file table that maps source numbers back to names."""
+
+    def __init__(self, path: str, defines: dict[str, object], extensions: tuple[str, ...] = ()):
+        self.files: list[str] = []
+        body = self._expand(path, stack=())
+        header = [GLSL_VERSION]
+        header += [f"#extension {name} : require" for name in extensions]
+        header += [f"#define {key} {_define_value(value)}" for key, value in sorted(defines.items())]
+        self.text = "\n".join(header) + "\n" + body
+
+    def _expand(self, name: str, stack: tuple[str, ...]) -> str:
+        if name in stack:
+            raise ShaderError(f"shader include cycle: {' -> '.join(stack + (name,))}")
+        path = SHADER_DIR / name
+        if not path.is_file():
+            where = f" (included from {stack[-1]})" if stack else ""
+            raise ShaderError(f"shader file not found: {name}{where}")
+        number = len(self.files)
+        self.files.append(name)
+        out = [f"#line 1 {number}"]
+        for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+            match = _INCLUDE.match(line)
+            if match:
+                out.append(self._expand(match.group(1), stack + (name,)))
+                out.append(f"#line {line_no + 1} {number}")
+            else:
+                out.append(line)
+        return "\n".join(out)
+
+    def explain(self, log: str) -> str:
+        """The driver's log with source numbers replaced by file names."""
+
+        def name(match: re.Match) -> str:
+            number, line = (match.group(1), match.group(2)) if match.group(1) else (match.group(3), match.group(4))
+            index = int(number)
+            file = self.files[index] if index < len(self.files) else f"source {index}"
+            return f"{file}:{line}"
+
+        return _LOG_LOCATION.sub(name, log)
+
+
+def _define_value(value) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    return str(value)
+
+
+def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None, geometry: str | None = None,
+                 defines: dict[str, object] | None = None, extensions: tuple[str, ...] = ()) -> moderngl.Program:
+    """Compile and link a program from shader files; errors name the file and line."""
+    defines = dict(defines or {})
+    stages = {"vertex_shader": vertex, "fragment_shader": fragment, "geometry_shader": geometry}
+    sources = {key: ShaderSource(path, defines, extensions) for key, path in stages.items() if path}
+    try:
+        return ctx.program(**{key: source.text for key, source in sources.items()})
+    except moderngl.Error as exc:
+        message = str(exc)
+        for source in sources.values():
+            message = source.explain(message)
+        files = ", ".join(path for path in stages.values() if path)
+        first_line = next((line for line in message.splitlines() if "error" in line.lower()), message.strip())
+        raise ShaderError(f"shader program ({files}) failed: {first_line.strip()}", problems=message.splitlines()) from exc

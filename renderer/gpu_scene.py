@@ -1,0 +1,163 @@
+"""The GPU side of one scene: vertex/index buffers per geometry and textures per file, kept in step
+with the evaluated SceneFrame by key and version (static geometry is uploaded once; a geometry
+whose version changed is re-uploaded; one that left the scene is released)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+import OpenImageIO as oiio
+
+from .scene.types import MeshGeometry, SceneFrame, TextureRef
+
+# Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
+VERTEX_FORMAT = "3f 3f 2f 3f"
+VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_uv", "in_color")
+
+
+@dataclass
+class GpuGeometry:
+    version: int
+    vbo: moderngl.Buffer
+    ibo: moderngl.Buffer
+    triangle_count: int
+    has_colors: bool  # per-vertex displayColor present
+    # bounding sphere in object space, for per-face culling
+    centre: np.ndarray
+    radius: float
+    vaos: dict[int, moderngl.VertexArray]
+
+    def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
+        key = program.glo
+        if key not in self.vaos:
+            used = [name for name in VERTEX_ATTRIBUTES if name in program]
+            # attributes a program does not read are skipped as padding ("3f" -> "12x")
+            fmt = " ".join(f if name in used else f"{int(f[:-1]) * 4}x"
+                           for f, name in zip(VERTEX_FORMAT.split(), VERTEX_ATTRIBUTES))
+            self.vaos[key] = ctx.vertex_array(program, [(self.vbo, fmt, *used)], index_buffer=self.ibo,
+                                              index_element_size=4)
+        return self.vaos[key]
+
+    def release(self) -> None:
+        for vao in self.vaos.values():
+            vao.release()
+        self.vbo.release()
+        self.ibo.release()
+
+    @property
+    def nbytes(self) -> int:
+        return self.vbo.size + self.ibo.size
+
+
+def interleave(geometry: MeshGeometry) -> np.ndarray:
+    """(V, 11) float32 rows of position, normal, uv, colour (uv 0 and colour 1 when absent)."""
+    count = geometry.positions.shape[0]
+    uvs = geometry.uvs if geometry.uvs is not None else np.zeros((count, 2), np.float32)
+    colors = geometry.colors if geometry.colors is not None else np.ones((count, 3), np.float32)
+    return np.ascontiguousarray(np.hstack([geometry.positions, geometry.normals, uvs, colors]).astype(np.float32))
+
+
+class GpuScene:
+    """Buffers and textures of one scene on one context."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.geometries: dict[str, GpuGeometry] = {}
+        self.textures: dict[tuple, moderngl.Texture] = {}
+        self.uploads = 0  # geometry uploads so far (static geometry counts once)
+
+    def sync(self, frame: SceneFrame) -> None:
+        """Upload new or changed geometry; release geometry no longer in the frame."""
+        wanted = {item.geometry_key for item in frame.items}
+        for key in list(self.geometries):
+            if key not in frame.geometries:
+                self.geometries.pop(key).release()
+        for key in wanted:
+            geometry = frame.geometries[key]
+            current = self.geometries.get(key)
+            if current is not None and current.version == geometry.version:
+                continue
+            if current is not None:
+                current.release()
+            self.geometries[key] = self._upload(geometry)
+
+    def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
+        vertices = interleave(geometry)
+        indices = np.ascontiguousarray(geometry.indices.astype(np.uint32))
+        lo = np.asarray(geometry.bounds_min, np.float64)
+        hi = np.asarray(geometry.bounds_max, np.float64)
+        self.uploads += 1
+        return GpuGeometry(
+            version=geometry.version,
+            vbo=self.ctx.buffer(vertices.tobytes()),
+            ibo=self.ctx.buffer(indices.tobytes()),
+            triangle_count=int(indices.shape[0]),
+            has_colors=geometry.colors is not None,
+            centre=0.5 * (lo + hi),
+            radius=0.5 * float(np.linalg.norm(hi - lo)),
+            vaos={},
+        )
+
+    def texture(self, ref: TextureRef) -> moderngl.Texture | None:
+        """The texture of a UsdUVTexture, linear RGBA16F with mipmaps; None if unreadable."""
+        key = (ref.file, ref.color_space, ref.wrap_s, ref.wrap_t)
+        if key not in self.textures:
+            pixels = load_texture_pixels(ref.file, ref.color_space)
+            if pixels is None:
+                return None
+            height, width = pixels.shape[:2]
+            texture = self.ctx.texture((width, height), 4, pixels.astype(np.float16).tobytes(), dtype="f2")
+            texture.build_mipmaps()
+            texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            texture.repeat_x = ref.wrap_s in ("repeat", "mirror")
+            texture.repeat_y = ref.wrap_t in ("repeat", "mirror")
+            self.textures[key] = texture
+        return self.textures[key]
+
+    @property
+    def nbytes(self) -> int:
+        texture_bytes = sum(t.width * t.height * 8 * 4 // 3 for t in self.textures.values())
+        return sum(g.nbytes for g in self.geometries.values()) + texture_bytes
+
+    def release(self) -> None:
+        for geometry in self.geometries.values():
+            geometry.release()
+        for texture in self.textures.values():
+            texture.release()
+        self.geometries.clear()
+        self.textures.clear()
+
+
+def srgb_to_linear(values: np.ndarray) -> np.ndarray:
+    """The sRGB EOTF: c / 12.92 below 0.04045, ((c + 0.055) / 1.055)^2.4 above."""
+    return np.where(values <= 0.04045, values / 12.92, ((values + 0.055) / 1.055) ** 2.4)
+
+
+def load_texture_pixels(path: str, color_space: str = "auto") -> np.ndarray | None:
+    """(H, W, 4) float32 linear pixels, row 0 = the file's top row. 8-bit files with `auto` (or
+    `sRGB`) are decoded from sRGB; float files and `raw` are taken as linear."""
+    image = oiio.ImageInput.open(path)
+    if image is None:
+        return None
+    try:
+        spec = image.spec()
+        pixels = image.read_image(0, 0, 0, min(spec.nchannels, 4), oiio.FLOAT)
+    finally:
+        image.close()
+    if pixels is None:
+        return None
+    pixels = np.asarray(pixels, np.float32).reshape(spec.height, spec.width, -1)
+    is_float = spec.format.basetype in (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
+    decode_srgb = color_space == "sRGB" or (color_space == "auto" and not is_float)
+    channels = pixels.shape[2]
+    if channels == 1:
+        pixels = np.repeat(pixels, 3, axis=2)
+    elif channels == 2:  # luminance + alpha
+        pixels = np.concatenate([np.repeat(pixels[..., :1], 3, axis=2), pixels[..., 1:]], axis=2)
+    if decode_srgb:
+        pixels[..., :3] = srgb_to_linear(pixels[..., :3])
+    if pixels.shape[2] == 3:
+        pixels = np.concatenate([pixels, np.ones(pixels.shape[:2] + (1,), np.float32)], axis=2)
+    return pixels

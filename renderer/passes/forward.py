@@ -1,0 +1,226 @@
+"""Forward shading of draw items, shared by frames and probe captures.
+
+Programs are compiled per (target, reflection mode, lighting) from shaders/mesh_transform.vert,
+shaders/probe_capture.geom (the `gs` target) and shaders/mesh_forward.frag, and cached.
+Texture units are fixed: 0-4 material textures, 5 the sky cube, 6 the shadow map, 7-10 probes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+from ..gl.shaders import load_program
+from ..scene.types import DrawItem, Light, Material
+from ..options import REFLECTION_MODES
+
+TARGET_FRAME = 0  # also six-pass capture: u_viewProj
+TARGET_GS = 1
+TARGET_INSTANCED = 2
+LAYER_EXTENSION = ("GL_ARB_shader_viewport_layer_array",)
+
+MAX_LIGHTS = 16
+MAX_DRAW_PROBES = 4
+TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")
+SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity")
+CHANNELS = {"rgb": 0, "r": 1, "g": 2, "b": 3, "a": 4}
+UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0 = 5, 6, 7
+LIGHT_TYPES = {"distant": 0, "sphere": 1, "rect": 2}
+
+
+@dataclass
+class ShadowInfo:
+    """The distant light's shadow map: which light, its texture and matrix."""
+
+    light_index: int
+    texture: moderngl.Texture
+    view_projection: np.ndarray
+    texel_world: float  # one shadow texel in world units
+
+
+@dataclass
+class ProbeBinding:
+    """What one probe contributes to a draw: its cube and placement (from ProbeGpu)."""
+
+    cube: moderngl.TextureCube
+    levels: int
+    world_to_local: np.ndarray
+    local_to_world: np.ndarray
+    position: np.ndarray
+    box: tuple[np.ndarray, np.ndarray] | None
+    influence: tuple[np.ndarray, np.ndarray] | None
+    blend: float
+    priority: int
+    sh: np.ndarray  # (9, 3)
+
+
+@dataclass
+class Environment:
+    """Per-frame shading inputs shared by all draws of a pass."""
+
+    lights: list[Light]
+    sky_cube: moderngl.TextureCube
+    sky_levels: int
+    sky_sh: np.ndarray  # (9, 3)
+    shadow: ShadowInfo | None
+    eye: np.ndarray
+    dummy: "DummyTextures" = field(default=None)
+
+
+class DummyTextures:
+    """Valid stand-ins for unused samplers (a sampler must never read an incompatible unit)."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.white = ctx.texture((1, 1), 4, np.ones(4, np.float16).tobytes(), dtype="f2")
+        self.empty_cube = ctx.texture_cube((1, 1), 4, np.zeros(24, np.float16).tobytes(), dtype="f2")
+        self.shadow = ctx.depth_texture((1, 1), np.ones(1, np.float32).tobytes())
+        self.shadow.compare_func = "<="
+
+    def release(self) -> None:
+        for texture in (self.white, self.empty_cube, self.shadow):
+            texture.release()
+
+
+class ForwardPrograms:
+    """Lazily compiled forward-shading programs."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self._programs: dict[tuple, moderngl.Program] = {}
+
+    def get(self, target: int, reflections: str, lighting: str) -> moderngl.Program:
+        key = (target, reflections, lighting)
+        if key not in self._programs:
+            defines = {
+                "CAPTURE_TARGET": target,
+                "REFLECTION_MODE": REFLECTION_MODES.index(reflections),
+                "LIGHTING_PROBES": lighting == "lights+probes",
+            }
+            self._programs[key] = load_program(
+                self.ctx, "mesh_transform.vert", "mesh_forward.frag",
+                geometry="probe_capture.geom" if target == TARGET_GS else None,
+                defines=defines, extensions=LAYER_EXTENSION if target == TARGET_INSTANCED else ())
+            self._init_samplers(self._programs[key])
+        return self._programs[key]
+
+    @staticmethod
+    def _init_samplers(program: moderngl.Program) -> None:
+        for unit, name in enumerate(SAMPLER_NAMES):
+            _set(program, name, unit)
+        _set(program, "u_skyCube", UNIT_SKY)
+        _set(program, "u_shadowMap", UNIT_SHADOW)
+        if "u_probeCube" in program:
+            program["u_probeCube"].value = [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)]
+
+    def release(self) -> None:
+        for program in self._programs.values():
+            program.release()
+        self._programs.clear()
+
+
+def _set(program: moderngl.Program, name: str, value) -> None:
+    """Set a uniform if the compiled program still has it (unused uniforms are optimised away)."""
+    if name in program:
+        program[name].value = value
+
+
+def gl_matrix(matrix: np.ndarray) -> tuple:
+    """A numpy matrix (column-vector convention) as GL's column-major uniform value."""
+    return tuple(np.asarray(matrix, np.float32).T.ravel())
+
+
+def _set_array(program: moderngl.Program, name: str, values: list, length: int, fill) -> None:
+    if name in program:
+        padded = list(values) + [fill] * (length - len(values))
+        program[name].value = padded[:length]
+
+
+def bind_environment(program: moderngl.Program, env: Environment) -> None:
+    """Lights, sky, shadow and eye: the uniforms that stay fixed for a whole pass."""
+    lights = env.lights[:MAX_LIGHTS]
+    _set(program, "u_lightCount", len(lights))
+    _set_array(program, "u_lightType", [LIGHT_TYPES[l.type] for l in lights], MAX_LIGHTS, 0)
+    _set_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    _set_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
+    _set_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    _set_array(program, "u_lightSize", [(l.radius if l.type == "sphere" else l.width, l.height, 0.0) for l in lights],
+               MAX_LIGHTS, (0.0, 0.0, 0.0))
+    env.sky_cube.use(UNIT_SKY)
+    _set(program, "u_skyLevels", float(env.sky_levels))
+    _set_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], 9, (0.0, 0.0, 0.0))
+    if env.shadow is not None:
+        env.shadow.texture.use(UNIT_SHADOW)
+        _set(program, "u_shadowLight", env.shadow.light_index)
+        _set(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
+        _set(program, "u_shadowTexel", 1.0 / env.shadow.texture.width)
+        _set(program, "u_shadowTexelWorld", env.shadow.texel_world)
+    else:
+        env.dummy.shadow.use(UNIT_SHADOW)
+        _set(program, "u_shadowLight", -1)
+    _set(program, "u_eye", tuple(float(v) for v in env.eye))
+
+
+def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool, textures,
+              dummy: DummyTextures, probes: list[ProbeBinding]) -> None:
+    """Model matrix, material and the probes that may shade this item."""
+    model = np.asarray(item.world, np.float64)
+    normal_matrix = np.linalg.inv(model[:3, :3]).T
+    _set(program, "u_model", gl_matrix(model))
+    _set(program, "u_normalMatrix", gl_matrix(normal_matrix))
+    bind_material(program, item.material, textures, dummy)
+    _set(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
+    _set(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
+    _set(program, "u_probeSpecular", item.reflective)
+    bind_probes(program, probes, dummy)
+
+
+def bind_material(program: moderngl.Program, material: Material, textures, dummy: DummyTextures) -> None:
+    _set(program, "u_diffuse", tuple(material.diffuse))
+    _set(program, "u_emissive", tuple(material.emissive))
+    _set(program, "u_metallic", float(material.metallic))
+    _set(program, "u_roughness", float(material.roughness))
+    _set(program, "u_opacity", float(material.opacity))
+    _set(program, "u_ior", float(material.ior))
+    _set(program, "u_specularColor", tuple(material.specular_color))
+    _set(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
+    mask = 0
+    scales, biases, channels = [], [], []
+    for slot, name in enumerate(TEXTURE_SLOTS):
+        ref = material.textures.get(name)
+        texture = textures(ref) if ref is not None else None
+        (texture or dummy.white).use(slot)
+        if texture is not None:
+            mask |= 1 << slot
+        scales.append(tuple(ref.scale) if ref else (1.0, 1.0, 1.0, 1.0))
+        biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
+        channels.append(CHANNELS.get(ref.channel, 0) if ref else 0)
+    _set(program, "u_textureMask", mask)
+    _set_array(program, "u_texScale", scales, 5, (1.0, 1.0, 1.0, 1.0))
+    _set_array(program, "u_texBias", biases, 5, (0.0, 0.0, 0.0, 0.0))
+    _set_array(program, "u_texChannel", channels, 5, 0)
+
+
+def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:
+    probes = probes[:MAX_DRAW_PROBES]
+    _set(program, "u_probeCount", len(probes))
+    if "u_probeCount" not in program:
+        return
+    zero3, eye4 = (0.0, 0.0, 0.0), tuple(np.eye(4, dtype=np.float32).ravel())
+    for k in range(MAX_DRAW_PROBES):
+        (probes[k].cube if k < len(probes) else dummy.empty_cube).use(UNIT_PROBE0 + k)
+    _set_array(program, "u_probeLevels", [float(p.levels) for p in probes], MAX_DRAW_PROBES, 1.0)
+    _set_array(program, "u_probeWorldToLocal", [gl_matrix(p.world_to_local) for p in probes], MAX_DRAW_PROBES, eye4)
+    _set_array(program, "u_probeLocalToWorld", [gl_matrix(p.local_to_world) for p in probes], MAX_DRAW_PROBES, eye4)
+    _set_array(program, "u_probePosition", [tuple(p.position) for p in probes], MAX_DRAW_PROBES, zero3)
+    _set_array(program, "u_probeHasBox", [int(p.box is not None) for p in probes], MAX_DRAW_PROBES, 0)
+    _set_array(program, "u_probeBoxMin", [tuple(p.box[0]) if p.box else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    _set_array(program, "u_probeBoxMax", [tuple(p.box[1]) if p.box else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    _set_array(program, "u_probeHasInfluence", [int(p.influence is not None) for p in probes], MAX_DRAW_PROBES, 0)
+    _set_array(program, "u_probeInfluenceMin", [tuple(p.influence[0]) if p.influence else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    _set_array(program, "u_probeInfluenceMax", [tuple(p.influence[1]) if p.influence else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    _set_array(program, "u_probeBlend", [float(p.blend) for p in probes], MAX_DRAW_PROBES, 0.0)
+    _set_array(program, "u_probePriority", [int(p.priority) for p in probes], MAX_DRAW_PROBES, 0)
+    sh = [tuple(c) for p in probes for c in p.sh]
+    _set_array(program, "u_probeSH", sh, MAX_DRAW_PROBES * 9, zero3)

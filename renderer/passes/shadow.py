@@ -1,0 +1,56 @@
+"""Shadow map of the first DistantLight: an orthographic depth render of the whole scene along
+the light, fitted to the scene's bounding sphere."""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from ..camera import look_at_inverse
+from ..gl.shaders import load_program
+from ..scene.types import Light
+from .forward import TARGET_FRAME, gl_matrix
+
+SHADOW_MAP_SIZE = 2048
+
+
+class DistantShadowPass:
+    def __init__(self, ctx: moderngl.Context, size: int = SHADOW_MAP_SIZE):
+        self.ctx = ctx
+        self.size = size
+        self.depth = ctx.depth_texture((size, size))
+        self.depth.compare_func = "<="
+        self.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self.depth.repeat_x = self.depth.repeat_y = False
+        self.fbo = ctx.framebuffer(depth_attachment=self.depth)
+        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": TARGET_FRAME})
+
+    def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
+        """Light view-projection covering the bounding sphere, and one texel in world units."""
+        lo, hi = np.asarray(bounds_min, np.float64), np.asarray(bounds_max, np.float64)
+        centre = 0.5 * (lo + hi)
+        radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
+        direction = np.asarray(light.direction, np.float64)
+        direction /= max(np.linalg.norm(direction), 1e-12)
+        eye = centre - direction * radius * 2.0
+        view = np.linalg.inv(look_at_inverse(eye, centre, np.array([0.0, 1.0, 0.0])))
+        near, far = radius * 0.5, radius * 3.5
+        projection = np.diag([1.0 / radius, 1.0 / radius, -2.0 / (far - near), 1.0])
+        projection[2, 3] = -(far + near) / (far - near)
+        return (projection @ view).astype(np.float32), 2.0 * radius / self.size
+
+    def render(self, view_projection: np.ndarray, draws) -> None:
+        """Depth of every draw (both sides: thin geometry must still cast)."""
+        self.fbo.use()
+        self.ctx.viewport = (0, 0, self.size, self.size)
+        self.fbo.clear(depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        self.program["u_viewProj"].value = gl_matrix(view_projection)
+        for item, geometry in draws:
+            self.program["u_model"].value = gl_matrix(item.world)
+            geometry.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
+
+    def release(self) -> None:
+        for obj in (self.fbo, self.depth, self.program):
+            obj.release()

@@ -1,0 +1,190 @@
+"""Reflection probes on the GPU: their cube targets, update schedules, capture rounds (bounces),
+prefiltered mips, SH9, and which probes shade which draw item (SPEC §2, §3).
+
+Bounces: round 1 captures every probe with reflective surfaces shaded as in `sky` mode; round k
+uses the probes of round k - 1 (two target sets, ping-pong); the frame uses the last round's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+from .cubemap.capture import ALL_FACES, CaptureDraw, CubeCapture, opaque_first
+from .cubemap.faces import Face, face_directions
+from .cubemap.layouts import sample_cubemap
+from .cubemap.prefilter import Prefilter
+from .cubemap.sh import project_sh9
+from .gl.framebuffer import CubeTarget, downsample_faces
+from .passes.forward import MAX_DRAW_PROBES, Environment, ProbeBinding
+from .scene.types import DrawItem, ProbeDef
+
+SH_FACE_SIZE = 32
+
+
+def schedule_faces(probe: ProbeDef, frame_index: int) -> tuple[int, ...]:
+    """Faces to capture on a sequence's frame `frame_index` (0 = the first, which captures all):
+    everyFrame: all; once: frame 0 only; everyNFrames: frames 0, N, 2N...; timeSliced: face
+    (k - 1) mod 6 on frame k >= 1."""
+    if frame_index == 0 or probe.update == "everyFrame":
+        return ALL_FACES
+    if probe.update == "once":
+        return ()
+    if probe.update == "everyNFrames":
+        return ALL_FACES if frame_index % max(1, probe.interval) == 0 else ()
+    if probe.update == "timeSliced":
+        return ((frame_index - 1) % 6,)
+    return ALL_FACES
+
+
+def hidden_from(probe: ProbeDef, item: DrawItem) -> bool:
+    """The probe's owner (a gprim, or everything under an owner prim) is hidden from its capture."""
+    owner = probe.owner
+    return owner is not None and (item.path == owner or item.path.startswith(owner + "/") or item.path.startswith(owner + "["))
+
+
+def oriented_box_world_bounds(world: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    points = (np.asarray(world, np.float64) @ corners.T).T[:, :3]
+    return points.min(axis=0), points.max(axis=0)
+
+
+@dataclass
+class ProbeGpu:
+    """One probe's GPU state: capture targets (one per bounce set), optional prefiltered mips, SH9."""
+
+    definition: ProbeDef
+    size: int
+    targets: list[CubeTarget]
+    filtered: list[CubeTarget | None] = field(default_factory=list)
+    sh: list[np.ndarray] = field(default_factory=list)
+    world_to_local: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+
+    def binding(self, index: int) -> ProbeBinding:
+        d = self.definition
+        filtered = self.filtered[index]
+        box = (d.box_min, d.box_max) if d.box_min is not None and d.box_max is not None else None
+        influence = (d.influence_min, d.influence_max) if d.bounded else None
+        return ProbeBinding(
+            cube=filtered.color if filtered is not None else self.targets[index].color,
+            levels=filtered.levels if filtered is not None else 1,
+            world_to_local=self.world_to_local, local_to_world=np.asarray(d.world, np.float32),
+            position=np.asarray(d.position, np.float32), box=box, influence=influence,
+            blend=d.blend_distance, priority=d.priority, sh=self.sh[index])
+
+    @property
+    def nbytes(self) -> int:
+        return sum(t.nbytes for t in self.targets) + sum(f.nbytes for f in self.filtered if f is not None)
+
+    def release(self) -> None:
+        for target in self.targets + [f for f in self.filtered if f is not None]:
+            target.release()
+
+
+class ProbeSystem:
+    """All probes of one scene; state (and schedules) persist from frame to frame of a sequence."""
+
+    def __init__(self, ctx: moderngl.Context, capture: CubeCapture, prefilter: Prefilter, sky_faces: np.ndarray):
+        self.ctx = ctx
+        self.sky_faces = sky_faces  # (6, n, n, 4) sky radiance, for sky-composited SH9
+        self.capture = capture
+        self.prefilter = prefilter
+        self.probes: dict[str, ProbeGpu] = {}
+        self.current = 0  # index of the target set holding the latest round
+
+    def sync(self, definitions: list[ProbeDef], size_override: int | None, sets: int) -> None:
+        """Create, resize or release probe targets to match the frame's probes."""
+        wanted = {d.path: d for d in definitions}
+        for path in list(self.probes):
+            gpu = self.probes[path]
+            size = size_override or wanted[path].resolution if path in wanted else None
+            if path not in wanted or gpu.size != size or len(gpu.targets) != sets:
+                self.probes.pop(path).release()
+        for path, definition in wanted.items():
+            size = size_override or definition.resolution
+            if path not in self.probes:
+                targets = [CubeTarget(self.ctx, size, f"probe:{path}#{k}") for k in range(sets)]
+                self.probes[path] = ProbeGpu(definition, size, targets, [None] * sets,
+                                             [np.zeros((9, 3), np.float32) for _ in range(sets)])
+            gpu = self.probes[path]
+            gpu.definition = definition
+            gpu.world_to_local = np.linalg.inv(np.asarray(definition.world, np.float64)).astype(np.float32)
+
+    def bindings_for(self, item: DrawItem, index: int | None = None) -> list[ProbeBinding]:
+        """The probes that may shade `item`: its automatic probe alone, or the authored probes whose
+        influence reaches its bounds, highest priority first (then nearest), at most MAX_DRAW_PROBES."""
+        index = self.current if index is None else index
+        for gpu in self.probes.values():
+            if gpu.definition.automatic and gpu.definition.applies_to == item.path:
+                binding = gpu.binding(index)
+                binding.influence = None
+                return [binding]
+        candidates = []
+        for gpu in self.probes.values():
+            d = gpu.definition
+            if d.automatic:
+                continue
+            if d.bounded:
+                lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
+                if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
+                    continue
+            distance = float(np.linalg.norm(item.world_center - d.position))
+            candidates.append((-d.priority, distance, d.path, gpu))
+        candidates.sort(key=lambda c: c[:3])
+        return [gpu.binding(index) for *_, gpu in candidates[:MAX_DRAW_PROBES]]
+
+    def run(self, strategy: str, items: list[DrawItem], geometries: dict, environment_for, textures,
+            reflections: str, lighting: str, bounces: int, frame_index: int, need_sh: bool,
+            rough_needed: bool) -> dict[str, list[str]]:
+        """Capture rounds for one frame; returns the faces captured per probe path."""
+        captured: dict[str, list[str]] = {}
+        schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
+        for round_index in range(bounces):
+            write = round_index % len(next(iter(self.probes.values())).targets) if self.probes else 0
+            read = self.current
+            round_mode = "sky" if round_index == 0 else reflections
+            for path, gpu in self.probes.items():
+                faces = schedule[path]
+                if not faces:
+                    continue
+                d = gpu.definition
+                draws = [CaptureDraw(item, geometries[item.geometry_key],
+                                     self.bindings_for(item, read) if round_index > 0 else [])
+                         for item in items if not hidden_from(d, item)]
+                self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far, opaque_first(draws),
+                                     environment_for(d.position), textures, round_mode, lighting, faces)
+                captured[path] = [Face(f).name.lower() for f in faces]
+            self.current = write
+            for path, gpu in self.probes.items():
+                if schedule[path]:
+                    self._finish(gpu, write, rough_needed, need_sh)
+        return captured
+
+    def _finish(self, gpu: ProbeGpu, index: int, rough_needed: bool, need_sh: bool) -> None:
+        if rough_needed:
+            if gpu.filtered[index] is None:
+                gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
+                                                 with_color=True, color_mips=True)
+            self.prefilter.run(gpu.targets[index].color, gpu.size, gpu.filtered[index])
+        if need_sh:
+            gpu.sh[index] = self.sky_composited_sh(gpu, index)
+
+    def sky_composited_sh(self, gpu: ProbeGpu, index: int) -> np.ndarray:
+        faces = downsample_faces(gpu.targets[index].read_faces(), SH_FACE_SIZE)
+        return project_sh9(composite_sky(faces, self.sky_faces))
+
+    def release(self) -> None:
+        for gpu in self.probes.values():
+            gpu.release()
+        self.probes.clear()
+
+
+def composite_sky(faces: np.ndarray, sky_faces: np.ndarray) -> np.ndarray:
+    """Sky-composited radiance rgb + sky (1 - a), coverage kept in alpha."""
+    n = faces.shape[1]
+    sky = sample_cubemap(sky_faces, face_directions(n))[..., :3]
+    out = faces.copy()
+    out[..., :3] = faces[..., :3] + sky * (1.0 - faces[..., 3:4])
+    return out

@@ -1,0 +1,44 @@
+// Object -> world for every mesh pass. Capture strategies differ only in where the face's
+// view-projection is applied, always as clip = faceViewProj[face] * world, so all three produce
+// the same clip coordinates and therefore the same pixels.
+//   CAPTURE_TARGET 0: frame or six-pass capture (u_viewProj of the frame or the current face)
+//   CAPTURE_TARGET 1: geometry-shader capture (the GS projects and picks gl_Layer)
+//   CAPTURE_TARGET 2: instanced capture (instance k draws into face u_faceList[k], gl_Layer from here)
+in vec3 in_position;
+in vec3 in_normal;
+in vec2 in_uv;
+in vec3 in_color;
+
+uniform mat4 u_model;
+uniform mat3 u_normalMatrix;
+
+out Surface {
+    vec3 worldPos;
+    vec3 normal;
+    vec2 uv;
+    vec3 color;
+} vs_out;
+
+#if CAPTURE_TARGET == 0
+uniform mat4 u_viewProj;
+#elif CAPTURE_TARGET == 2
+uniform mat4 u_faceViewProj[6];
+uniform int u_faceList[6];
+#endif
+
+void main() {
+    vec4 world = u_model * vec4(in_position, 1.0);
+    vs_out.worldPos = world.xyz;
+    vs_out.normal = u_normalMatrix * in_normal;
+    vs_out.uv = in_uv;
+    vs_out.color = in_color;
+#if CAPTURE_TARGET == 0
+    gl_Position = u_viewProj * world;
+#elif CAPTURE_TARGET == 1
+    gl_Position = world;
+#else
+    int face = u_faceList[gl_InstanceID];
+    gl_Position = u_faceViewProj[face] * world;
+    gl_Layer = face;
+#endif
+}

@@ -1,0 +1,47 @@
+// Single-pass cubemap capture: each triangle is projected with the six face view-projections and
+// emitted, with gl_Layer = face, only to the faces in u_faceMask (per-object CPU culling) whose
+// frustum it touches (all three vertices outside one clip plane => skipped).
+layout(triangles) in;
+layout(triangle_strip, max_vertices = 18) out;
+
+uniform mat4 u_faceViewProj[6];
+uniform int u_faceMask;
+
+in Surface {
+    vec3 worldPos;
+    vec3 normal;
+    vec2 uv;
+    vec3 color;
+} gs_in[];
+
+out Surface {
+    vec3 worldPos;
+    vec3 normal;
+    vec2 uv;
+    vec3 color;
+} gs_out;
+
+bool outsideFrustum(vec4 a, vec4 b, vec4 c) {
+    return (a.x > a.w && b.x > b.w && c.x > c.w) || (a.x < -a.w && b.x < -b.w && c.x < -c.w)
+        || (a.y > a.w && b.y > b.w && c.y > c.w) || (a.y < -a.w && b.y < -b.w && c.y < -c.w)
+        || (a.z > a.w && b.z > b.w && c.z > c.w) || (a.z < -a.w && b.z < -b.w && c.z < -c.w);
+}
+
+void main() {
+    for (int face = 0; face < 6; ++face) {
+        if ((u_faceMask & (1 << face)) == 0) continue;
+        vec4 clip[3];
+        for (int k = 0; k < 3; ++k) clip[k] = u_faceViewProj[face] * gl_in[k].gl_Position;
+        if (outsideFrustum(clip[0], clip[1], clip[2])) continue;
+        for (int k = 0; k < 3; ++k) {
+            gl_Layer = face;
+            gl_Position = clip[k];
+            gs_out.worldPos = gs_in[k].worldPos;
+            gs_out.normal = gs_in[k].normal;
+            gs_out.uv = gs_in[k].uv;
+            gs_out.color = gs_in[k].color;
+            EmitVertex();
+        }
+        EndPrimitive();
+    }
+}

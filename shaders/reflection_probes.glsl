@@ -1,0 +1,129 @@
+// Environment reflection, one dispatch over the reflection modes (REFLECTION_MODE):
+//   0 none, 1 sky (sky sampled with R), 2 probes (probe cubes sampled with R),
+//   3 parallax (probe cubes sampled with the box-projected R' = hit - capture position).
+// Probe cubes hold premultiplied colour and coverage a; the sky shows only where a probe saw
+// nothing: reflection = sky(R) (1 - a) + probe(R').rgb.
+// Probe weights (SPEC §2): falloff 1 inside the influence box, 0 at its faces over blendDistance;
+// probes arrive sorted by priority (highest first); each priority group takes what is left,
+// shared in proportion when it over-fills; the remainder 1 - sum goes to the sky.
+#define REFLECTION_NONE 0
+#define REFLECTION_SKY 1
+#define REFLECTION_PROBES 2
+#define REFLECTION_PARALLAX 3
+#define MAX_DRAW_PROBES 4
+
+uniform int u_probeCount;
+uniform bool u_probeSpecular;   // reflective gprims reflect the probes; others only the sky's share
+uniform samplerCube u_probeCube[MAX_DRAW_PROBES];
+uniform float u_probeLevels[MAX_DRAW_PROBES];
+uniform mat4 u_probeWorldToLocal[MAX_DRAW_PROBES];
+uniform mat4 u_probeLocalToWorld[MAX_DRAW_PROBES];
+uniform vec3 u_probePosition[MAX_DRAW_PROBES];      // capture position, world
+uniform int u_probeHasBox[MAX_DRAW_PROBES];
+uniform vec3 u_probeBoxMin[MAX_DRAW_PROBES];         // proxy box, probe-local
+uniform vec3 u_probeBoxMax[MAX_DRAW_PROBES];
+uniform int u_probeHasInfluence[MAX_DRAW_PROBES];
+uniform vec3 u_probeInfluenceMin[MAX_DRAW_PROBES];   // influence box, probe-local
+uniform vec3 u_probeInfluenceMax[MAX_DRAW_PROBES];
+uniform float u_probeBlend[MAX_DRAW_PROBES];
+uniform int u_probePriority[MAX_DRAW_PROBES];
+uniform vec3 u_probeSH[MAX_DRAW_PROBES * 9];
+
+float probeFalloff(int i, vec3 P) {
+    if (u_probeHasInfluence[i] == 0) return 1.0;
+    vec3 p = (u_probeWorldToLocal[i] * vec4(P, 1.0)).xyz;
+    vec3 inside = min(p - u_probeInfluenceMin[i], u_probeInfluenceMax[i] - p);
+    float d = min(inside.x, min(inside.y, inside.z));
+    if (d < 0.0) return 0.0;
+    return u_probeBlend[i] > 0.0 ? saturate(d / u_probeBlend[i]) : 1.0;
+}
+
+// weights[i] per SPEC §2's priority rule; returns the sky's remainder.
+float probeWeights(vec3 P, out float weights[MAX_DRAW_PROBES]) {
+    float remaining = 1.0;
+    int i = 0;
+    for (int k = 0; k < MAX_DRAW_PROBES; ++k) weights[k] = 0.0;
+    while (i < u_probeCount) {
+        int group = u_probePriority[i];
+        int end = i;
+        float sum = 0.0;
+        while (end < u_probeCount && u_probePriority[end] == group) {
+            weights[end] = probeFalloff(end, P);
+            sum += weights[end];
+            ++end;
+        }
+        float scale = sum > remaining ? remaining / sum : 1.0;
+        for (int k = i; k < end; ++k) weights[k] *= scale;
+        remaining -= sum * scale;
+        i = end;
+    }
+    return max(remaining, 0.0);
+}
+
+// Ray P + t R, P inside the proxy box, against the box in probe-local space; R' in world space.
+// Outside the box (or without one) the plain R is used.
+vec3 boxProjectedDirection(int i, vec3 P, vec3 R) {
+    if (u_probeHasBox[i] == 0) return R;
+    vec3 p = (u_probeWorldToLocal[i] * vec4(P, 1.0)).xyz;
+    if (any(lessThan(p, u_probeBoxMin[i])) || any(greaterThan(p, u_probeBoxMax[i]))) return R;
+    vec3 r = mat3(u_probeWorldToLocal[i]) * R;
+    vec3 tFar = max((u_probeBoxMax[i] - p) / r, (u_probeBoxMin[i] - p) / r);
+    float t = min(tFar.x, min(tFar.y, tFar.z));
+    vec3 hitWorld = (u_probeLocalToWorld[i] * vec4(p + t * r, 1.0)).xyz;
+    return hitWorld - u_probePosition[i];
+}
+
+vec4 sampleProbe(int i, vec3 dir, float roughness) {
+    float lod = roughness * (u_probeLevels[i] - 1.0);
+    // sampler arrays need a dynamically uniform index: unrolled over the fixed slot count
+    if (i == 0) return textureLod(u_probeCube[0], dir, lod);
+    if (i == 1) return textureLod(u_probeCube[1], dir, lod);
+    if (i == 2) return textureLod(u_probeCube[2], dir, lod);
+    return textureLod(u_probeCube[3], dir, lod);
+}
+
+vec3 evaluateReflection(vec3 P, vec3 R, float roughness) {
+#if REFLECTION_MODE == REFLECTION_NONE
+    return vec3(0.0);
+#else
+    vec3 sky = skyRadiance(R, roughness);
+#if REFLECTION_MODE == REFLECTION_SKY
+    return sky;
+#else
+    float weights[MAX_DRAW_PROBES];
+    float skyWeight = probeWeights(P, weights);
+    vec3 result = sky * skyWeight;
+    if (!u_probeSpecular) return result;
+    for (int i = 0; i < u_probeCount; ++i) {
+        if (weights[i] <= 0.0) continue;
+#if REFLECTION_MODE == REFLECTION_PARALLAX
+        vec3 dir = boxProjectedDirection(i, P, R);
+#else
+        vec3 dir = R;
+#endif
+        vec4 probe = sampleProbe(i, dir, roughness);
+        result += weights[i] * (probe.rgb + sky * (1.0 - probe.a));
+    }
+    return result;
+#endif
+#endif
+}
+
+// Diffuse irradiance: the probes' SH9 (lighting lights+probes) weighted as above, sky SH for the rest.
+vec3 evaluateIrradiance(vec3 P, vec3 N) {
+    vec3 skyE = shIrradiance(u_skySH, N);
+#if LIGHTING_PROBES && REFLECTION_MODE >= REFLECTION_PROBES
+    float weights[MAX_DRAW_PROBES];
+    float skyWeight = probeWeights(P, weights);
+    vec3 E = skyE * skyWeight;
+    for (int i = 0; i < u_probeCount; ++i) {
+        if (weights[i] <= 0.0) continue;
+        vec3 sh[9];
+        for (int k = 0; k < 9; ++k) sh[k] = u_probeSH[i * 9 + k];
+        E += weights[i] * shIrradiance(sh, N);
+    }
+    return E;
+#else
+    return skyE;
+#endif
+}

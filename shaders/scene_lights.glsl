@@ -1,0 +1,78 @@
+// Direct lighting from DistantLight, SphereLight and RectLight.
+//   distant: irradiance E = radiance (on a surface facing it)
+//   sphere:  E = pi L (r / d)^2, exact for a sphere wholly above the horizon; specular uses a
+//            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
+//   rect:    a one-sided Lambertian emitter approximated at its centre:
+//            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
+// The first distant light casts a shadow through u_shadowMap (3x3 PCF).
+#define MAX_LIGHTS 16
+#define LIGHT_DISTANT 0
+#define LIGHT_SPHERE 1
+#define LIGHT_RECT 2
+
+uniform int u_lightCount;
+uniform int u_lightType[MAX_LIGHTS];
+uniform vec3 u_lightPos[MAX_LIGHTS];
+uniform vec3 u_lightDir[MAX_LIGHTS];       // the way light travels
+uniform vec3 u_lightRadiance[MAX_LIGHTS];
+uniform vec3 u_lightSize[MAX_LIGHTS];      // sphere: (r, -, -), rect: (w, h, -)
+uniform int u_shadowLight;                 // index of the shadowed distant light, -1 for none
+uniform sampler2DShadow u_shadowMap;
+uniform mat4 u_shadowViewProj;
+uniform float u_shadowTexel;               // 1 / shadow map size
+uniform float u_shadowTexelWorld;          // one shadow texel in world units
+
+float distantShadow(vec3 P, vec3 N, vec3 L) {
+    // normal offset against acne: half a shadow texel in world units along N
+    vec4 clip = u_shadowViewProj * vec4(P + N * u_shadowTexelWorld, 1.0);
+    vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
+    if (any(lessThan(ndc, vec3(0.0))) || any(greaterThan(ndc, vec3(1.0)))) return 1.0;
+    float lit = 0.0;
+    for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+            lit += texture(u_shadowMap, vec3(ndc.xy + vec2(dx, dy) * u_shadowTexel, ndc.z - 0.0015));
+    return lit / 9.0;
+}
+
+vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha) {
+    vec3 H = normalize(V + L);
+    float NoL = saturate(dot(N, L));
+    float NoV = max(dot(N, V), 1e-4);
+    float NoH = saturate(dot(N, H));
+    float VoH = saturate(dot(V, H));
+    vec3 F = F_Schlick(m.F0, VoH);
+    vec3 specular = F * (D_GGX(NoH, alpha) * V_SmithGGX(NoV, NoL, alpha));
+    return m.albedo * INV_PI + specular;
+}
+
+vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
+    vec3 total = vec3(0.0);
+    float alpha = max(m.roughness * m.roughness, 0.002);
+    for (int i = 0; i < u_lightCount; ++i) {
+        vec3 L;
+        vec3 E;
+        float lobeAlpha = alpha;
+        if (u_lightType[i] == LIGHT_DISTANT) {
+            L = -u_lightDir[i];
+            E = u_lightRadiance[i];
+            if (i == u_shadowLight) E *= distantShadow(P, N, L);
+        } else {
+            vec3 toLight = u_lightPos[i] - P;
+            float d2 = max(dot(toLight, toLight), 1e-8);
+            float d = sqrt(d2);
+            L = toLight / d;
+            if (u_lightType[i] == LIGHT_SPHERE) {
+                float r = u_lightSize[i].x;
+                E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
+                lobeAlpha = saturate(alpha + r / (2.0 * d));
+            } else {
+                float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);
+                E = u_lightRadiance[i] * (u_lightSize[i].x * u_lightSize[i].y * cosEmitter / d2);
+            }
+        }
+        float NoL = dot(N, L);
+        if (NoL <= 0.0) continue;
+        total += brdfTerm(m, N, V, L, lobeAlpha) * E * NoL;
+    }
+    return total;
+}

@@ -1,0 +1,2 @@
+// Depth-only passes (shadow maps): nothing but the depth the rasteriser writes.
+void main() {}

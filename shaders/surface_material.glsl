@@ -1,0 +1,63 @@
+// UsdPreviewSurface inputs: constants, optionally replaced by textures (value = tex * scale + bias).
+struct SurfaceMaterial {
+    vec3 diffuse;
+    vec3 emissive;
+    float metallic;
+    float roughness;
+    float opacity;
+    vec3 F0;            // normal-incidence reflectance
+    vec3 albedo;        // Lambert albedo after the metallic split
+};
+
+uniform vec3 u_diffuse;
+uniform vec3 u_emissive;
+uniform float u_metallic;
+uniform float u_roughness;
+uniform float u_opacity;
+uniform float u_ior;
+uniform vec3 u_specularColor;
+uniform bool u_useSpecularWorkflow;
+uniform bool u_useVertexColor;      // displayColor when no material is bound
+
+// Texture slots: bit k of u_textureMask set when slot k is bound.
+// 0 diffuseColor, 1 emissiveColor, 2 metallic, 3 roughness, 4 opacity
+uniform int u_textureMask;
+uniform sampler2D u_texDiffuse;
+uniform sampler2D u_texEmissive;
+uniform sampler2D u_texMetallic;
+uniform sampler2D u_texRoughness;
+uniform sampler2D u_texOpacity;
+uniform vec4 u_texScale[5];
+uniform vec4 u_texBias[5];
+uniform int u_texChannel[5];        // 0 rgb, 1 r, 2 g, 3 b, 4 a
+
+vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
+    // USD's st has v up; GL textures have row 0 at t = 0, and images are uploaded top row first.
+    vec4 value = texture(tex, vec2(uv.x, 1.0 - uv.y)) * u_texScale[slot] + u_texBias[slot];
+    int channel = u_texChannel[slot];
+    if (channel == 0) return value;
+    float scalar = channel == 1 ? value.r : channel == 2 ? value.g : channel == 3 ? value.b : value.a;
+    return vec4(scalar);
+}
+
+bool hasTexture(int slot) { return (u_textureMask & (1 << slot)) != 0; }
+
+SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
+    SurfaceMaterial m;
+    m.diffuse = u_useVertexColor ? vertexColor : u_diffuse;
+    if (hasTexture(0)) m.diffuse = sampleSlot(u_texDiffuse, 0, uv).rgb;
+    m.emissive = hasTexture(1) ? sampleSlot(u_texEmissive, 1, uv).rgb : u_emissive;
+    m.metallic = saturate(hasTexture(2) ? sampleSlot(u_texMetallic, 2, uv).r : u_metallic);
+    m.roughness = saturate(hasTexture(3) ? sampleSlot(u_texRoughness, 3, uv).r : u_roughness);
+    m.opacity = saturate(hasTexture(4) ? sampleSlot(u_texOpacity, 4, uv).r : u_opacity);
+    if (u_useSpecularWorkflow) {
+        m.F0 = u_specularColor;
+        m.albedo = m.diffuse;
+    } else {
+        // F0 from ior for dielectrics: ((ior - 1) / (ior + 1))^2 (0.04 at 1.5); metals reflect their colour.
+        float f = (u_ior - 1.0) / (u_ior + 1.0);
+        m.F0 = mix(vec3(f * f), m.diffuse, m.metallic);
+        m.albedo = m.diffuse * (1.0 - m.metallic);
+    }
+    return m;
+}
