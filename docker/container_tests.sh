@@ -1,0 +1,190 @@
+#!/usr/bin/env bash
+# Container tests: build the image, run it, and check it from outside —
+#   api_tests pass against it (server_control tests deselected), it runs as a non-root user,
+#   /readyz reports a GL renderer, moderngl opens an EGL 4.3 context as that user, and
+#   `docker stop` lets an in-flight render finish with 200 before the container exits 0.
+# Prints the image size and build time. Always removes the containers, volumes and images it made;
+# a Docker engine it started itself is stopped by its PID and the host's network is left as found
+# (that engine runs with --iptables=false --ip-forward=false, builds use the host network, and the
+# docker0 bridge it creates is deleted; the script fails if iptables, sysctls or links differ).
+# Where no engine can be used or started it prints one line and exits 0.
+#
+# Environment: PYTHON (runs pytest; default .venv/bin/python), PROBE_DOCKER_CACHE (default
+# /var/cache/probe-render: base rootfs tarball, and the data root of an engine started here, which
+# keeps the base image and the build cache between runs), CA_BUNDLE (pip's CA bundle for the build).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+readonly DOCKER=/usr/bin/docker
+readonly CACHE_DIR=${PROBE_DOCKER_CACHE:-/var/cache/probe-render}
+readonly CA_BUNDLE=${CA_BUNDLE:-/etc/ssl/certs/ca-certificates.crt}
+PYTHON=${PYTHON:-.venv/bin/python}
+[ -x "$PYTHON" ] || PYTHON=python3
+readonly PYTHON
+readonly RUN_ID=probe-render-test-$$
+readonly IMAGE=probe-render:test-$$
+readonly RUN_DIR=/run/$RUN_ID
+export DOCKER_BUILDKIT=1
+
+dockerd_pid=
+network_before=
+
+skip() { echo "container tests skipped: $*"; exit 0; }
+log() { echo "[container] $*"; }
+
+# iptables rules, forwarding sysctls and link names: what an engine started here must leave as found.
+network_state() {
+  { iptables-save 2>/dev/null | grep -v -e '^#' -e '^:' | sed 's/\[[0-9]*:[0-9]*\]//' || true
+    iptables -S FORWARD 2>/dev/null | head -n 1 || true
+    cat /proc/sys/net/ipv4/ip_forward /proc/sys/net/bridge/bridge-nf-call-iptables 2>/dev/null || true
+    ip -o link show 2>/dev/null | awk -F': ' '{print $2}' | sort || true
+  }
+}
+
+cleanup() {
+  local status=$?
+  set +e
+  if "$DOCKER" info >/dev/null 2>&1; then
+    "$DOCKER" ps -aq --filter "label=$RUN_ID" | xargs -r "$DOCKER" rm -f -v >/dev/null
+    "$DOCKER" network ls -q --filter "label=$RUN_ID" | xargs -r "$DOCKER" network rm >/dev/null
+    "$DOCKER" image rm -f "$IMAGE" >/dev/null 2>&1
+  fi
+  if [ -n "$dockerd_pid" ]; then
+    kill "$dockerd_pid" 2>/dev/null
+    for _ in $(seq 60); do kill -0 "$dockerd_pid" 2>/dev/null || break; sleep 0.5; done
+    kill -0 "$dockerd_pid" 2>/dev/null && kill -9 "$dockerd_pid"
+    ip link delete docker0 2>/dev/null
+    # Only present if the engine ignored --iptables=false (a daemon.json of its own, say).
+    for table in filter nat; do
+      iptables -t "$table" -S 2>/dev/null | grep -e '-j DOCKER' -e 'docker0' | grep '^-A' \
+        | sed 's/^-A/-D/' | while read -r rule; do eval "iptables -t $table $rule"; done
+      for chain in DOCKER DOCKER-ISOLATION-STAGE-1 DOCKER-ISOLATION-STAGE-2 DOCKER-USER; do
+        iptables -t "$table" -F "$chain" 2>/dev/null && iptables -t "$table" -X "$chain" 2>/dev/null
+      done
+    done
+    iptables -P FORWARD ACCEPT 2>/dev/null
+    rm -rf "$RUN_DIR"
+    if [ "$(network_state)" != "$network_before" ]; then
+      echo "[container] network settings differ from before the engine started:" >&2
+      diff <(echo "$network_before") <(network_state) >&2
+      status=1
+    else
+      log "engine stopped; iptables, forwarding sysctls and links are as before"
+    fi
+  fi
+  exit "$status"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+install_docker_tools() {
+  [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null || return 1
+  log "installing docker.io iptables debootstrap"
+  apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+    --no-install-recommends docker.io iptables debootstrap >/dev/null
+}
+
+start_engine() {
+  [ "$(id -u)" = 0 ] || return 1
+  mkdir -p "$RUN_DIR" "$CACHE_DIR"
+  network_before=$(network_state)
+  /usr/sbin/dockerd --data-root "$CACHE_DIR/docker" --exec-root "$RUN_DIR/exec" \
+    --pidfile "$RUN_DIR/dockerd.pid" --host "unix://$RUN_DIR/docker.sock" \
+    --iptables=false --ip-forward=false >"$RUN_DIR/dockerd.log" 2>&1 &
+  dockerd_pid=$!
+  export DOCKER_HOST=unix://$RUN_DIR/docker.sock
+  for _ in $(seq 60); do
+    "$DOCKER" info >/dev/null 2>&1 && return 0
+    kill -0 "$dockerd_pid" 2>/dev/null || break
+    sleep 0.5
+  done
+  tail -n 5 "$RUN_DIR/dockerd.log" >&2
+  return 1
+}
+
+free_port() {
+  "$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+}
+
+# --- engine -------------------------------------------------------------------------------------
+if [ ! -x "$DOCKER" ] || [ ! -x /usr/sbin/dockerd ] || ! command -v debootstrap >/dev/null; then
+  install_docker_tools || [ -x "$DOCKER" ] || skip "no Docker client at $DOCKER and it cannot be installed here"
+fi
+if "$DOCKER" info >/dev/null 2>&1; then
+  log "using the running Docker engine"
+else
+  start_engine || skip "no Docker engine is running and none can be started here"
+  log "started dockerd (pid $dockerd_pid, data root $CACHE_DIR/docker)"
+fi
+
+# --- image --------------------------------------------------------------------------------------
+DOCKER="$DOCKER" PROBE_DOCKER_CACHE="$CACHE_DIR" docker/build_base_image.sh
+build_secret=()
+[ -s "$CA_BUNDLE" ] && build_secret=(--secret "id=ca,src=$CA_BUNDLE")
+build_start=$SECONDS
+"$DOCKER" build --quiet --network host "${build_secret[@]}" --target runtime -t "$IMAGE" . >/dev/null
+log "image built in $((SECONDS - build_start)) s, size $("$DOCKER" image inspect -f '{{.Size}}' "$IMAGE" \
+  | awk '{printf "%.0f MB", $1 / 1e6}')"
+
+# --- service ------------------------------------------------------------------------------------
+port=$(free_port)
+readonly API_URL=http://127.0.0.1:$port
+container=$("$DOCKER" run -d --label "$RUN_ID" --publish "127.0.0.1:$port:8000" \
+  --health-interval 2s --health-start-period 120s \
+  -e PROBE_WORKERS=1 -e PROBE_QUEUE_SIZE=4 -e PROBE_DEADLINE_S=60 "$IMAGE")
+started=$SECONDS
+until [ "$("$DOCKER" inspect -f '{{.State.Health.Status}}' "$container")" = healthy ]; do
+  if [ "$("$DOCKER" inspect -f '{{.State.Running}}' "$container")" != true ] || ((SECONDS - started > 180)); then
+    "$DOCKER" logs --tail 30 "$container" >&2
+    echo "[container] the service did not become healthy" >&2
+    exit 1
+  fi
+  sleep 1
+done
+log "healthy after $((SECONDS - started)) s at $API_URL"
+
+# Every process of the container (tini, the server, its render workers), by numeric uid.
+uids=$("$DOCKER" top "$container" -o pid,uid | awk 'NR > 1 {print $2}' | sort -u | tr '\n' ' ')
+case " $uids" in *" 0 "* | " ") echo "[container] a process runs as root (uids: $uids)" >&2; exit 1 ;; esac
+log "all processes run as uid $uids"
+
+"$PYTHON" - "$API_URL" <<'EOF'
+import json, sys, urllib.request
+ready = json.load(urllib.request.urlopen(sys.argv[1] + "/readyz", timeout=10))
+renderer = ready.get("gl_renderer") or ""
+assert renderer, f"/readyz names no GL renderer: {ready}"
+print(f"[container] /readyz: GL_RENDERER {renderer!r}")
+EOF
+"$DOCKER" exec "$container" python -c "import moderngl; ctx = moderngl.create_context(standalone=True, backend='egl', require=430); print('[container] moderngl as', __import__('os').getuid(), 'on', ctx.info['GL_RENDERER'])"
+
+API_URL=$API_URL "$PYTHON" -m pytest -q -p no:cacheprovider api_tests -m "not server_control"
+
+# --- graceful stop: a render in flight when `docker stop` is sent still answers 200 ---------------
+"$PYTHON" - "$API_URL" "$DOCKER" "$container" <<'EOF'
+import json, subprocess, sys, threading, time, urllib.request
+api_url, docker, container = sys.argv[1:]
+scene = json.load(urllib.request.urlopen(api_url + "/v1/scenes", timeout=10))["scenes"][0]["name"]
+body = json.dumps({"scene": scene, "format": "png",
+                   "render": {"width": 1920, "height": 1080, "bounces": 4, "probe_size": 512}}).encode()
+outcome = {}
+
+def render():
+    request = urllib.request.Request(api_url + "/v1/render", body, {"Content-Type": "application/json"})
+    with urllib.request.urlopen(request, timeout=120) as response:
+        outcome.update(status=response.status, size=len(response.read()), done=time.monotonic())
+
+thread = threading.Thread(target=render)
+thread.start()
+time.sleep(1.0)  # the request is queued or rendering by now
+stop_sent = time.monotonic()
+subprocess.run([docker, "stop", "--time", "120", container], check=True, capture_output=True)
+thread.join()
+exit_code = subprocess.run([docker, "inspect", "-f", "{{.State.ExitCode}}", container],
+                           check=True, capture_output=True, text=True).stdout.strip()
+assert outcome.get("status") == 200 and outcome["size"] > 0, f"in-flight render lost: {outcome}"
+assert outcome["done"] > stop_sent, "the render finished before docker stop was sent: make it heavier"
+assert exit_code == "0", f"container exited with {exit_code}"
+print(f"[container] docker stop: in-flight render answered 200 ({outcome['size']} bytes) "
+      f"{outcome['done'] - stop_sent:.1f} s after stop was sent; exit code 0")
+EOF
+log "all container checks passed"
