@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Iterator
 
@@ -21,14 +21,18 @@ from .gl.context import check_gl, create_gl_context
 from .gl.framebuffer import CubeTarget
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
-from .options import RenderOptions
+from .cubemap.sh import project_sh9
+from .encode import write_bake
+from .gl.framebuffer import downsample_faces
+from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
+from .options import BakeOptions, RenderOptions
 from .passes.forward import (TARGET_FRAME, DummyTextures, Environment, ForwardPrograms, ShadowInfo,
                              bind_environment, bind_item, gl_matrix)
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
-from .probes import ProbeSystem
+from .probes import SH_FACE_SIZE, ProbeSystem, composite_sky
 from .scene.stage import StageScene, open_scene
-from .scene.types import SceneFrame
+from .scene.types import ProbeDef, SceneFrame
 
 PROBE_MODES = ("probes", "parallax")
 AUTO_MEASURE_FACE_SIZE = 64
@@ -309,6 +313,92 @@ class RenderEngine:
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
+
+    # -- bakes ----------------------------------------------------------------------------------
+
+    def bake(self, scene_path: str, options: BakeOptions, out_dir: Path, asset_root: str | None = None) -> dict:
+        """Capture one probe (by prim path, or an ad-hoc probe at a stage position) as a frame
+        would, sky-composite it (rgb + sky (1 - a), coverage kept in A) and write SPEC §4's files
+        and manifest.json into `out_dir`. Returns the manifest."""
+        options.validate()
+        render = options.render
+        timer = PhaseTimer(self.ctx, self.queries)
+        with timer.phase("load", gl_pass=False):
+            loaded = self.load(scene_path, asset_root)
+        with timer.phase("animate"):
+            frame = loaded.stage.evaluate(options.time)
+            loaded.gpu.sync(frame)
+        probe = self._bake_probe(frame, options)
+        strategy = self._strategy(loaded, frame, render)
+        self._prepare_programs(render, strategy)
+        size = options.size or (probe.resolution if options.probe is not None else 256)
+        render.probe_size = options.size or render.probe_size
+        loaded.frame_index = 0
+        rough = any(item.material.roughness > 0.0 for item in frame.items)
+        if rough or options.mips:
+            loaded.sky.ensure_prefiltered(self.prefilter)
+        with timer.phase("capture"):
+            shadow = self._shadow(frame, loaded)
+            others = [p for p in frame.probes if p.path != probe.path]
+            extra = [replace(probe, resolution=size)]
+            frame_for_capture = replace(frame, probes=others)
+            self._capture_probes(loaded, frame_for_capture, render, strategy, shadow, extra_probes=extra,
+                                 force_mips=options.mips)
+        gpu = loaded.probes.probes[probe.path]
+        with timer.phase("readback"):
+            levels = self._read_probe_levels(loaded, gpu, options.mips)
+        sh9 = project_sh9(downsample_faces(levels[0], SH_FACE_SIZE))
+        out_dir = Path(out_dir)
+        stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))
+        position_stage = (stage_from_world @ np.append(np.asarray(probe.position, np.float64), 1.0))[:3]
+        prov = provenance(self.gl_renderer)
+        attributes = {"probe:scene": Path(scene_path).name, "probe:time": float(frame.time),
+                      "probe:prim": probe.path, **provenance_attributes(prov)}
+        encode_start = time.perf_counter()
+        files = write_bake(out_dir, levels, options.layout, options.format,
+                           "float" if options.float32 else "half", attributes)
+        timer.add("encode", (time.perf_counter() - encode_start) * 1e3)
+        timer.finish()
+        boxes = (probe.box_min, probe.box_max) if probe.box_min is not None else None
+        influence = (probe.influence_min, probe.influence_max) if probe.bounded else None
+        manifest = build_manifest(
+            scene=Path(scene_path).stem, time_code=frame.time, probe_path=None if probe.path.startswith("<") else probe.path,
+            position=position_stage, face_size=size, layout=options.layout,
+            pixel_type="float" if options.float32 else "half", sh9=sh9, files=files + ["manifest.json"],
+            proxy_box=boxes, influence_box=influence,
+            box_transform=(stage_from_world @ np.asarray(probe.world, np.float64)).T.ravel(),
+            stage_up_axis=loaded.stage.up_axis, mip_count=len(levels),
+            phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items()},
+            options={**options.as_dict(), "strategy_used": strategy}, provenance_info=prov)
+        write_manifest(out_dir, manifest)
+        if options.probe is None:
+            loaded.probes.forget(probe.path)
+        return manifest
+
+    def _bake_probe(self, frame: SceneFrame, options: BakeOptions) -> ProbeDef:
+        if options.probe is not None:
+            for probe in frame.probes:
+                if probe.path == options.probe:
+                    return probe
+            names = ", ".join(p.path for p in frame.probes) or "none"
+            raise NotFound(f"no probe {options.probe} in the scene (probes: {names})")
+        world = np.asarray(frame.stage_to_world, np.float64) @ np.append(np.asarray(options.position, np.float64), 1.0)
+        placement = np.eye(4, dtype=np.float32)
+        placement[:3, 3] = world[:3]
+        return ProbeDef(path="<position>", position=world[:3].astype(np.float32), world=placement, resolution=256)
+
+    def _read_probe_levels(self, loaded: LoadedScene, gpu, mips: bool) -> list[np.ndarray]:
+        """Sky-composited faces per mip level (level 0 only without mips)."""
+        index = loaded.probes.current
+        if not mips:
+            return [composite_sky(gpu.targets[index].read_faces(), loaded.probes.sky_faces)]
+        filtered = gpu.filtered[index]
+        sky = loaded.sky.filtered
+        levels = []
+        for level in range(filtered.levels):
+            sky_level = min(level * (sky.levels - 1) // max(1, filtered.levels - 1), sky.levels - 1)
+            levels.append(composite_sky(filtered.read_level(level), sky.read_level(sky_level)))
+        return levels
 
     # -- lifetime -------------------------------------------------------------------------------
 

@@ -175,6 +175,12 @@ class ProbeSystem:
         faces = downsample_faces(gpu.targets[index].read_faces(), SH_FACE_SIZE)
         return project_sh9(composite_sky(faces, self.sky_faces))
 
+    def forget(self, path: str) -> None:
+        """Release one probe's targets (an ad-hoc bake probe)."""
+        gpu = self.probes.pop(path, None)
+        if gpu is not None:
+            gpu.release()
+
     def release(self) -> None:
         for gpu in self.probes.values():
             gpu.release()

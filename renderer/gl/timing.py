@@ -45,6 +45,7 @@ class PhaseTimer:
         else:
             yield
         if gl_pass and self.ctx is not None:
+            self.ctx.finish()  # the phase's wall time includes its GPU work
             check_gl(self.ctx, name)
         self.add(name, (time.perf_counter() - start) * 1e3)
         if query is not None:

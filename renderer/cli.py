@@ -1,0 +1,220 @@
+"""`python -m renderer render | bake | info | batch` (SPEC §5). Every error ends in exit code 2 and
+one line on stderr naming the problem, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+from .errors import BadOption, RenderError
+from .options import (BAKE_FORMATS, DEBUG_VIEWS, LAYOUTS, LIGHTING_MODES, REFLECTION_MODES, STRATEGIES,
+                      TONEMAPS, BakeOptions, RenderOptions)
+
+EXIT_USAGE = 2
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line and exit code 2."""
+
+    def error(self, message: str):
+        raise BadOption(f"{self.prog}: {message}")
+
+
+def parse_time_range(text: str) -> list[float]:
+    """A:B:STEP -> [A, A + STEP, ...] up to and including B (within half a step's rounding)."""
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise BadOption(f"--time range must be A:B:STEP (got {text!r})")
+    start, end, step = (parse_number(p, "--time") for p in parts)
+    if step <= 0:
+        raise BadOption(f"--time step must be positive (got {step})")
+    if end < start:
+        raise BadOption(f"--time range is empty: end {end} < start {start}")
+    count = int(math.floor((end - start) / step + 1e-9)) + 1
+    return [start + k * step for k in range(count)]
+
+
+def parse_number(text: str, name: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise BadOption(f"{name} must be a number (got {text!r})") from None
+    if not math.isfinite(value):
+        raise BadOption(f"{name} must be finite (got {text})")
+    return value
+
+
+def parse_position(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise BadOption(f"--position must be X,Y,Z (got {text!r})")
+    return tuple(parse_number(p, "--position") for p in parts)
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(prog="python -m renderer", description="Headless renderer of USD scenes with dynamic reflection probes.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+
+    render = commands.add_parser("render", help="render a frame or a sequence")
+    render.add_argument("scene")
+    render.add_argument("--time", help="a time code, or A:B:STEP for a sequence (with --out pattern_%%04d.exr)")
+    render.add_argument("--camera")
+    render.add_argument("--width", type=int, default=1280)
+    render.add_argument("--height", type=int, default=720)
+    render.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
+    render.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
+    render.add_argument("--bounces", type=int, default=1)
+    render.add_argument("--probe-size", type=int)
+    render.add_argument("--strategy", choices=STRATEGIES, default="auto")
+    render.add_argument("--exposure", type=float, default=0.0)
+    render.add_argument("--tonemap", choices=TONEMAPS, default="aces")
+    render.add_argument("--debug", choices=DEBUG_VIEWS)
+    render.add_argument("--repeat", type=int, default=1, help="render K times, report the median (benchmarks)")
+    render.add_argument("--stats", help="write timing stats as JSON")
+    render.add_argument("--out", required=True, help="FILE.png or FILE.exr")
+
+    bake = commands.add_parser("bake", help="bake a probe's cubemap")
+    bake.add_argument("scene")
+    where = bake.add_mutually_exclusive_group(required=True)
+    where.add_argument("--probe")
+    where.add_argument("--position")
+    bake.add_argument("--time")
+    bake.add_argument("--size", type=int)
+    bake.add_argument("--layout", choices=LAYOUTS, default="faces")
+    bake.add_argument("--format", choices=BAKE_FORMATS, default="exr")
+    bake.add_argument("--mips", action="store_true")
+    bake.add_argument("--float", action="store_true", help="32-bit float EXR (default half)")
+    bake.add_argument("--strategy", choices=STRATEGIES, default="auto")
+    bake.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
+    bake.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
+    bake.add_argument("--bounces", type=int, default=1)
+    bake.add_argument("--stats", help="write timing stats as JSON")
+    bake.add_argument("--out", required=True, help="output folder")
+
+    info = commands.add_parser("info", help="print what a scene holds, as JSON")
+    info.add_argument("scene")
+    return parser
+
+
+def scene_file(path: str) -> str:
+    if not Path(path).is_file():
+        raise BadOption(f"scene file not found: {path}")
+    return path
+
+
+def output_format(path: str) -> str:
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".png", ".exr"):
+        raise BadOption(f"--out must end in .png or .exr (got {path!r})")
+    return suffix[1:]
+
+
+def render_options(args) -> RenderOptions:
+    return RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
+                         lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
+                         strategy=args.strategy, exposure=args.exposure, tonemap=args.tonemap, debug=args.debug).validate()
+
+
+def write_frame(path: str, result, options: RenderOptions, scene: str) -> float:
+    """Encode a frame to PNG (tonemapped sRGB) or EXR (linear half float); returns ms."""
+    from .encode import write_exr, write_png
+
+    start = time.perf_counter()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    if output_format(path) == "png":
+        write_png(path, result.image, options.exposure, options.tonemap, alpha=False)
+    else:
+        attributes = {"probe:scene": Path(scene).name, "probe:time": float(result.stats["time"]),
+                      "probe:camera": result.stats["camera"]}
+        write_exr(path, result.image, attributes)
+    return (time.perf_counter() - start) * 1e3
+
+
+def command_render(args) -> None:
+    from .engine import RenderEngine
+
+    options = render_options(args)
+    scene = scene_file(args.scene)
+    output_format(args.out)
+    if args.repeat < 1:
+        raise BadOption(f"--repeat must be at least 1 (got {args.repeat})")
+    sequence = args.time is not None and ":" in args.time
+    times = parse_time_range(args.time) if sequence else [None if args.time is None else parse_number(args.time, "--time")]
+    if sequence and "%" not in args.out:
+        raise BadOption("a --time A:B:STEP sequence needs an --out pattern such as frames/frame_%04d.exr")
+    engine = RenderEngine()
+    all_stats = []
+    if sequence:
+        for index, result in enumerate(engine.render_sequence(scene, times, options)):
+            result.stats["phases_ms"]["encode"] = write_frame(args.out % index, result, options, scene)
+            all_stats.append(result.stats)
+    else:
+        options.time = times[0]
+        runs = [engine.render(scene, options) for _ in range(args.repeat)]
+        result = runs[-1]
+        result.stats["phases_ms"]["encode"] = write_frame(args.out, result, options, scene)
+        stats = result.stats
+        if args.repeat > 1:
+            stats = median_stats([r.stats for r in runs], result.stats["phases_ms"]["encode"])
+        all_stats.append(stats)
+    if args.stats:
+        write_json(args.stats, all_stats if sequence else all_stats[0])
+
+
+def median_stats(runs: list[dict], encode_ms: float) -> dict:
+    """The last run's stats with every time replaced by the median over the runs."""
+    stats = dict(runs[-1])
+    stats["repeat"] = len(runs)
+    stats["frame_ms"] = statistics.median(r["frame_ms"] for r in runs)
+    stats["phases_ms"] = {k: statistics.median(r["phases_ms"][k] for r in runs) for k in runs[-1]["phases_ms"]}
+    stats["phases_ms"]["encode"] = encode_ms
+    stats["gpu_ms"] = {k: statistics.median(r["gpu_ms"].get(k, 0.0) for r in runs) for k in runs[-1]["gpu_ms"]}
+    return stats
+
+
+def command_bake(args) -> None:
+    from .engine import RenderEngine
+
+    scene = scene_file(args.scene)
+    render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces)
+    options = BakeOptions(probe=args.probe, position=parse_position(args.position) if args.position else None,
+                          time=None if args.time is None else parse_number(args.time, "--time"), size=args.size,
+                          layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
+                          float32=args.float, render=render).validate()
+    engine = RenderEngine()
+    manifest = engine.bake(scene, options, Path(args.out))
+    if args.stats:
+        write_json(args.stats, {"phases_ms": manifest["phases_ms"], "strategy": manifest["options"]["strategy_used"],
+                                "gl_renderer": engine.gl_renderer, "files": manifest["files"]})
+
+
+def command_info(args) -> None:
+    from .scene.stage import open_scene
+
+    print(json.dumps(open_scene(scene_file(args.scene)).info(), indent=2))
+
+
+def write_json(path: str, data) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(data, indent=2))
+
+
+COMMANDS = {"render": command_render, "bake": command_bake, "info": command_info}
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        COMMANDS[args.command](args)
+    except RenderError as exc:
+        print(f"error: {exc.message}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_USAGE
+    return 0
