@@ -101,7 +101,7 @@ class CubeCapture:
                         face_draws += 1
         else:
             target.use(target.layered)
-            program["u_faceViewProj"].value = [v for m in view_projections for v in gl_matrix(m)]
+            program["u_faceViewProj"].value = [gl_matrix(m) for m in view_projections]
             for draw, mask in zip(draws, masks):
                 if not mask:
                     continue
