@@ -4,9 +4,11 @@ attributes, MIP levels), atomic file writes, and the files of a probe bake (SPEC
 Arrays are (H, W, C) float, row 0 = the first (top) row of the file. EXR keeps linear radiance;
 PNG applies exposure and a tone map, then the sRGB curve.
 
-PNG encoder: a minimal PNG writer on zlib (filter "Sub" on every row, zlib level 1), chosen by
-bench/encode.py over OpenImageIO's PNG writer, which was 4-5x slower on 640x360 and 1280x720
-frames at its default level and still about 4x slower at level 1, for files of similar size.
+PNG encoder: a minimal PNG writer on zlib (filter Sub on every row, zlib level 1), chosen with
+bench/encode.py. Measured on this 2-core machine (RGBA8, time and size as ratios to
+OpenImageIO's PNG writer at its default level): zlib level 1 took 0.17-0.24 of the time for
+1.5-1.7x the bytes, the same size as OIIO at its level 1, which took 0.5-0.8; levels 2-3 were
+within noise of level 1 in time, level 6 took 0.3-0.5 for 0.97x the bytes.
 """
 
 from __future__ import annotations
@@ -36,31 +38,46 @@ EXR_TILE = 64  # tile size of MIP-mapped EXR files, texels
 # ---------------------------------------------------------------------------- tone and sRGB
 
 
-def aces_narkowicz(x: np.ndarray) -> np.ndarray:
+def _aces_narkowicz_in_place(x: np.ndarray) -> None:
     """Krzysztof Narkowicz's fit of the ACES RRT+ODT (2016), without his 0.6 pre-scale:
-    f(x) = x(2.51x + 0.03) / (x(2.43x + 0.59) + 0.14), clamped to [0, 1]."""
-    x = np.maximum(x, 0.0)
-    return np.clip(x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
+    f(x) = x(2.51x + 0.03) / (x(2.43x + 0.59) + 0.14), clamped to [0, 1]; x >= 0 float32."""
+    denominator = x * np.float32(2.43)
+    denominator += np.float32(0.59)
+    denominator *= x
+    denominator += np.float32(0.14)
+    numerator = x * np.float32(2.51)
+    numerator += np.float32(0.03)
+    x *= numerator
+    with np.errstate(invalid="ignore"):
+        x /= denominator
+    np.fmin(x, np.float32(1.0), out=x)  # fmin: an infinite input (inf/inf = NaN) maps to 1
 
 
-def reinhard(x: np.ndarray) -> np.ndarray:
+def _reinhard_in_place(x: np.ndarray) -> None:
     """x / (1 + x) for x >= 0."""
-    x = np.maximum(x, 0.0)
-    return x / (1.0 + x)
+    x /= x + np.float32(1.0)
 
 
-_TONEMAP_CURVES = {"none": lambda x: x, "aces": aces_narkowicz, "reinhard": reinhard}
+_TONEMAP_CURVES = {"none": lambda x: None, "aces": _aces_narkowicz_in_place, "reinhard": _reinhard_in_place}
+
+
+def _tonemapped_rgb(linear: np.ndarray, exposure_ev: float, tonemap: str) -> np.ndarray:
+    """A new float32 (H, W, 3) array: max(0, RGB * 2^exposure_ev) through the tone map (NaN -> 0)."""
+    if tonemap not in _TONEMAP_CURVES:
+        raise BadOption(f"tonemap must be one of {', '.join(TONEMAPS)} (got {tonemap!r})")
+    rgb = np.multiply(linear[..., :3], np.float32(2.0**exposure_ev), dtype=np.float32)
+    np.fmax(rgb, np.float32(0.0), out=rgb)
+    _TONEMAP_CURVES[tonemap](rgb)
+    return rgb
 
 
 def apply_exposure_tonemap(linear, exposure_ev: float = 0.0, tonemap: str = "aces") -> np.ndarray:
-    """RGB * 2^exposure_ev through the tone map (none | aces | reinhard); channels after the
-    third (alpha) pass unchanged. Returns float32 of the input's shape."""
-    if tonemap not in _TONEMAP_CURVES:
-        raise BadOption(f"tonemap must be one of {', '.join(TONEMAPS)} (got {tonemap!r})")
-    a = np.array(linear, np.float32, copy=True)
-    rgb = a[..., :3] * np.float32(2.0**exposure_ev)
-    a[..., :3] = _TONEMAP_CURVES[tonemap](rgb)
-    return a
+    """max(0, RGB * 2^exposure_ev) through the tone map (none | aces | reinhard); channels after
+    the third (alpha) pass unchanged. Returns float32 of the input's shape."""
+    a = np.asarray(linear)
+    result = a.astype(np.float32, copy=True)
+    result[..., :3] = _tonemapped_rgb(a, exposure_ev, tonemap)
+    return result
 
 
 def linear_to_srgb(linear) -> np.ndarray:
@@ -76,18 +93,23 @@ _SRGB8_TABLE = np.round(255.0 * linear_to_srgb(np.arange(_SRGB8_STEPS + 1) / _SR
 
 
 def to_srgb8(linear_rgba, exposure_ev: float = 0.0, tonemap: str = "aces", alpha: bool = True) -> np.ndarray:
-    """8-bit display pixels (H, W, 3 or 4) uint8: tone-mapped sRGB colour, linear alpha."""
+    """8-bit display pixels (H, W, 3 or 4) uint8: tone-mapped sRGB colour, linear alpha
+    (255 where the image has none)."""
     a = _check_image(linear_rgba)
-    mapped = apply_exposure_tonemap(a, exposure_ev, tonemap)
-    index = (np.clip(mapped[..., :3], 0.0, 1.0) * _SRGB8_STEPS + 0.5).astype(np.uint16)
-    rgb = _SRGB8_TABLE[index]
+    rgb = _tonemapped_rgb(a, exposure_ev, tonemap)
+    np.fmin(rgb, np.float32(1.0), out=rgb)
+    rgb *= np.float32(_SRGB8_STEPS)
+    rgb += np.float32(0.5)
+    codes = np.take(_SRGB8_TABLE, rgb.astype(np.uint16))
     if not alpha:
-        return rgb
+        return codes
+    pixels = np.empty(a.shape[:2] + (4,), np.uint8)
+    pixels[..., :3] = codes
     if a.shape[2] < 4:
-        coverage = np.full(a.shape[:2] + (1,), 255, np.uint8)
+        pixels[..., 3] = 255
     else:
-        coverage = (np.clip(a[..., 3:4], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-    return np.concatenate([rgb, coverage], axis=-1)
+        pixels[..., 3] = np.clip(a[..., 3], 0.0, 1.0) * 255.0 + 0.5
+    return pixels
 
 
 # ---------------------------------------------------------------------------- PNG
@@ -267,9 +289,12 @@ def encode_exr(linear_rgba, attributes: dict | None = None, pixel_type: str = "h
 
 
 def read_image(path, miplevel: int = 0) -> tuple[np.ndarray, dict]:
-    """(pixels (H, W, C) float32, header attributes) of any image OpenImageIO reads. The EXR
-    envmap attribute appears as attributes["envmap"] = "cube" | "latlong"."""
-    inp = oiio.ImageInput.open(os.fspath(path))
+    """(pixels (H, W, C) float32, header attributes) of any image OpenImageIO reads, values as
+    stored (PNG colour is not premultiplied on reading). The EXR envmap attribute appears as
+    attributes["envmap"] = "cube" | "latlong"."""
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(os.fspath(path), config)
     if inp is None:
         raise OSError(f"cannot read {path}: {oiio.geterror()}")
     try:
