@@ -197,19 +197,22 @@ class FrameBuilder:
         (positions, orientations, scales at the time, the prototype root's own transform included);
         invisibleIds and inactiveIds mask instances out."""
         instancer = source.instancer
-        proto_indices = instancer.GetProtoIndicesAttr().Get(self.code)
+        proto_indices = np.asarray(instancer.GetProtoIndicesAttr().Get(self.code) or [], dtype=np.int64)
+        if proto_indices.size == 0:
+            return
+        if proto_indices.min() < 0 or proto_indices.max() >= len(source.prototypes):
+            bad = proto_indices[(proto_indices < 0) | (proto_indices >= len(source.prototypes))][0]
+            self.problems.append(f"{path}: protoIndex {bad} names none of its {len(source.prototypes)} prototypes; instances skipped")
+            return
         transforms = instancer.ComputeInstanceTransformsAtTime(
             self.code, self.code, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask
         )
-        if proto_indices is None or len(transforms) != len(proto_indices):
-            self.problems.append(f"{path}: protoIndices and positions disagree (or are missing); instances skipped")
+        if len(transforms) != len(proto_indices):
+            self.problems.append(f"{path}: protoIndices and positions differ in length; instances skipped")
             return
         mask = instancer.ComputeMaskAtTime(self.code)
         for i, (transform, proto) in enumerate(zip(transforms, proto_indices)):
-            if mask and not mask[i]:
-                continue
-            if not 0 <= proto < len(source.prototypes) or source.prototypes[proto] is None:
-                self.problems.append(f"{path}: protoIndex {proto} names no prototype; those instances are skipped")
+            if (mask and not mask[i]) or source.prototypes[proto] is None:
                 continue
             root, subtree = source.prototypes[proto]
             self._emit(subtree, self._relative_to(root), f"{path}[{i}]", root, instancer_world @ from_gf(transform))

@@ -26,16 +26,22 @@ _OPEN_LOCK = threading.Lock()
 # "Error in 'Func' at line N in file F : 'message'" entries of a Tf.ErrorException (messages may span lines)
 _TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]*: '(.*?)'(?=\s*Error in '|\s*$)", re.DOTALL)
 _INTERNAL_NAMESPACE = re.compile(r"pxrInternal_v\w+?__pxrReserved__::")
-# USD's trailing context naming an in-memory address: different on every run
+# USD's trailing context and anonymous layer names carry in-memory addresses: different on every run
 _STAGE_CONTEXT = re.compile(r"\s*\(instantiating stage on stage @[^)]*\)\s*$")
+_ANONYMOUS_LAYER = re.compile(r"anon:0x[0-9a-f]+:")
 _ASSET_TYPES = (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray)
 
 
 class ProblemList(list):
     """Problem lines in the order they arose, each kept once."""
 
+    def __init__(self):
+        super().__init__()
+        self._seen: set[str] = set()
+
     def append(self, line: str) -> None:
-        if line not in self:
+        if line not in self._seen:
+            self._seen.add(line)
             super().append(line)
 
 
@@ -45,7 +51,7 @@ def _tf_error_lines(error: Exception) -> list[str]:
 
 
 def _diagnostic_lines(delegate: UsdUtils.CoalescingDiagnosticDelegate) -> list[str]:
-    return [_STAGE_CONTEXT.sub("", d.commentary) for d in delegate.TakeUncoalescedDiagnostics()]
+    return [_ANONYMOUS_LAYER.sub("anon:", _STAGE_CONTEXT.sub("", d.commentary)) for d in delegate.TakeUncoalescedDiagnostics()]
 
 
 def open_scene(
