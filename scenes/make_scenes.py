@@ -34,10 +34,6 @@ class MeshData:
     normals: np.ndarray | None = None  # (V, 3) per vertex, unit length
     st: np.ndarray | None = None  # (V, 2) per vertex
 
-    @property
-    def triangle_count(self) -> int:
-        return int(np.sum(self.face_counts - 2))
-
     def with_normals(self) -> MeshData:
         """Area-weighted vertex normals: sum of the fan triangles' cross products at each vertex."""
         starts = np.cumsum(self.face_counts) - self.face_counts
@@ -96,7 +92,7 @@ def surface_of_revolution(profile: np.ndarray, segments: int, radial_scale=None,
         k_next = (k + 1) % ring_count
         faces.append(np.stack([k * segments + j, k * segments + j_next,
                                k_next * segments + j_next, k_next * segments + j], axis=1))
-    quads = np.concatenate(faces) if faces else np.zeros((0, 4), int)
+    quads = np.concatenate(faces)
     counts = [np.full(len(quads), 4)]
     indices = [quads.ravel()]
     vertex_count = ring_count * segments
@@ -138,8 +134,8 @@ def planar_grid(center, normal, up, half_width: float, half_height: float, colum
 
 
 def statue() -> MeshData:
-    """A lathed figure on a pedestal, 2.62 high: fluted, twisted body; 96 segments × 47 rings
-    plus two pole fans = 9024 triangles."""
+    """A lathed figure on a pedestal, 2.62 high, with a fluted, twisted body: 96 segments × 46 bands
+    of quads between 47 rings, plus two pole fans = 9024 triangles."""
     body = [(0.9, 0.0), (0.9, 0.35), (0.75, 0.42), (0.6, 0.5), (0.45, 0.62), (0.32, 1.0), (0.38, 1.4),
             (0.3, 1.8), (0.2, 2.0), (0.3, 2.15), (0.32, 2.35), (0.22, 2.52)]
     profile = np.concatenate([[[0.0, 0.0]], resample_polyline(body, 47), [[0.0, 2.62]]])
@@ -252,7 +248,8 @@ def bind(prim_schema, material: UsdShade.Material) -> None:
     UsdShade.MaterialBindingAPI.Apply(prim_schema.GetPrim()).Bind(material)
 
 
-def define_camera(stage: Usd.Stage, path: str, eye, target, focal_length: float, clipping=(0.05, 200.0)) -> UsdGeom.Camera:
+def define_camera(stage: Usd.Stage, path: str, eye, target, focal_length: float,
+                  clipping=(0.05, 200.0)) -> UsdGeom.Camera:
     """A 16:9 perspective camera at `eye` looking at `target` (up +Y); horizontal aperture 36."""
     camera = UsdGeom.Camera.Define(stage, path)
     camera.CreateFocalLengthAttr(focal_length)
@@ -265,7 +262,8 @@ def define_camera(stage: Usd.Stage, path: str, eye, target, focal_length: float,
     return camera
 
 
-def define_probe(stage: Usd.Stage, path: str, position, resolution: int = 256, box=None, owner: str | None = None) -> Usd.Prim:
+def define_probe(stage: Usd.Stage, path: str, position, resolution: int = 256, box=None,
+                 owner: str | None = None) -> Usd.Prim:
     """A reflection probe (SPEC §2): an Xform whose origin is the capture position; `box` = (min, max)
     proxy box in its local space."""
     probe = UsdGeom.Xform.Define(stage, path)
@@ -316,7 +314,7 @@ SPHERE_RADIUS = 0.6
 STATIC_RING_RADIUS = 2.6
 ORBIT_RADIUS = 4.2
 SUN_ELEVATION_DEG = 40.0
-SUN_AZIMUTH_DEG = 35.0  # λ of the lat-long map: +Z is 0, +X is 90
+SUN_AZIMUTH_DEG = 70.0  # λ of the lat-long map: +Z is 0, +X is 90
 SUN_DISC_RADIUS_DEG = 2.5
 SKY_SIZE = (256, 128)
 
@@ -399,7 +397,8 @@ def build_reflections_showcase(out: Path) -> None:
         sphere = define_sphere(stage, f"{parent}/{name}", center, SPHERE_RADIUS)
         bind(sphere, define_material(stage, f"/World/Looks/{name.removesuffix('Sphere')}", **material_inputs))
         if reflection_amount is not None:
-            sphere.GetPrim().CreateAttribute("reflection:amount", Sdf.ValueTypeNames.Float, False).Set(reflection_amount)
+            amount = sphere.GetPrim().CreateAttribute("reflection:amount", Sdf.ValueTypeNames.Float, False)
+            amount.Set(reflection_amount)
 
     sky = UsdLux.DomeLight.Define(stage, "/World/Sky")
     sky.CreateTextureFileAttr(Sdf.AssetPath(f"./{ASSETS}/showcase_sky.exr"))
@@ -414,7 +413,7 @@ def build_reflections_showcase(out: Path) -> None:
     sun.CreateAngleAttr(2.0 * SUN_DISC_RADIUS_DEG)
     sun.AddRotateXYZOp().Set(aim_rotation_xyz(sun_direction()))  # light travels along −Z = −sunDirection
 
-    define_camera(stage, "/World/Camera", eye=(0.0, 3.4, 11.0), target=(0.0, 0.9, 0.0), focal_length=24.0)
+    define_camera(stage, "/World/Camera", eye=(0.0, 2.8, 9.0), target=(0.0, 0.8, 0.0), focal_length=30.0)
     stage.GetRootLayer().Save()
     write_sky(out / ASSETS / "showcase_sky.exr")
     write_checker(out / ASSETS / "checker.png")
@@ -430,8 +429,8 @@ MIRROR_CENTER = (0.6, 1.4, -0.5)
 
 def build_mirror_room(out: Path) -> None:
     stage = new_stage(out / "mirror_room.usda", 0, 0,
-                      "A closed 8 × 4 × 8 room (inner box (-4,0,-4)..(4,4,4)) with coloured single-sided walls facing "
-                      "inward, a mirror sphere and an authored box probe at its centre. The magenta dome outside "
+                      "A closed 8 × 4 × 8 room (inner box (-4,0,-4)..(4,4,4)) with coloured single-sided walls "
+                      "facing inward, a mirror sphere and an authored box probe at its centre. The magenta dome outside "
                       "must never show.")
     half = 4.0
     # (name, centre, inward normal, up, colour, marker count): +X red, −X green, +Z blue, −Z yellow
@@ -469,7 +468,8 @@ def build_mirror_room(out: Path) -> None:
     lamp.AddTranslateOp().Set(vec3((0.0, 3.6, 0.0)))
     outside = UsdLux.DomeLight.Define(stage, "/World/OutsideDome")
     outside.CreateColorAttr(Gf.Vec3f(1.0, 0.0, 1.0))
-    outside.CreateIntensityAttr(0.05)
+    outside.CreateIntensityAttr(0.02)
+    outside.CreateDiffuseAttr(0.0)  # it lights nothing inside: it may only show through a leak
 
     define_camera(stage, "/World/Camera", eye=(-2.0, 1.8, 3.6), target=MIRROR_CENTER, focal_length=20.0)
     stage.GetRootLayer().Save()
@@ -643,11 +643,13 @@ def build_cubemap_markers(out: Path) -> None:
         direction = np.asarray(raw_direction, np.float64) / np.linalg.norm(raw_direction)
         up = (0, 0, 1) if abs(direction[1]) > 0.9 else (0, 1, 0)
         # single-sided, facing the probe
-        quad = planar_grid(probe_position + MARKER_DISTANCE * direction, -direction, up, MARKER_HALF_SIZE, MARKER_HALF_SIZE)
+        quad = planar_grid(probe_position + MARKER_DISTANCE * direction, -direction, up,
+                           MARKER_HALF_SIZE, MARKER_HALF_SIZE)
         path = f"/World/Markers/{name}"
         marker = define_mesh(stage, path, quad)
         emission = MARKER_EMISSION * np.asarray(color, np.float64)
-        bind(marker, define_material(stage, f"/World/Looks/{name}", diffuse=(0, 0, 0), roughness=1.0, emissive=emission))
+        bind(marker, define_material(stage, f"/World/Looks/{name}", diffuse=(0, 0, 0), roughness=1.0,
+                                     emissive=emission))
         table[name] = {"prim": path, "direction": vec3(direction), "emissiveColor": Gf.Vec3f(*emission),
                        "face": dominant_face(direction)}
     define_probe(stage, "/World/MarkerProbe", MARKER_PROBE_POSITION, 256)

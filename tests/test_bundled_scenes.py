@@ -151,8 +151,9 @@ def test_regenerating_reproduces_the_committed_files(tmp_path):
     subprocess.run([sys.executable, str(SCENES_DIR / "make_scenes.py"), "--out", str(tmp_path)], check=True,
                    capture_output=True, timeout=120)
     generated = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    hand_written = ("make_scenes.py", "README.md")
     committed = sorted(p.relative_to(SCENES_DIR) for p in SCENES_DIR.rglob("*")
-                       if p.is_file() and p.name not in ("make_scenes.py", "README.md") and "__pycache__" not in p.parts)
+                       if p.is_file() and p.name not in hand_written and "__pycache__" not in p.parts)
     assert generated == committed
     for relative in generated:
         assert (tmp_path / relative).read_bytes() == (SCENES_DIR / relative).read_bytes(), relative
@@ -242,7 +243,8 @@ def test_showcase_statue_is_a_closed_high_polygon_mesh():
     edges = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
     _, uses = np.unique(edges, axis=0, return_counts=True)
     assert set(uses) == {2}  # watertight
-    signed_volume = np.einsum("ij,ij->i", points[tris[:, 0]], np.cross(points[tris[:, 1]], points[tris[:, 2]])).sum() / 6
+    p0, p1, p2 = (points[tris[:, k]] for k in range(3))
+    signed_volume = np.einsum("ij,ij->i", p0, np.cross(p1, p2)).sum() / 6
     assert signed_volume > 0.5  # outward winding (so, with the winding test, outward normals)
     assert points[:, 1].min() == 0.0 and 2.0 < points[:, 1].max() < 3.0  # stands on the floor
 
@@ -332,7 +334,8 @@ def test_mirror_room_is_closed_by_inward_facing_single_sided_surfaces():
 def test_mirror_room_walls_carry_one_to_four_markers():
     stage = open_scene("mirror_room.usda")
     for count, wall in enumerate(["WallPosX", "WallNegX", "WallPosZ", "WallNegZ"], start=1):
-        markers = [p for p in stage.GetPrimAtPath("/World/Room").GetChildren() if p.GetName().startswith(f"{wall}_Marker")]
+        markers = [p for p in stage.GetPrimAtPath("/World/Room").GetChildren()
+                   if p.GetName().startswith(f"{wall}_Marker")]
         assert len(markers) == count
         axis, coordinate, _ = ROOM_SURFACES[wall]
         for marker in markers:
@@ -368,6 +371,7 @@ def test_mirror_room_lights_a_closed_room_with_a_garish_outside_dome():
     assert np.all(position > ROOM_MIN) and np.all(position < ROOM_MAX) and position[1] > 3.5
     dome = UsdLux.DomeLight(stage.GetPrimAtPath("/World/OutsideDome"))
     assert tuple(dome.GetColorAttr().Get()) == (1.0, 0.0, 1.0) and 0 < dome.GetIntensityAttr().Get() < 0.2
+    assert dome.GetDiffuseAttr().Get() == 0.0  # lights nothing: only a leak can show it
     assert not dome.GetTextureFileAttr().Get()
     eye = world_matrix(stage.GetPrimAtPath("/World/Camera"))[:3, 3]
     assert np.all(eye > ROOM_MIN) and np.all(eye < ROOM_MAX)
@@ -386,7 +390,8 @@ def test_stress_is_heavy_and_varied():
     assert len(moving) >= 5
     for prim in moving:
         assert not np.allclose(world_matrix(prim, 0), world_matrix(prim, 12))
-    deforming = [UsdGeom.Mesh(p) for p in gprims if p.IsA(UsdGeom.Mesh) and UsdGeom.Mesh(p).GetPointsAttr().ValueMightBeTimeVarying()]
+    deforming = [UsdGeom.Mesh(p) for p in gprims
+                 if p.IsA(UsdGeom.Mesh) and UsdGeom.Mesh(p).GetPointsAttr().ValueMightBeTimeVarying()]
     assert len(deforming) >= 3
     for mesh in deforming:
         assert np.abs(mesh_arrays(mesh, 0)[0] - mesh_arrays(mesh, 12)[0]).max() > 0.05
