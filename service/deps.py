@@ -1,0 +1,60 @@
+"""What routes share: the services container and `Annotated` dependency aliases."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from .errors import ApiError, strip_folder
+from .pool import JobResult, WorkerPool
+from .scenes import SceneCatalog
+from .settings import Settings
+from .stats import ServiceStats
+from .storage import BakeStore, UploadStore
+
+
+@dataclass
+class Services:
+    settings: Settings
+    pool: WorkerPool
+    stats: ServiceStats
+    bakes: BakeStore
+    uploads: UploadStore
+    catalog: SceneCatalog
+
+    async def run(self, kind: str, payload: dict, request_id: str) -> JobResult:
+        """Run one job in a worker and record its timings."""
+        try:
+            result = await self.pool.submit(kind, payload, request_id)
+        except ApiError as error:
+            raise self._without_server_paths(error, payload) from None
+        if kind == "render":
+            self.stats.record_frame(result.value["stats"], result.queue_wait_ms)
+        else:
+            self.stats.record_job(kind, result.queue_wait_ms, result.worker_ms)
+        return result
+
+
+    def _without_server_paths(self, error: ApiError, payload: dict) -> ApiError:
+        """Worker messages name files by absolute path; answer them relative to the scene's folder
+        (an upload's staging folder, the scenes folder) so no server path leaks."""
+        roots = {payload.get("asset_root")} | {scene.get("asset_root") for scene in payload.get("scenes", [])}
+        for root in sorted(filter(None, roots), key=len, reverse=True):
+            error.detail = strip_folder(error.detail, root)
+            if error.problems:
+                error.problems = [strip_folder(problem, root) for problem in error.problems]
+        return error
+
+
+def _services(request: Request) -> Services:
+    return request.app.state.services
+
+
+def _request_id(request: Request) -> str:
+    return request.state.request_id
+
+
+ServicesDep = Annotated[Services, Depends(_services)]
+RequestId = Annotated[str, Depends(_request_id)]

@@ -1,0 +1,386 @@
+"""The render-worker pool: N spawned worker processes behind one bounded queue.
+
+- submit() answers 429 (Retry-After) when `queue_size` requests already wait, 503 when no worker can
+  take work (none starting or ready, or the pool drains), 504 when the request's deadline passes
+  (counted from acceptance; a worker still busy with it is killed and replaced, since a GL render
+  cannot be interrupted), 503 when the worker holding it dies.
+- Each worker slot runs an asyncio task: start the process, wait for its warm-up, then take jobs one
+  at a time. A dead worker (crash, SIGKILL) is noticed at once through its process sentinel, costs
+  only the job it held, and is replaced; a worker that fails to start is retried with backoff.
+- The server process never touches GL: it only pickles jobs and results through pipes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import multiprocessing
+import signal
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+from .errors import ApiError
+from .settings import Settings
+from .worker import WorkerConfig, worker_main
+
+log = logging.getLogger("service.pool")
+
+SPAWN = multiprocessing.get_context("spawn")
+MAX_START_BACKOFF_S = 30.0
+
+
+class WorkerGone(Exception):
+    """The worker process exited (or could not be reached) while the server waited on it."""
+
+
+@dataclass(eq=False)
+class Job:
+    kind: str
+    payload: dict
+    request_id: str
+    accepted_at: float  # time.monotonic()
+    deadline_at: float
+    future: asyncio.Future
+    started_at: float | None = None
+    slot: "WorkerSlot | None" = None
+
+    @property
+    def queue_wait_ms(self) -> float:
+        return ((self.started_at or time.monotonic()) - self.accepted_at) * 1000.0
+
+
+@dataclass(eq=False)
+class WorkerSlot:
+    index: int
+    device: int | None
+    state: str = "starting"  # starting | ready | busy | backoff | stopped
+    process: multiprocessing.process.BaseProcess | None = None
+    conn: object = None
+    exited: asyncio.Future | None = None  # resolves when the process ends
+    pid: int | None = None
+    gl_renderer: str | None = None
+    gl_vendor: str | None = None
+    starts: int = 0
+    deaths: int = 0
+    last_error: str | None = None
+    job: Job | None = None
+    ready_once: bool = False
+
+    def describe(self) -> dict:
+        return {"index": self.index, "state": self.state, "pid": self.pid, "device": self.device,
+                "gl_renderer": self.gl_renderer, "restarts": max(self.starts - 1, 0), "deaths": self.deaths,
+                "last_error": self.last_error}
+
+
+@dataclass
+class JobResult:
+    value: dict
+    queue_wait_ms: float
+    worker_ms: float
+    worker_index: int = field(default=0)
+
+
+class WorkerPool:
+    def __init__(self, settings: Settings, on_worker_event=None):
+        self.settings = settings
+        self.slots = [WorkerSlot(index=i, device=settings.device_for_worker(i)) for i in range(settings.workers)]
+        self._queue: deque[Job] = deque()
+        self._queue_changed: asyncio.Condition | None = None
+        self._tasks: list[asyncio.Task] = []
+        self._executor = ThreadPoolExecutor(max_workers=settings.workers + 2, thread_name_prefix="worker-io")
+        self._draining = False
+        self._closing = False
+        self._running_jobs = 0
+        self._recent_job_s: deque[float] = deque(maxlen=32)
+        self._on_worker_event = on_worker_event or (lambda event, slot: None)
+
+    # ---- lifecycle -------------------------------------------------------------------------------
+
+    async def start(self) -> None:
+        self._queue_changed = asyncio.Condition()
+        self._tasks = [asyncio.create_task(self._run_slot(slot), name=f"worker-slot-{slot.index}") for slot in self.slots]
+
+    def begin_drain(self) -> None:
+        """Refuse new work (503); queued and running jobs still finish."""
+        self._draining = True
+
+    @property
+    def draining(self) -> bool:
+        return self._draining
+
+    async def wait_idle(self, timeout: float) -> bool:
+        """Wait until no job is queued or running; False when `timeout` passed first."""
+        give_up = time.monotonic() + timeout
+        while self._queue or self._running_jobs:
+            if time.monotonic() > give_up:
+                return False
+            await asyncio.sleep(0.05)
+        return True
+
+    async def close(self) -> None:
+        """Drain (up to shutdown_timeout_s), then stop every worker."""
+        self.begin_drain()
+        if not await self.wait_idle(self.settings.shutdown_timeout_s):
+            log.warning("shutdown: %d queued and %d running jobs abandoned", len(self._queue), self._running_jobs)
+        self._closing = True
+        for job in list(self._queue):
+            self._fail(job, ApiError(503, "the server is shutting down", code="unavailable"))
+        self._queue.clear()
+        async with self._queue_changed:
+            self._queue_changed.notify_all()
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        await asyncio.get_running_loop().run_in_executor(self._executor, self._stop_all_processes)
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+    def _stop_all_processes(self) -> None:
+        for slot in self.slots:
+            if slot.conn is not None:
+                try:
+                    slot.conn.send(("stop", None))
+                except OSError:
+                    pass
+        for slot in self.slots:
+            if slot.process is not None:
+                slot.process.join(timeout=10)
+                if slot.process.is_alive():
+                    slot.process.kill()
+                    slot.process.join(timeout=5)
+            slot.state = "stopped"
+
+    # ---- introspection ---------------------------------------------------------------------------
+
+    @property
+    def queue_depth(self) -> int:
+        return len(self._queue)
+
+    @property
+    def workers_alive(self) -> int:
+        return sum(1 for slot in self.slots if slot.state in ("ready", "busy"))
+
+    @property
+    def ready(self) -> bool:
+        """Every worker has a context and rendered its warm-up frame, and the pool takes work."""
+        return not self._draining and all(slot.state in ("ready", "busy") for slot in self.slots)
+
+    def gl_identity(self) -> tuple[str | None, str | None]:
+        for slot in self.slots:
+            if slot.gl_renderer:
+                return slot.gl_vendor, slot.gl_renderer
+        return None, None
+
+    def retry_after_s(self) -> int:
+        """Seconds until a queue place is likely free: the waiting jobs' expected time over the workers."""
+        typical_job_s = sorted(self._recent_job_s)[len(self._recent_job_s) // 2] if self._recent_job_s else 1.0
+        return max(1, min(60, math.ceil(typical_job_s * (len(self._queue) + 1) / len(self.slots))))
+
+    # ---- submitting work -------------------------------------------------------------------------
+
+    async def submit(self, kind: str, payload: dict, request_id: str) -> JobResult:
+        if self._draining:
+            raise ApiError(503, "the server is shutting down", code="unavailable", headers={"Retry-After": "5"})
+        if not any(slot.state in ("starting", "ready", "busy") for slot in self.slots):
+            errors = "; ".join(sorted({slot.last_error for slot in self.slots if slot.last_error})) or "none started"
+            raise ApiError(503, f"no render worker is ready ({errors})", code="unavailable",
+                           headers={"Retry-After": str(self.retry_after_s())})
+        if len(self._queue) >= self.settings.queue_size and not self._idle_worker_waiting():
+            raise ApiError(429, f"the render queue is full ({self.settings.queue_size} waiting)",
+                           headers={"Retry-After": str(self.retry_after_s())})
+        now = time.monotonic()
+        job = Job(kind, payload, request_id, now, now + self.settings.deadline_s,
+                  asyncio.get_running_loop().create_future())
+        async with self._queue_changed:
+            self._queue.append(job)
+            self._queue_changed.notify()
+        try:
+            value = await asyncio.wait_for(asyncio.shield(job.future), timeout=self.settings.deadline_s)
+        except TimeoutError:
+            self._expire(job)
+            raise ApiError(504, f"the render deadline of {self.settings.deadline_s:g} s passed "
+                                f"({'in a worker' if job.started_at else 'while queued'})") from None
+        except asyncio.CancelledError:
+            if job in self._queue:  # the client went away before a worker took it
+                self._queue.remove(job)
+            raise
+        worker_ms = (time.monotonic() - job.started_at) * 1000.0
+        return JobResult(value, job.queue_wait_ms, worker_ms, job.slot.index if job.slot else 0)
+
+    def _idle_worker_waiting(self) -> bool:
+        """A job may pass a full (or zero-size) queue when a worker is idle and about to take it."""
+        idle = sum(1 for slot in self.slots if slot.state == "ready" and slot.job is None)
+        return idle > len(self._queue)
+
+    def broadcast_evict(self, scene_path: str) -> None:
+        """Ask every live worker to drop a scene from its cache (after its current job)."""
+        for slot in self.slots:
+            if slot.conn is not None and slot.state in ("ready", "busy"):
+                try:
+                    slot.conn.send(("evict", scene_path))
+                except OSError:
+                    pass
+
+    def _expire(self, job: Job) -> None:
+        if job in self._queue:
+            self._queue.remove(job)
+        elif job.slot is not None and job.slot.job is job and job.slot.process is not None:
+            log.warning("worker %d passed the deadline on request %s; replacing it", job.slot.index, job.request_id)
+            job.slot.process.kill()
+        self._fail(job, ApiError(504, "deadline passed"))
+
+    @staticmethod
+    def _fail(job: Job, error: ApiError) -> None:
+        if not job.future.done():
+            job.future.set_exception(error)
+            job.future.exception()  # the submitter may be gone: mark it retrieved
+
+    # ---- worker slots ----------------------------------------------------------------------------
+
+    async def _run_slot(self, slot: WorkerSlot) -> None:
+        backoff = 1.0
+        while not self._closing:
+            try:
+                await self._start_worker(slot)
+            except (WorkerGone, OSError) as error:
+                slot.state, slot.last_error = "backoff", str(error)
+                log.error("worker %d failed to start: %s (retrying in %.0f s)", slot.index, error, backoff)
+                await asyncio.sleep(backoff)
+                backoff = min(backoff * 2, MAX_START_BACKOFF_S)
+                continue
+            backoff = 1.0
+            await self._serve(slot)
+            if not self._closing:
+                slot.deaths += 1
+                self._on_worker_event("died", slot)
+
+    async def _start_worker(self, slot: WorkerSlot) -> None:
+        slot.state, slot.job = "starting", None
+        slot.starts += 1
+        loop = asyncio.get_running_loop()
+        server_end, worker_end = SPAWN.Pipe(duplex=True)
+        config = WorkerConfig(index=slot.index, device=slot.device, max_triangles=self.settings.max_triangles,
+                              max_texture_size=self.settings.max_texture_size,
+                              scene_cache_bytes=self.settings.scene_cache_bytes)
+        process = SPAWN.Process(target=worker_main, args=(worker_end, config), name=f"render-worker-{slot.index}",
+                                daemon=True)
+        await loop.run_in_executor(self._executor, process.start)
+        worker_end.close()  # only the child holds it now, so its death reads as EOF here
+        slot.process, slot.conn, slot.pid = process, server_end, process.pid
+        slot.exited = loop.create_future()
+        loop.add_reader(process.sentinel, self._on_exit, slot, process)
+        timeout = self.settings.worker_start_timeout_s
+        try:
+            message = await loop.run_in_executor(self._executor, _receive, server_end, timeout)
+        except WorkerGone:
+            self._reap(slot)
+            raise
+        if message[0] != "ready":
+            self._reap(slot)
+            raise WorkerGone(message[1])
+        info = message[1]
+        slot.gl_renderer, slot.gl_vendor, slot.last_error = info["gl_renderer"], info["gl_vendor"], None
+        slot.state, slot.ready_once = "ready", True
+        log.info("worker %d ready: pid %d, %s, warm-up %.0f ms", slot.index, process.pid, slot.gl_renderer,
+                 info["warm_up_ms"])
+        self._on_worker_event("ready", slot)
+
+    def _on_exit(self, slot: WorkerSlot, process) -> None:
+        asyncio.get_running_loop().remove_reader(process.sentinel)
+        if slot.process is process and slot.exited is not None and not slot.exited.done():
+            slot.exited.set_result(process.exitcode)
+
+    def _reap(self, slot: WorkerSlot) -> str:
+        """Make sure the slot's process is gone; returns how it ended."""
+        process = slot.process
+        if process is None:
+            return "not started"
+        try:
+            asyncio.get_running_loop().remove_reader(process.sentinel)
+        except (ValueError, OSError):
+            pass
+        if process.is_alive():
+            process.kill()
+        process.join(timeout=5)
+        if slot.conn is not None:
+            slot.conn.close()
+        slot.process, slot.conn = None, None
+        code = process.exitcode
+        if code is None:
+            return "did not exit"
+        return f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+
+    async def _next_job(self) -> Job | None:
+        async with self._queue_changed:
+            await self._queue_changed.wait_for(lambda: self._queue or self._closing)
+            return self._queue.popleft() if self._queue else None
+
+    async def _serve(self, slot: WorkerSlot) -> None:
+        """Take jobs until the worker dies or the pool closes. A job taken in the instant the worker
+        died goes back to the front of the queue."""
+        loop = asyncio.get_running_loop()
+        while not self._closing:
+            taking = asyncio.ensure_future(self._next_job())
+            await asyncio.wait({taking, slot.exited}, return_when=asyncio.FIRST_COMPLETED)
+            if slot.exited.done():
+                taking.cancel()
+                job = await _result_or_none(taking)
+                if job is not None:
+                    self._queue.appendleft(job)
+                how = self._reap(slot)
+                slot.state, slot.last_error = "starting", f"worker exited while idle ({how})"
+                log.error("worker %d exited while idle (%s); replacing it", slot.index, how)
+                return
+            job = taking.result()
+            if job is None:
+                return
+            if job.future.done():  # expired or cancelled while queued
+                continue
+            await self._execute(slot, job, loop)
+            if slot.process is None:  # died with the job
+                return
+
+    async def _execute(self, slot: WorkerSlot, job: Job, loop) -> None:
+        job.started_at, job.slot = time.monotonic(), slot
+        slot.job, slot.state = job, "busy"
+        self._running_jobs += 1
+        try:
+            slot.conn.send((job.kind, job.payload))
+            status, value = await loop.run_in_executor(self._executor, _receive, slot.conn, None)
+        except (WorkerGone, OSError):
+            how = self._reap(slot)
+            slot.state, slot.last_error = "starting", f"worker died during request {job.request_id} ({how})"
+            log.error("worker %d died during request %s (%s); replacing it", slot.index, job.request_id, how)
+            self._fail(job, ApiError(503, f"the render worker died while handling this request ({how}); retry",
+                                     code="worker_died", headers={"Retry-After": "1"}))
+            return
+        finally:
+            self._running_jobs -= 1
+            slot.job = None
+        self._recent_job_s.append(time.monotonic() - job.started_at)
+        slot.state = "ready"
+        if job.future.done():
+            return
+        if status == "ok":
+            job.future.set_result(value)
+        else:
+            self._fail(job, ApiError.from_worker(value["category"], value["message"], value.get("problems")))
+
+
+def _receive(conn, timeout: float | None):
+    """Blocking receive (runs in a thread): a message, or WorkerGone at EOF / timeout."""
+    try:
+        if timeout is not None and not conn.poll(timeout):
+            raise WorkerGone(f"no answer within {timeout:g} s")
+        return conn.recv()
+    except (EOFError, OSError) as error:
+        raise WorkerGone(f"connection closed ({type(error).__name__})") from None
+
+
+async def _result_or_none(task: asyncio.Future):
+    try:
+        return await task
+    except asyncio.CancelledError:
+        return None

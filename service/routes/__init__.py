@@ -1,0 +1,1 @@
+"""One APIRouter per resource: frames, bakes, scenes, health (with stats and metrics)."""

@@ -1,0 +1,106 @@
+"""Frames: POST /v1/render and the cacheable GET /v1/scenes/{scene}/frame.{png,exr}."""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request, Response
+
+from renderer.options import RenderOptions
+
+from ..deps import RequestId, Services, ServicesDep
+from ..errors import ApiError, error_responses
+from ..schemas import FrameFormat, FrameQuery, RenderParameters, RenderRequest
+from ..settings import Settings
+
+router = APIRouter(tags=["frames"])
+
+MEDIA_TYPES = {"png": "image/png", "exr": "image/x-exr"}
+TIMING_PHASES = ("load", "animate", "capture", "shade", "readback", "encode")
+IMAGE_RESPONSE = {
+    200: {"content": {"image/png": {}, "image/x-exr": {}},
+          "description": "the frame: PNG (tone-mapped 8-bit sRGB) or EXR (linear half RGBA); "
+                         "`Server-Timing` has queue, each render phase, encode, worker and total (ms)"},
+}
+FRAME_ERRORS = error_responses(400, 401, 404, 413, 422, 429, 503, 504)
+
+
+def render_options(params: RenderParameters, settings: Settings) -> RenderOptions:
+    """Request fields → validated RenderOptions, with the server's limits: 413 for sizes over them."""
+    if params.width > settings.max_width or params.height > settings.max_height:
+        raise ApiError(413, f"image {params.width}×{params.height} is larger than the limit "
+                            f"{settings.max_width}×{settings.max_height}")
+    if params.probe_size is not None and params.probe_size > settings.max_probe_size:
+        raise ApiError(413, f"probe_size {params.probe_size} is larger than the limit {settings.max_probe_size}")
+    if params.bounces > settings.max_bounces:
+        raise ApiError(400, f"bounces must be between 1 and {settings.max_bounces} on this server (got {params.bounces})",
+                       code="bad_option")
+    fields = params.model_dump(include=set(RenderParameters.model_fields))
+    return RenderOptions(**fields).validate(max_side=max(settings.max_width, settings.max_height),
+                                            max_probe_size=settings.max_probe_size)
+
+
+def server_timing(queue_wait_ms: float, stats: dict, worker_ms: float, total_ms: float) -> str:
+    """`queue;dur=0.4, load;dur=2.1, …, capture;dur=5.0;desc="gs", …, worker;dur=14, total;dur=15`."""
+    phases = stats.get("phases_ms", {})
+    entries = [f"queue;dur={queue_wait_ms:.2f}"]
+    for phase in TIMING_PHASES:
+        if isinstance(phases.get(phase), (int, float)):
+            entry = f"{phase};dur={phases[phase]:.2f}"
+            if phase == "capture" and stats.get("strategy"):
+                entry += f';desc="{stats["strategy"]}"'
+            entries.append(entry)
+    entries += [f"worker;dur={worker_ms:.2f}", f"total;dur={total_ms:.2f}"]
+    return ", ".join(entries)
+
+
+async def render_frame(services: Services, scene_id: str, options: RenderOptions, image_format: str,
+                       request_id: str, extra_headers: dict | None = None) -> Response:
+    ref = services.catalog.resolve(scene_id)
+    started = asyncio.get_running_loop().time()
+    result = await services.run("render", {"scene": ref.id, "scene_path": str(ref.path), "asset_root": str(ref.asset_root),
+                                           "options": options, "format": image_format}, request_id)
+    total_ms = (asyncio.get_running_loop().time() - started) * 1000.0
+    headers = {"Server-Timing": server_timing(result.queue_wait_ms, result.value["stats"], result.worker_ms, total_ms)}
+    headers.update(extra_headers or {})
+    return Response(result.value["body"], media_type=MEDIA_TYPES[image_format], headers=headers)
+
+
+@router.post("/v1/render", response_class=Response, responses={**IMAGE_RESPONSE, **FRAME_ERRORS},
+             summary="Render one frame")
+async def render(body: RenderRequest, services: ServicesDep, request_id: RequestId) -> Response:
+    options = render_options(body, services.settings)
+    return await render_frame(services, body.scene, options, body.format, request_id)
+
+
+def frame_etag(scene_id: str, version: str, image_format: str, options: RenderOptions) -> str:
+    """Strong ETag over the scene's content version and the normalised options."""
+    key = json.dumps({"scene": scene_id, "version": version, "format": image_format, "options": options.as_dict()},
+                     sort_keys=True)
+    return '"' + hashlib.sha256(key.encode()).hexdigest()[:32] + '"'
+
+
+def etag_matches(if_none_match: str | None, etag: str) -> bool:
+    if not if_none_match:
+        return False
+    candidates = [tag.strip().removeprefix("W/") for tag in if_none_match.split(",")]
+    return "*" in candidates or etag in candidates
+
+
+@router.get("/v1/scenes/{scene}/frame.{image_format}", response_class=Response,
+            responses={**IMAGE_RESPONSE, 304: {"description": "If-None-Match matched the ETag"}, **FRAME_ERRORS},
+            summary="Render one frame (cacheable)")
+async def frame(scene: str, image_format: FrameFormat, query: Annotated[FrameQuery, Query()],
+                services: ServicesDep, request_id: RequestId, request: Request) -> Response:
+    options = render_options(query, services.settings)
+    ref = services.catalog.resolve(scene)
+    version = await asyncio.to_thread(services.catalog.version, ref)
+    etag = frame_etag(ref.id, version, image_format, options)
+    cache_headers = {"ETag": etag,
+                     "Cache-Control": ("private" if services.settings.api_key else "public") + ", no-cache"}
+    if etag_matches(request.headers.get("if-none-match"), etag):
+        return Response(status_code=304, headers=cache_headers)
+    return await render_frame(services, scene, options, image_format, request_id, cache_headers)

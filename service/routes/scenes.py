@@ -1,0 +1,112 @@
+"""Scenes: list bundled and uploaded scenes with their `info`, upload (validated in a worker, confined
+to its own folder) and delete uploads."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Annotated
+
+from fastapi import APIRouter, File, Response, UploadFile
+
+from ..deps import RequestId, Services, ServicesDep
+from ..errors import ApiError, error_responses, strip_folder
+from ..scenes import SceneRef
+from ..schemas import SceneEntry, SceneList, UploadAnswer
+from ..storage import SCENE_EXTENSIONS, remove_tree
+
+router = APIRouter(tags=["scenes"])
+
+
+async def scene_entries(services: Services, refs: list[SceneRef], request_id: str) -> list[SceneEntry]:
+    """Entries with `info`, asking one worker (in one job) for the scenes not cached yet."""
+    infos = {ref.id: services.catalog.cached_info(ref) for ref in refs}
+    missing = [ref for ref in refs if infos[ref.id] is None]
+    errors: dict[str, dict] = {}
+    if missing:
+        result = await services.run("info", {"scenes": [
+            {"key": ref.id, "scene_path": str(ref.path), "asset_root": str(ref.asset_root)} for ref in missing]},
+            request_id)
+        by_id = {ref.id: ref for ref in missing}
+        for answer in result.value["scenes"]:
+            if "info" in answer:
+                infos[answer["key"]] = answer["info"]
+                services.catalog.remember_info(by_id[answer["key"]], answer["info"])
+            else:
+                errors[answer["key"]] = answer["error"]
+    return [SceneEntry(id=ref.id, source=ref.source, **(infos[ref.id] or {}),
+                       error=_error_body(errors[ref.id], ref) if ref.id in errors else None) for ref in refs]
+
+
+def _error_body(error: dict, ref: SceneRef) -> dict:
+    body = ApiError.from_worker(error["category"], error["message"], error.get("problems"))
+    folder = str(ref.asset_root)
+    return {"error": body.code, "detail": strip_folder(body.detail, folder), "status": body.status,
+            "problems": [strip_folder(problem, folder) for problem in body.problems or []]}
+
+
+@router.get("/v1/scenes", response_model=SceneList, response_model_exclude_none=True,
+            summary="Bundled and uploaded scenes with what `info` prints",
+            responses=error_responses(401, 429, 503, 504))
+async def list_scenes(services: ServicesDep, request_id: RequestId):
+    return SceneList(scenes=await scene_entries(services, services.catalog.all(), request_id))
+
+
+@router.get("/v1/scenes/{scene}", response_model=SceneEntry, response_model_exclude_none=True,
+            summary="One scene's info", responses=error_responses(401, 404, 422, 429, 503, 504))
+async def get_scene(scene: str, services: ServicesDep, request_id: RequestId):
+    [entry] = await scene_entries(services, [services.catalog.resolve(scene)], request_id)
+    if entry.error:
+        raise ApiError(entry.error["status"], entry.error["detail"], code=entry.error["error"],
+                       problems=entry.error["problems"] or None)
+    return entry
+
+
+@router.post("/v1/scenes", status_code=201, response_model=UploadAnswer, response_model_exclude_none=True,
+             summary="Upload a scene (.usda, .usdc, .usdz)",
+             description="The id is `u-` and the first 16 hex digits of the file's SHA-256. A new upload answers "
+                         "201; the same file again answers 200 with `created: false`. The scene may only reach "
+                         "files in its own folder, so a lone file must be self-contained (a .usdz may package "
+                         "its textures and layers).",
+             responses={200: {"model": UploadAnswer, "description": "this file was uploaded before"},
+                        **error_responses(400, 401, 413, 422, 429, 503, 504, 507)})
+async def upload_scene(file: Annotated[UploadFile, File(description="the USD file")], services: ServicesDep,
+                       request_id: RequestId, response: Response):
+    extension = Path(file.filename or "").suffix.lower()
+    if extension not in SCENE_EXTENSIONS:
+        raise ApiError(400, f"the file must end in {', '.join(SCENE_EXTENSIONS)} (got {file.filename!r})")
+    upload_id, staging, scene_file = await asyncio.to_thread(
+        services.uploads.receive, file.file, extension, services.settings.max_upload_bytes)
+    existing = services.uploads.find(upload_id)
+    if existing is not None:
+        await asyncio.to_thread(remove_tree, staging)
+        response.status_code = 200
+        return UploadAnswer(id=upload_id, source="uploaded", created=False, **existing[1])
+    try:
+        result = await services.run("validate", {"scene_path": str(scene_file), "asset_root": str(staging)}, request_id)
+    except ApiError as error:
+        await asyncio.to_thread(remove_tree, staging)
+        if error.code == "worker_died":  # the USD reader crashed on this file: it is not readable USD
+            raise ApiError(422, "the USD reader crashed on this file", code="invalid_scene",
+                           problems=[error.detail]) from None
+        raise
+    except BaseException:
+        await asyncio.to_thread(remove_tree, staging)
+        raise
+    info = result.value["info"]
+    created = await asyncio.to_thread(services.uploads.commit, upload_id, staging, scene_file, info)
+    if not created:
+        response.status_code = 200
+    return UploadAnswer(id=upload_id, source="uploaded", created=created, **info)
+
+
+@router.delete("/v1/scenes/{scene}", status_code=204, response_class=Response, summary="Delete an uploaded scene",
+               description="Bundled scenes cannot be deleted: 400 `read_only`.",
+               responses=error_responses(400, 401, 404))
+async def delete_scene(scene: str, services: ServicesDep):
+    ref = services.catalog.resolve(scene)
+    if ref.source == "bundled":
+        raise ApiError(400, f"{scene} is a bundled scene; only uploads can be deleted", code="read_only")
+    scene_path = await asyncio.to_thread(services.uploads.delete, scene)
+    services.pool.broadcast_evict(str(scene_path))
+    return Response(status_code=204)

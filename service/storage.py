@@ -1,0 +1,258 @@
+"""What the service keeps on disk under the data folder:
+
+  data/bakes/<32 hex>/        one finished bake: its files and manifest.json
+  data/uploads/u-<16 hex>/    one uploaded scene: scene.<ext> and info.json
+  data/*/.staging-*/          work in progress, never listed; renamed into place when complete
+
+A bake or upload appears only by an atomic rename of its complete folder, so nothing partial is ever
+visible; a full disk (ENOSPC) answers 507 and leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import logging
+import os
+import re
+import secrets
+import shutil
+import time
+from pathlib import Path
+
+from .errors import ApiError
+
+log = logging.getLogger("service.storage")
+
+BAKE_ID_PATTERN = r"^[0-9a-f]{32}$"
+UPLOAD_ID_PATTERN = r"^u-[0-9a-f]{16}$"
+SCENE_EXTENSIONS = (".usda", ".usdc", ".usdz")
+FACE_NAMES = ("px", "nx", "py", "ny", "pz", "nz")
+STAGING_PREFIX = ".staging-"
+COPY_CHUNK = 1024 * 1024
+
+
+def no_space_error(error: OSError, what: str) -> ApiError:
+    return ApiError(507, f"no space left on the device to store {what}", code="insufficient_storage")
+
+
+def write_json_atomically(path: Path, value: dict) -> None:
+    temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}")
+    temporary.write_text(json.dumps(value, indent=2, sort_keys=False))
+    os.replace(temporary, path)
+
+
+def remove_tree(path: Path) -> None:
+    shutil.rmtree(path, ignore_errors=True)
+
+
+class BakeStore:
+    def __init__(self, root: Path, retention_count: int, retention_age_s: float):
+        self.root = root
+        self.retention_count = retention_count
+        self.retention_age_s = retention_age_s
+
+    def prepare(self) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
+        for leftover in self.root.glob(STAGING_PREFIX + "*"):
+            remove_tree(leftover)
+        self.apply_retention()
+
+    def new_staging(self) -> tuple[str, Path]:
+        bake_id = secrets.token_hex(16)
+        staging = self.root / f"{STAGING_PREFIX}{bake_id}"
+        try:
+            staging.mkdir()
+        except OSError as error:
+            if error.errno == errno.ENOSPC:
+                raise no_space_error(error, "a bake") from None
+            raise
+        return bake_id, staging
+
+    def commit(self, bake_id: str, staging: Path, manifest: dict) -> dict:
+        """Add the id and download URLs to the manifest, write it, move the bake into place."""
+        files = list(manifest.get("files", []))
+        if "manifest.json" not in files:
+            files.append("manifest.json")
+        base = f"/v1/bakes/{bake_id}"
+        manifest = dict(manifest, id=bake_id, files=files)
+        manifest["urls"] = {
+            "manifest": f"{base}/manifest.json",
+            "zip": f"{base}.zip",
+            "files": {name: f"{base}/files/{name}" for name in files},
+            "faces": {face: f"{base}/faces/{face}.exr" for face in FACE_NAMES if f"{face}.exr" in files},
+        }
+        try:
+            missing = [name for name in files if name != "manifest.json" and not (staging / name).is_file()]
+            if missing:
+                raise ApiError(500, f"the bake did not write {', '.join(missing)}", code="internal")
+            write_json_atomically(staging / "manifest.json", manifest)
+            os.rename(staging, self.root / bake_id)
+        except OSError as error:
+            remove_tree(staging)
+            if error.errno == errno.ENOSPC:
+                raise no_space_error(error, "the bake") from None
+            raise
+        except ApiError:
+            remove_tree(staging)
+            raise
+        self.apply_retention()
+        return manifest
+
+    def folder(self, bake_id: str) -> Path:
+        folder = self.root / bake_id
+        if not re.match(BAKE_ID_PATTERN, bake_id) or not (folder / "manifest.json").is_file():
+            raise ApiError(404, f"no bake {bake_id}")
+        return folder
+
+    def manifest(self, bake_id: str) -> dict:
+        try:
+            return json.loads((self.folder(bake_id) / "manifest.json").read_text())
+        except FileNotFoundError:  # deleted in between
+            raise ApiError(404, f"no bake {bake_id}") from None
+
+    def file(self, bake_id: str, name: str) -> Path:
+        """A file the bake's manifest lists, and only such a file."""
+        manifest = self.manifest(bake_id)
+        if name not in manifest.get("files", []) or Path(name).name != name:
+            raise ApiError(404, f"bake {bake_id} has no file {name!r} (it has {', '.join(manifest.get('files', []))})")
+        return self.root / bake_id / name
+
+    def list(self) -> list[dict]:
+        """Every bake, newest first: id, creation time, and the manifest's summary fields."""
+        entries = []
+        for folder in self.root.iterdir():
+            if not re.match(BAKE_ID_PATTERN, folder.name):
+                continue
+            try:
+                manifest_path = folder / "manifest.json"
+                created = manifest_path.stat().st_mtime
+                manifest = json.loads(manifest_path.read_text())
+            except (OSError, ValueError):
+                continue
+            entries.append({
+                "id": folder.name,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(created)),
+                "created_unix": created,
+                "scene": manifest.get("scene"),
+                "probe": manifest.get("probe"),
+                "layout": manifest.get("layout"),
+                "face_size": manifest.get("face_size"),
+                "files": manifest.get("files", []),
+                "manifest_url": f"/v1/bakes/{folder.name}/manifest.json",
+            })
+        entries.sort(key=lambda entry: entry["created_unix"], reverse=True)
+        return entries
+
+    def delete(self, bake_id: str) -> None:
+        folder = self.folder(bake_id)
+        doomed = self.root / f"{STAGING_PREFIX}deleted-{bake_id}-{secrets.token_hex(4)}"
+        try:
+            os.rename(folder, doomed)  # disappears at once; the files go after
+        except FileNotFoundError:
+            raise ApiError(404, f"no bake {bake_id}") from None
+        remove_tree(doomed)
+
+    def apply_retention(self) -> list[str]:
+        """Delete bakes beyond the newest `retention_count` and those older than `retention_age_s`."""
+        entries = self.list()
+        now = time.time()
+        doomed = []
+        for rank, entry in enumerate(entries):
+            too_many = self.retention_count and rank >= self.retention_count
+            too_old = self.retention_age_s and now - entry["created_unix"] > self.retention_age_s
+            if too_many or too_old:
+                doomed.append(entry["id"])
+        for bake_id in doomed:
+            try:
+                self.delete(bake_id)
+            except ApiError:
+                pass
+        if doomed:
+            log.info("retention removed %d bakes", len(doomed))
+        return doomed
+
+
+class UploadStore:
+    def __init__(self, root: Path):
+        self.root = root
+
+    def prepare(self) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
+        for leftover in self.root.glob(STAGING_PREFIX + "*"):
+            remove_tree(leftover)
+
+    def receive(self, source, extension: str, limit: int) -> tuple[str, Path, Path]:
+        """Copy an uploaded file (a binary file object) into a staging folder, hashing as it goes and
+        refusing it (413) once it passes `limit` bytes. Returns (upload id, staging folder, file)."""
+        staging = self.root / f"{STAGING_PREFIX}{secrets.token_hex(8)}"
+        target = staging / f"scene{extension}"
+        digest = hashlib.sha256()
+        size = 0
+        try:
+            staging.mkdir()
+            with open(target, "wb") as out:
+                while chunk := source.read(COPY_CHUNK):
+                    size += len(chunk)
+                    if size > limit:
+                        raise ApiError(413, f"the upload is larger than the limit of {limit} bytes")
+                    digest.update(chunk)
+                    out.write(chunk)
+        except OSError as error:
+            remove_tree(staging)
+            if error.errno == errno.ENOSPC:
+                raise no_space_error(error, "the upload") from None
+            raise
+        except ApiError:
+            remove_tree(staging)
+            raise
+        if size == 0:
+            remove_tree(staging)
+            raise ApiError(400, "the uploaded file is empty", code="bad_request")
+        return "u-" + digest.hexdigest()[:16], staging, target
+
+    def find(self, upload_id: str) -> tuple[Path, dict] | None:
+        """(scene file, stored info) of a committed upload, or None."""
+        if not re.match(UPLOAD_ID_PATTERN, upload_id):
+            return None
+        folder = self.root / upload_id
+        try:
+            record = json.loads((folder / "info.json").read_text())
+        except (OSError, ValueError):
+            return None
+        return folder / record["file"], record["info"]
+
+    def commit(self, upload_id: str, staging: Path, scene_file: Path, info: dict) -> bool:
+        """Move a validated upload into place; False when the same file was already there."""
+        try:
+            write_json_atomically(staging / "info.json", {"file": scene_file.name, "info": info})
+            os.rename(staging, self.root / upload_id)
+        except OSError as error:
+            remove_tree(staging)
+            if error.errno in (errno.EEXIST, errno.ENOTEMPTY):
+                return False
+            if error.errno == errno.ENOSPC:
+                raise no_space_error(error, "the upload") from None
+            raise
+        return True
+
+    def list(self) -> list[tuple[str, Path, dict]]:
+        found = []
+        for folder in sorted(self.root.iterdir()):
+            record = self.find(folder.name)
+            if record is not None:
+                found.append((folder.name, *record))
+        return found
+
+    def delete(self, upload_id: str) -> Path:
+        record = self.find(upload_id)
+        if record is None:
+            raise ApiError(404, f"no uploaded scene {upload_id}")
+        doomed = self.root / f"{STAGING_PREFIX}deleted-{upload_id}-{secrets.token_hex(4)}"
+        try:
+            os.rename(self.root / upload_id, doomed)
+        except FileNotFoundError:
+            raise ApiError(404, f"no uploaded scene {upload_id}") from None
+        remove_tree(doomed)
+        return record[0]

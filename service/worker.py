@@ -1,0 +1,149 @@
+"""The render worker process: owns one RenderEngine (and so the only GL context), answers jobs sent
+by the server over a pipe, one at a time. Everything GL and every encode happens here.
+
+Protocol (pickled tuples over a multiprocessing Pipe):
+  worker → server once:  ("ready", {pid, gl_renderer, gl_vendor, warm_up_ms}) or ("failed", message)
+  server → worker:       (kind, payload) with kind render | bake | info | validate, or ("evict", path),
+                         or ("stop", None)
+  worker → server:       ("ok", result) or ("error", {category, message, problems}) for each job
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import os
+import signal
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+log = logging.getLogger("service.worker")
+
+
+@dataclass(frozen=True)
+class WorkerConfig:
+    index: int
+    device: int | None
+    max_triangles: int
+    max_texture_size: int
+    scene_cache_bytes: int
+
+
+class JobRunner:
+    """Runs one job on the engine. The engine caches scenes (reloading a file that changed, dropping
+    the least recently used past its byte budget); uploads are checked without being cached."""
+
+    def __init__(self, engine, config: WorkerConfig):
+        from renderer.encode import encode_exr, encode_png
+
+        self.engine = engine
+        self.config = config
+        self._encode_png, self._encode_exr = encode_png, encode_exr
+
+    def render(self, payload: dict) -> dict:
+        options = payload["options"]
+        result = self.engine.render(payload["scene_path"], options, asset_root=payload["asset_root"])
+        started = time.perf_counter()
+        if payload["format"] == "png":
+            body = self._encode_png(result.image, exposure=options.exposure, tonemap=options.tonemap)
+        else:
+            attributes = {"probe:scene": payload["scene"], "probe:time": float(result.stats.get("time") or 0.0),
+                          "probe:gl_renderer": self.engine.gl_renderer}
+            body = self._encode_exr(result.image, attributes, pixel_type="half")
+        stats = dict(result.stats)
+        stats["phases_ms"] = dict(stats.get("phases_ms", {}))
+        stats["phases_ms"]["encode"] = (time.perf_counter() - started) * 1000.0
+        return {"body": body, "stats": stats}
+
+    def bake(self, payload: dict) -> dict:
+        manifest = self.engine.bake(payload["scene_path"], payload["options"], Path(payload["out_dir"]),
+                                    asset_root=payload["asset_root"])
+        return {"manifest": manifest}
+
+    def info(self, payload: dict) -> dict:
+        """Info for several scenes in one job; a scene that fails carries its error instead."""
+        from renderer.errors import RenderError
+
+        answers = []
+        for scene in payload["scenes"]:
+            try:
+                answers.append({"key": scene["key"], "info": self.engine.info(scene["scene_path"], asset_root=scene["asset_root"])})
+            except RenderError as error:
+                answers.append({"key": scene["key"], "error": _error_fields(error)})
+        return {"scenes": answers}
+
+    def validate(self, payload: dict) -> dict:
+        """Open an upload under the configured limits, confined to its folder; the stage is not kept
+        (it lives in a staging folder until it is accepted)."""
+        path = payload["scene_path"]
+        try:
+            return {"info": self.engine.info(path, asset_root=payload["asset_root"])}
+        finally:
+            self.engine.evict(path)
+
+    def run(self, kind: str, payload: dict) -> tuple[str, dict]:
+        from renderer.errors import RenderError
+
+        handler = {"render": self.render, "bake": self.bake, "info": self.info, "validate": self.validate}.get(kind)
+        if handler is None:
+            return "error", {"category": "internal", "message": f"unknown job kind {kind!r}", "problems": []}
+        try:
+            return "ok", handler(payload)
+        except RenderError as error:
+            return "error", _error_fields(error)
+        except OSError as error:
+            if error.errno == errno.ENOSPC:
+                return "error", {"category": "no_space", "message": f"no space left to write {error.filename or 'the result'}",
+                                 "problems": []}
+            return "error", _unexpected(self.config.index, kind, error)
+        except Exception as error:  # a renderer bug: reported, and the worker carries on
+            return "error", _unexpected(self.config.index, kind, error)
+
+
+def _unexpected(worker_index: int, kind: str, error: Exception) -> dict:
+    log.error("worker %d: %s job failed:\n%s", worker_index, kind, traceback.format_exc())
+    return {"category": "internal", "message": f"{type(error).__name__}: {error}", "problems": []}
+
+
+def _error_fields(error) -> dict:
+    return {"category": error.category, "message": error.message, "problems": list(error.problems)}
+
+
+def worker_main(conn, config: WorkerConfig) -> None:
+    """Entry point of a spawned worker process."""
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    # Ctrl-C reaches the whole process group; the server decides when its workers stop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.basicConfig(level=logging.INFO, format=f"worker {config.index}: %(message)s")
+    started = time.perf_counter()
+    try:
+        from renderer.engine import RenderEngine
+
+        engine = RenderEngine(device_index=config.device, scene_cache_bytes=config.scene_cache_bytes,
+                              max_texture_size=config.max_texture_size, max_triangles=config.max_triangles)
+        engine.warm_up()
+        runner = JobRunner(engine, config)
+    except Exception as error:
+        conn.send(("failed", f"{type(error).__name__}: {error}"))
+        conn.close()
+        return
+    conn.send(("ready", {"pid": os.getpid(), "gl_renderer": engine.gl_renderer, "gl_vendor": engine.gl_vendor,
+                         "warm_up_ms": (time.perf_counter() - started) * 1000.0}))
+    try:
+        while True:
+            try:
+                kind, payload = conn.recv()
+            except EOFError:  # the server is gone
+                break
+            if kind == "stop":
+                break
+            if kind == "evict":
+                engine.evict(payload)
+                continue
+            conn.send(runner.run(kind, payload))
+    except (BrokenPipeError, ConnectionResetError):
+        pass
+    finally:
+        engine.close()
