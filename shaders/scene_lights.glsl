@@ -4,7 +4,7 @@
 //            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
 //   rect:    a one-sided Lambertian emitter approximated at its centre:
 //            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
-// The first distant light casts a shadow through u_shadowMap (3x3 PCF).
+// The first distant light casts a shadow through u_shadowMap (4-tap bilinear PCF).
 #define MAX_LIGHTS 16
 #define LIGHT_DISTANT 0
 #define LIGHT_SPHERE 1
@@ -27,11 +27,13 @@ float distantShadow(vec3 P, vec3 N, vec3 L) {
     vec4 clip = u_shadowViewProj * vec4(P + N * u_shadowTexelWorld, 1.0);
     vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
     if (any(lessThan(ndc, vec3(0.0))) || any(greaterThan(ndc, vec3(1.0)))) return 1.0;
+    // four bilinear comparison taps half a texel apart: a smooth 3 x 3 texel footprint
     float lit = 0.0;
-    for (int dx = -1; dx <= 1; ++dx)
-        for (int dy = -1; dy <= 1; ++dy)
-            lit += texture(u_shadowMap, vec3(ndc.xy + vec2(dx, dy) * u_shadowTexel, ndc.z - 0.0015));
-    return lit / 9.0;
+    for (int k = 0; k < 4; ++k) {
+        vec2 offset = (vec2(k & 1, k >> 1) - 0.5) * u_shadowTexel;
+        lit += texture(u_shadowMap, vec3(ndc.xy + offset, ndc.z - 0.0015));
+    }
+    return 0.25 * lit;
 }
 
 vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha) {

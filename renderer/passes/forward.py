@@ -132,9 +132,12 @@ def gl_matrix(matrix: np.ndarray) -> tuple:
 
 
 def _set_array(program: moderngl.Program, name: str, values: list, length: int, fill) -> None:
+    """Set a uniform array padded to `length`; the driver may report a shorter array when the
+    shader only reads its first elements, and then only those are set."""
     if name in program:
+        active = min(length, program[name].array_length)
         padded = list(values) + [fill] * (length - len(values))
-        program[name].value = padded[:length]
+        program[name].value = padded[:active] if active > 1 else padded[0]
 
 
 def bind_environment(program: moderngl.Program, env: Environment) -> None:
