@@ -317,15 +317,12 @@ def read_image(path, miplevel: int = 0) -> tuple[np.ndarray, dict]:
 
 
 def _layout_levels(make_layout, faces_mips: list[np.ndarray]) -> tuple[np.ndarray, list[np.ndarray]]:
-    """A layout's level 0 and, where they have OpenEXR's MIP sizes, its further levels."""
+    """A layout's level 0 and its further levels when every one has OpenEXR's MIP size
+    (power-of-two faces); otherwise no further levels."""
     images = [make_layout(level) for level in faces_mips]
     shapes = exr_level_shapes(*images[0].shape[:2])
-    fitting = []
-    for image, shape in zip(images[1:], shapes[1:]):
-        if image.shape[:2] != shape:
-            break
-        fitting.append(image)
-    return images[0], fitting if len(fitting) == len(images) - 1 else []
+    fits = len(images) <= len(shapes) and all(image.shape[:2] == shape for image, shape in zip(images, shapes))
+    return images[0], images[1:] if fits else []
 
 
 def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pixel_type: str = "half",

@@ -61,6 +61,15 @@ def test_clamped_cosine_lobe_has_its_zonal_coefficients():
     assert sh_irradiance(c, side)[0] == pytest.approx(exact, abs=0.03)
 
 
+def test_large_faces_project_in_blocks_close_to_the_exact_sum():
+    n = 256  # 4 x 4 texel blocks
+    dirs = face_directions(n)
+    lobe = np.maximum(dirs @ (np.array([1.0, 2.0, -2.0]) / 3.0), 0.0) ** 8  # a sharp highlight
+    exact = np.einsum("fjik,fji->k", sh_basis(dirs) * texel_solid_angles(n)[None, :, :, None], lobe)
+    blocked = project_sh9(np.repeat(lobe[..., None], 3, axis=-1))
+    np.testing.assert_allclose(blocked, np.repeat(exact[:, None], 3, axis=1), atol=1e-4)
+
+
 def test_a_linear_gradient_along_y_fills_y_coefficient_only():
     n = 16
     faces = np.repeat(face_directions(n)[..., 1:2], 3, axis=-1)  # L(d) = d.y

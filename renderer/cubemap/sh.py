@@ -21,10 +21,12 @@ other c_k = 0, and E = pi L.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ..errors import BadOption
-from .faces import face_directions, texel_solid_angles
+from .faces import Face, direction, texel_solid_angles
 from .layouts import check_faces
 
 SH_CONSTANTS = np.array([0.282095, 0.488603, 0.488603, 0.488603, 1.092548, 1.092548, 0.315392, 1.092548, 0.546274])
@@ -45,14 +47,45 @@ def sh_basis(dirs) -> np.ndarray:
     return sh_polynomials(dirs) * SH_CONSTANTS
 
 
+SH_BLOCKS = 64  # faces larger than this are projected in blocks: at most 64 x 64 per face
+
+
+def _block_starts(n: int) -> np.ndarray:
+    """First texel (row or column) of each projection block of an n-texel face edge."""
+    blocks = min(n, SH_BLOCKS)
+    return (np.arange(blocks) * n) // blocks
+
+
+@lru_cache(maxsize=16)
+def _block_basis(n: int) -> np.ndarray:
+    """Y_k at the centre of every projection block, (6, B*B, 9); for n <= SH_BLOCKS each block is
+    one texel, so the projection is exact."""
+    starts = _block_starts(n)
+    centres = (starts + np.append(starts[1:], n) - 1) / 2.0  # in texel coordinates
+    jj, ii = np.meshgrid(centres, centres, indexing="ij")
+    basis = np.stack([sh_basis(direction(f, ii, jj, n)).reshape(-1, 9) for f in Face])
+    basis.flags.writeable = False
+    return basis
+
+
 def project_sh9(faces) -> np.ndarray:
-    """SH9 of a cubemap's RGB radiance: faces (6, N, N, C >= 3) -> (9, 3) float64."""
+    """SH9 of a cubemap's RGB radiance: faces (6, N, N, C >= 3) -> (9, 3) float64.
+    c_k = sum over blocks of Y_k(block centre) * sum over the block's texels of L d_omega, where
+    a block is one texel up to N = SH_BLOCKS, and N/SH_BLOCKS texels a side above (the basis is
+    smooth at that scale; the radiance integral stays exact)."""
     a = check_faces(faces)
     if a.shape[3] < 3:
         raise BadOption(f"SH9 projection needs RGB faces (got {a.shape[3]} channels)")
     n = a.shape[1]
-    weighted_basis = sh_basis(face_directions(n)) * texel_solid_angles(n)[None, :, :, None]  # (6, n, n, 9)
-    return np.einsum("fjik,fjic->kc", weighted_basis, a[..., :3].astype(np.float64))
+    starts = _block_starts(n)
+    omega = texel_solid_angles(n)[..., None]
+    basis = _block_basis(n)
+    coeffs = np.zeros((9, 3))
+    for f in Face:
+        weighted = a[f, :, :, :3] * omega  # L d_omega, float64
+        blocks = np.add.reduceat(np.add.reduceat(weighted, starts, axis=0), starts, axis=1)
+        coeffs += basis[f].T @ blocks.reshape(-1, 3)
+    return coeffs
 
 
 def check_sh9(coeffs) -> np.ndarray:
