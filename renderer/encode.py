@@ -33,6 +33,7 @@ EXR_COMPRESSIONS = ("none", "zip", "zips", "rle", "piz", "pxr24", "b44", "b44a",
 ENVMAPS = {"cube": "CubeFace Environment", "latlong": "LatLong Environment"}  # OpenEXR envmap via OIIO
 PNG_ZLIB_LEVEL = 1
 EXR_TILE = 64  # tile size of MIP-mapped EXR files, texels
+HALF_MAX = 65504.0  # largest finite half float
 
 
 # ---------------------------------------------------------------------------- tone and sRGB
@@ -237,7 +238,8 @@ def write_exr(path, linear_rgba, attributes: dict | None = None, pixel_type: str
     """An OpenEXR file of linear pixels (H, W, 3 or 4) -> channels R, G, B(, A), written atomically.
 
     attributes: header name -> str | int | float | 3 numbers | 16 numbers. envmap: "cube" or
-    "latlong" writes OpenEXR's `envmap` header attribute. mips: MIP levels 1, 2, ... in OpenEXR's
+    "latlong" writes OpenEXR's `envmap` header attribute. Half files clamp values to +-65504 (the
+    largest finite half) rather than store infinities. mips: MIP levels 1, 2, ... in OpenEXR's
     sizes (exr_level_shapes); when given, the file is tiled and MIP-mapped and the levels past
     the last given one are box filtered down to 1 x 1.
     """
@@ -269,7 +271,10 @@ def write_exr(path, linear_rgba, attributes: dict | None = None, pixel_type: str
             for name, value in (attributes or {}).items():
                 _set_attribute(spec, name, value)
             mode = "create" if level == 0 else "appendmiplevel"
-            if not out.open(temporary, spec, mode) or not out.write_image(np.ascontiguousarray(pixels, np.float32)):
+            values = np.ascontiguousarray(pixels, np.float32)
+            if pixel_type == "half":  # beyond the largest half a value would be stored as infinity
+                values = np.clip(values, -HALF_MAX, HALF_MAX)
+            if not out.open(temporary, spec, mode) or not out.write_image(values):
                 message = out.geterror()
                 out.close()
                 raise OSError(f"cannot write {path}: {message}")

@@ -163,6 +163,12 @@ def test_exr_half_rgba_with_attributes(tmp_path):
     write_exr(path, image, pixel_type="float")
     np.testing.assert_array_equal(read_image(path)[0], image)
 
+    bright = np.full((1, 2, 3), 1e6, np.float32)  # a sun's radiance, beyond half's range
+    write_exr(path, bright)
+    assert read_image(path)[0].max() == 65504.0
+    write_exr(path, bright, pixel_type="float")
+    assert read_image(path)[0].max() == 1e6
+
 
 def test_exr_envmap_header_attribute():
     cube = encode_exr(np.zeros((12, 2, 4), np.float32), envmap="cube")
