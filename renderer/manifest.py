@@ -91,9 +91,11 @@ def build_manifest(
 ) -> dict:
     """Every field SPEC §4 lists for manifest.json, as a JSON-ready dict.
 
-    position and boxes are in stage coordinates and units; box_transform (4 x 4, column vectors)
-    maps the boxes' probe-local space to the stage (an oriented box when rotated); sh9 is the
-    (9, 3) SH9 of the sky-composited radiance in the Y-up render frame.
+    position and boxes are in stage coordinates and units. box_transform maps the boxes'
+    probe-local space to the stage (an oriented box when rotated): 16 numbers, the column-vector
+    matrix M (p_stage = M p_local) in column-major order, which is USD's GfMatrix4d element
+    order (translation in elements 12..14). sh9 is the (9, 3) SH9 of the sky-composited
+    radiance in the Y-up frame of the cubemap.
     """
     if layout not in LAYOUTS:
         raise BadOption(f"layout must be one of {', '.join(LAYOUTS)} (got {layout!r})")
