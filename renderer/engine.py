@@ -17,7 +17,7 @@ from .camera import ViewSetup, camera_view, default_camera
 from .cubemap.capture import STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, measure_strategies, opaque_first, set_draw_state
 from .cubemap.prefilter import Prefilter
 from .errors import BadOption, NotFound
-from .gl.context import check_gl, create_gl_context
+from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
 from .gl.framebuffer import CubeTarget
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
@@ -140,7 +140,7 @@ class RenderEngine:
         loaded = self.scenes.pop(path, None)
         if loaded is not None:
             loaded.release()
-            self.ctx.gc()
+            collect_garbage(self.ctx)
 
     def _enforce_cache_budget(self) -> None:
         while len(self.scenes) > 1 and sum(s.nbytes for s in self.scenes.values()) > self.scene_cache_bytes:
@@ -403,8 +403,9 @@ class RenderEngine:
     # -- lifetime -------------------------------------------------------------------------------
 
     def live_gl_objects(self) -> int:
-        """GL objects moderngl still tracks on this context (its `objects` registry)."""
-        return len(self.ctx.objects)
+        """GL objects alive on this context, as the driver reports them (glIs* per name)."""
+        collect_garbage(self.ctx)
+        return sum(count_live_gl_objects().values())
 
     def close(self) -> None:
         for path in list(self.scenes):
@@ -413,7 +414,7 @@ class RenderEngine:
             self._frame_target.release()
         for owner in (self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
             owner.release()
-        self.ctx.gc()
+        collect_garbage(self.ctx)
         self.ctx.release()
 
 

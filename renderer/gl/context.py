@@ -23,6 +23,7 @@ GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x884F
 GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x8515
 
 REQUIRED_GL_VERSION = 430
+GL_OBJECT_KINDS = ("Buffer", "Texture", "Framebuffer", "Renderbuffer", "VertexArray", "Program", "Shader", "Query", "Sampler")
 
 
 class GLFailure(RenderError):
@@ -83,6 +84,7 @@ class RawGL:
         self.glEnable = bind("glEnable", None, u)
         self.glGetError = bind("glGetError", u)
         self.glGetIntegerv = bind("glGetIntegerv", None, u, ctypes.POINTER(ctypes.c_int))
+        self.object_queries = {kind: bind(f"glIs{kind}", ctypes.c_ubyte, u) for kind in GL_OBJECT_KINDS}
 
     def gen_framebuffer(self) -> int:
         fbo = ctypes.c_uint(0)
@@ -99,3 +101,32 @@ def check_gl(ctx: moderngl.Context, pass_name: str) -> None:
     error = ctx.error
     if error != "GL_NO_ERROR":
         raise GLFailure(f"OpenGL error {error} in pass '{pass_name}'")
+
+
+def collect_garbage(ctx: moderngl.Context) -> int:
+    """Release the GL objects whose Python wrappers were collected (gc_mode "context_gc").
+    A wrapper released explicitly leaves an InvalidObject placeholder in moderngl's queue, which
+    has nothing to release and is dropped here."""
+    pending = ctx.objects
+    releasable = [obj for obj in pending if hasattr(obj, "release")]
+    pending.clear()
+    pending.extend(releasable)
+    return ctx.gc()
+
+
+def count_live_gl_objects(max_name: int = 1 << 16) -> dict[str, int]:
+    """Names the driver reports as live objects, per kind (glIsBuffer, glIsTexture, ...), scanning
+    names upward until 256 consecutive names are unused by every kind. Needs a current context."""
+    raw = RawGL.get()
+    counts = {kind: 0 for kind in GL_OBJECT_KINDS}
+    misses = 0
+    for name in range(1, max_name):
+        hit = False
+        for kind, query in raw.object_queries.items():
+            if query(name):
+                counts[kind] += 1
+                hit = True
+        misses = 0 if hit else misses + 1
+        if misses >= 256:
+            break
+    return counts
