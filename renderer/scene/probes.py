@@ -40,7 +40,8 @@ class _Reader:
         except (TypeError, ValueError):
             ok = False
         if not ok:
-            self.problems.append(f"{self.where}: probe:{name} = {value!r} is invalid; default {default} used")
+            shown = f"{value:.7g}" if isinstance(value, float) else repr(value)  # float32 values without noise
+            self.problems.append(f"{self.where}: probe:{name} = {shown} is invalid; default {default} used")
             return default
         return number
 
