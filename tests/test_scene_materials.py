@@ -7,6 +7,7 @@ import zlib
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from pxr import Sdf, UsdUtils
 
 from renderer.errors import InvalidScene
 from renderer.scene import open_scene
@@ -315,3 +316,25 @@ def Camera "Plain"
     assert np.allclose(zoom.world[:3, 3], (0, 1, 10))
     plain = cameras["/Plain"]
     assert plain.focal_length == 50 and plain.projection == "perspective" and (plain.near, plain.far) == (1, 1000000)
+
+
+def test_texture_of_a_gprim_hidden_at_the_start_is_checked_at_open(tmp_path):
+    write_image(tmp_path / "tex" / "albedo.png", 8, 8)
+    body = TEXTURED.replace('rel material:binding = </Mat>', 'rel material:binding = </Mat>\n    token visibility.timeSamples = {0: "invisible", 5: "inherited"}')
+    with pytest.raises(InvalidScene, match="is 8x8, over the limit of 4"):
+        open_scene(write(tmp_path, body), max_texture_size=4)
+
+
+def test_texture_inside_a_usdz_package_is_copied_out(tmp_path):
+    write_image(tmp_path / "tex" / "albedo.png", 8, 4)
+    write(tmp_path, TEXTURED)
+    assert UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(tmp_path / "scene.usda")), str(tmp_path / "pkg.usdz"))
+    (tmp_path / "tex" / "albedo.png").unlink()  # only the packaged copy is left
+    scene = open_scene(str(tmp_path / "pkg.usdz"), asset_root=str(tmp_path))
+    texture = scene.evaluate(0).items[0].material.textures["diffuseColor"]
+    image = oiio.ImageInput.open(texture.file)
+    assert (image.spec().width, image.spec().height) == (8, 4)
+    image.close()
+    assert scene.problems == []
+    with pytest.raises(InvalidScene, match=r"pkg\.usdz\[tex/albedo\.png\] is 8x4"):
+        open_scene(str(tmp_path / "pkg.usdz"), max_texture_size=4)

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
+import weakref
+import zipfile
 
 import OpenImageIO as oiio
 from pxr import Ar, Usd
@@ -43,35 +47,68 @@ def asset_attribute_path(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> st
 
 class TextureCatalog:
     """Every texture file a scene uses, checked once: inside the scene folder, present, and with a
-    header no larger than `max_size` texels a side (read without decoding pixels)."""
+    header no larger than `max_size` texels a side (read without decoding pixels). A texture inside
+    a .usdz package is copied out to a folder that lives as long as the catalog."""
 
     def __init__(self, asset_root: str | None, max_size: int, problems: list[str]):
         self.asset_root = asset_root
         self.max_size = max_size
         self.problems = problems
-        self._usable: dict[str, bool] = {}
+        self._readable: dict[str, str | None] = {}
+        self._extracted: str | None = None
 
-    def check(self, path: str, where: str) -> bool:
-        """Refuse an escaping or oversized texture (InvalidScene); False for an unreadable one."""
-        if path in self._usable:
-            return self._usable[path]
-        confine(path, self.asset_root, f"texture of {where}")
-        usable = False
+    def check(self, path: str, where: str) -> str | None:
+        """The file to read for texture `path`, or None (a problem noted) when it cannot be read.
+        InvalidScene for a texture outside the scene folder or over the size limit."""
+        if path not in self._readable:
+            confine(path, self.asset_root, f"texture of {where}")
+            self._readable[path] = self._readable_file(path, where)
+        return self._readable[path]
+
+    def _readable_file(self, path: str, where: str) -> str | None:
         if "<UDIM>" in path:
             self.problems.append(f"{where}: UDIM texture {path} is not supported; rendered without it")
-        elif not os.path.isfile(outer_file(path)):
+            return None
+        if not os.path.isfile(outer_file(path)):
             self.problems.append(f"{where}: texture {path} not found; rendered without it")
-        else:
-            image = oiio.ImageInput.open(path)
-            if image is None:
-                self.problems.append(f"{where}: texture {path} is unreadable ({oiio.geterror()}); rendered without it")
-            else:
-                spec = image.spec()
-                image.close()
-                if max(spec.width, spec.height) > self.max_size:
-                    raise InvalidScene(
-                        f"texture {path} is {spec.width}x{spec.height}, over the limit of {self.max_size} texels a side"
-                    )
-                usable = True
-        self._usable[path] = usable
-        return usable
+            return None
+        file = self._extract(path, where) if path != outer_file(path) else path
+        if file is None:
+            return None
+        image = oiio.ImageInput.open(file)
+        if image is None:
+            self.problems.append(f"{where}: texture {path} is unreadable ({oiio.geterror()}); rendered without it")
+            return None
+        spec = image.spec()
+        image.close()
+        if max(spec.width, spec.height) > self.max_size:
+            raise InvalidScene(f"texture {path} is {spec.width}x{spec.height}, over the limit of {self.max_size} texels a side")
+        return file
+
+    def _extract(self, path: str, where: str) -> str | None:
+        """Copy "pkg.usdz[inner/tex.png]" out of its package. USDZ members are stored uncompressed,
+        so a member is never larger than the package; compressed or nested members are refused."""
+        package, member = Ar.SplitPackageRelativePathOuter(path)
+        try:
+            return self._copy_member(package, member, path, where)
+        except (zipfile.BadZipFile, OSError) as error:
+            self.problems.append(f"{where}: texture {path} cannot be read from its package ({error}); rendered without it")
+            return None
+
+    def _copy_member(self, package: str, member: str, path: str, where: str) -> str | None:
+        with zipfile.ZipFile(package) as archive:
+            try:
+                info = archive.getinfo(member)
+            except KeyError:
+                info = None
+            if info is None or info.compress_type != zipfile.ZIP_STORED:
+                why = "not in the package" if info is None else "compressed, which USDZ does not allow"
+                self.problems.append(f"{where}: texture {path} is {why}; rendered without it")
+                return None
+            if self._extracted is None:
+                self._extracted = tempfile.mkdtemp(prefix="usdz-textures-")
+                weakref.finalize(self, shutil.rmtree, self._extracted, ignore_errors=True)
+            target = os.path.join(self._extracted, f"{len(os.listdir(self._extracted))}{os.path.splitext(member)[1]}")
+            with archive.open(info) as source, open(target, "wb") as copy:
+                shutil.copyfileobj(source, copy)
+        return target

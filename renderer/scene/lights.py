@@ -62,8 +62,8 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
             rotation = rotation @ _POLE_Y_TO_Z
         file_attr = prim.GetAttribute("inputs:texture:file")
         file = asset_attribute_path(file_attr, time) if file_attr else None
-        if file is not None and not textures.check(file, path):
-            file = None
+        if file is not None:
+            file = textures.check(file, path)
         return Sky(
             path=path,
             radiance=tuple(float(c) for c in radiance),

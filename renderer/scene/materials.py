@@ -81,10 +81,8 @@ class MaterialReader:
         """The primvar the material's textures read as st (UsdPrimvarReader_float2 varname), "st" if none."""
         if material is None:
             return "st"
-        path = str(material.GetPath())
-        if path not in self._static and path not in self._uv_primvar:
-            self._read(material, Usd.TimeCode.Default())
-        return self._uv_primvar.get(path, "st")
+        self.read(material, Usd.TimeCode.Default())
+        return self._uv_primvar.get(str(material.GetPath()), "st")
 
     def _read(self, material: UsdShade.Material, time) -> Material:
         path = str(material.GetPath())
@@ -117,7 +115,8 @@ class MaterialReader:
         if file is None:
             self.problems.append(f"{where}: UsdUVTexture has no file; ignored")
             return None
-        if not self.textures.check(file, where):
+        file = self.textures.check(file, where)
+        if file is None:
             return None
         if output not in TEXTURE_CHANNELS:
             self.problems.append(f"{where}: texture output {output!r} is not one of {', '.join(TEXTURE_CHANNELS)}; rgb used")

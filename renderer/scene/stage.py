@@ -14,7 +14,7 @@ from ..errors import InvalidScene, NotFound
 from ..options import check_time
 from .assets import TextureCatalog, asset_attribute_path, confine
 from .frame import FrameBuilder, GeometryStore
-from .lights import light_type
+from .lights import light_type, read_light
 from .materials import MaterialReader
 from .probes import probe_info
 from .traversal import StageScanner
@@ -100,7 +100,19 @@ class StageScene:
         self._materials = MaterialReader(self._textures, self.problems)
         self._geometries = GeometryStore(self.problems, self.max_triangles)
         self._top = StageScanner(self._materials, self.problems).scan(self._stage.GetPseudoRoot())
+        self._check_textures()
         self._default_frame = self.evaluate(None)
+
+    def _check_textures(self) -> None:
+        """Read every bound material and dome light once, hidden ones included, so that a texture
+        is refused (outside the folder, too large) at open and never in the middle of a sequence."""
+        start = Usd.TimeCode(self.time_range[0])
+        for gprim in self._top.all_gprims():
+            if gprim.material is not None:
+                self._materials.read(gprim.material, start)
+        for prim in self._top.lights:
+            if light_type(prim) == "dome":
+                read_light(prim, np.eye(4), start, self.up_axis, self._textures)
 
     # -- opening ---------------------------------------------------------------------------------
 

@@ -50,6 +50,14 @@ class Subtree:
     lights: list[Usd.Prim] = field(default_factory=list)
     probes: list[Usd.Prim] = field(default_factory=list)
 
+    def all_gprims(self):
+        """Its gprims and, recursively, those of its instancers' prototypes."""
+        yield from self.gprims
+        for instancer in self.instancers:
+            for prototype in instancer.prototypes:
+                if prototype is not None:
+                    yield from prototype[1].all_gprims()
+
 
 def geometry_animated(prim: Usd.Prim) -> bool:
     return any(
