@@ -18,7 +18,7 @@ from .cubemap.capture import STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCaptu
 from .cubemap.prefilter import Prefilter
 from .errors import BadOption, NotFound
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
-from .gl.framebuffer import CubeTarget
+from .gl.framebuffer import CubeTarget, leave_framebuffers
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
 from .cubemap.sh import project_sh9
@@ -82,6 +82,7 @@ class FrameTarget:
         self.resolve_fbo = ctx.framebuffer([self.resolved])
 
     def release(self) -> None:
+        leave_framebuffers(self.fbo.ctx, [self.fbo, self.resolve_fbo])
         for obj in (self.fbo, self.resolve_fbo, self.color, self.depth, self.resolved):
             obj.release()
 
@@ -356,7 +357,8 @@ class RenderEngine:
                       "probe:prim": probe.path, **provenance_attributes(prov)}
         encode_start = time.perf_counter()
         files = write_bake(out_dir, levels, options.layout, options.format,
-                           "float" if options.float32 else "half", attributes)
+                           "float" if options.float32 else "half", attributes,
+                           exposure=render.exposure, tonemap=render.tonemap)
         timer.add("encode", (time.perf_counter() - encode_start) * 1e3)
         timer.finish()
         boxes = (probe.box_min, probe.box_max) if probe.box_min is not None else None

@@ -110,12 +110,28 @@ class CubeTarget:
         return color + texels * 4
 
     def release(self) -> None:
+        leave_framebuffers(self.ctx, [self.layered, *self.faces, *self._level_fbos.values()])
         for fbo in self._fbo_ids:
             self._raw.delete_framebuffer(fbo)
         self._fbo_ids.clear()
         if self.color is not None:
             self.color.release()
         self.depth.release()
+
+
+def leave_framebuffers(ctx: moderngl.Context, framebuffers) -> None:
+    """Bind a 1 x 1 idle framebuffer if one of `framebuffers` is bound: moderngl re-binds its
+    notion of the current framebuffer after creating another one, and re-binding a deleted
+    framebuffer name is GL_INVALID_OPERATION."""
+    current = ctx.fbo
+    if current is None or not any(current is fbo for fbo in framebuffers):
+        return
+    if not isinstance(ctx.extra, dict):
+        ctx.extra = {}
+    idle = ctx.extra.get("idle_framebuffer")
+    if idle is None:
+        idle = ctx.extra["idle_framebuffer"] = ctx.framebuffer([ctx.renderbuffer((1, 1))])
+    idle.use()
 
 
 def downsample_faces(faces: np.ndarray, size: int) -> np.ndarray:

@@ -48,6 +48,13 @@ def _rotation(world: np.ndarray) -> np.ndarray:
     return rotation
 
 
+def dome_texture(prim: Usd.Prim, time, textures: TextureCatalog) -> str | None:
+    """The readable file of a DomeLight's `inputs:texture:file` (checked by the catalog), or None."""
+    attr = prim.GetAttribute("inputs:texture:file")
+    file = asset_attribute_path(attr, time) if attr else None
+    return textures.check(file, str(prim.GetPath())) if file is not None else None
+
+
 def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: TextureCatalog) -> Light | Sky:
     """A supported light (see light_type) with `world` its local -> render-world matrix."""
     kind = light_type(prim)
@@ -60,14 +67,10 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
         pole_axis = prim.GetAttribute("poleAxis").Get(time) if prim.HasAttribute("poleAxis") else "Y"
         if pole_axis == "Z" or (pole_axis == "scene" and up_axis == "Z"):
             rotation = rotation @ _POLE_Y_TO_Z
-        file_attr = prim.GetAttribute("inputs:texture:file")
-        file = asset_attribute_path(file_attr, time) if file_attr else None
-        if file is not None:
-            file = textures.check(file, path)
         return Sky(
             path=path,
             radiance=tuple(float(c) for c in radiance),
-            texture_file=file,
+            texture_file=dome_texture(prim, time, textures),
             world_to_local=rotation.T.astype(np.float32),
         )
     scale = axis_scales(world)

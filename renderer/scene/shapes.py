@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pxr import UsdGeom
 
 from .mesh import GeometryArrays, SkipGprim
 

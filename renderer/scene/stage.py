@@ -14,7 +14,7 @@ from ..errors import InvalidScene, NotFound
 from ..options import check_time
 from .assets import TextureCatalog, asset_attribute_path, confine
 from .frame import FrameBuilder, GeometryStore
-from .lights import light_type, read_light
+from .lights import dome_texture, light_type
 from .materials import MaterialReader
 from .probes import probe_info
 from .traversal import StageScanner
@@ -112,7 +112,7 @@ class StageScene:
                 self._materials.read(gprim.material, start)
         for prim in self._top.lights:
             if light_type(prim) == "dome":
-                read_light(prim, np.eye(4), start, self.up_axis, self._textures)
+                dome_texture(prim, start, self._textures)
 
     # -- opening ---------------------------------------------------------------------------------
 
