@@ -338,3 +338,18 @@ def test_texture_inside_a_usdz_package_is_copied_out(tmp_path):
     assert scene.problems == []
     with pytest.raises(InvalidScene, match=r"pkg\.usdz\[tex/albedo\.png\] is 8x4"):
         open_scene(str(tmp_path / "pkg.usdz"), max_texture_size=4)
+
+
+@pytest.mark.parametrize(
+    "dome, local_of_render_down_z, local_of_render_up",
+    [
+        ("DomeLight", (0, 1, 0), (0, 0, 1)),  # the pole is the dome's local +Y: stage +Y, render -Z
+        ("DomeLight_1", (0, 0, -1), (0, 1, 0)),  # poleAxis "scene": the pole follows the stage's +Z up
+    ],
+)
+def test_dome_pole_in_a_z_up_stage(tmp_path, dome, local_of_render_down_z, local_of_render_up):
+    path = tmp_path / "scene.usda"
+    path.write_text(f'#usda 1.0\n(\nupAxis = "Z"\n)\ndef {dome} "Sky"\n{{\n}}\n')
+    sky = open_scene(str(path)).evaluate(0).sky
+    assert np.allclose(sky.world_to_local @ [0, 0, -1], local_of_render_down_z, atol=1e-6)
+    assert np.allclose(sky.world_to_local @ [0, 1, 0], local_of_render_up, atol=1e-6)

@@ -53,7 +53,7 @@ class GeometryStore:
             else:
                 arrays = build_shape(gprim.source, code)
         except (SkipGprim, TypeError, ValueError) as error:
-            self.problems.append(f"{gprim.key}: {error}; skipped")
+            self.problems.append(f"{gprim.prim.GetPath()}: {error}; skipped")
             return None
         self._last_version += 1
         return arrays.to_geometry(gprim.key, self._last_version)
