@@ -74,10 +74,6 @@ async def bake_manifest(bake_id: BakeId, services: ServicesDep):
             responses={200: {"content": {"image/x-exr": {}}, "description": "the face, EXR RGBA (half unless float32)"},
                        **error_responses(400, 401, 404)})
 async def bake_face(bake_id: BakeId, face: FaceName, services: ServicesDep):
-    manifest = services.bakes.manifest(bake_id)
-    if f"{face}.exr" not in manifest.get("files", []):
-        raise ApiError(404, f"bake {bake_id} has no EXR faces (format {manifest.get('format', '?')}); "
-                            f"see /v1/bakes/{bake_id}/files/{face}.png")
     return FileResponse(services.bakes.file(bake_id, f"{face}.exr"), media_type="image/x-exr")
 
 
