@@ -435,3 +435,33 @@ def test_scene_inside_its_root_opens(outside):
     assert len(open_scene(path, asset_root=str(outside / "scene")).evaluate(0).items) == 1
     with pytest.raises(InvalidScene, match="scene file .* is outside"):
         open_scene(str(outside / "secret.usda"), asset_root=str(outside / "scene"))
+
+
+def test_value_clips_outside_the_asset_root_are_refused(outside):
+    # the stage lists clip layers among its used layers
+    write(outside, 'over "Ball"\n{\n    double radius.timeSamples = {0: 3}\n}\n', name="clip.usda")
+    path = write(outside / "scene", """
+def Sphere "Ball" (
+    clips = {
+        dictionary default = {
+            asset[] assetPaths = [@../clip.usda@]
+            double2[] active = [(0, 0)]
+            string primPath = "/Ball"
+            double2[] times = [(0, 0)]
+        }
+    }
+)
+{
+}
+""")
+    with pytest.raises(InvalidScene, match=r"clip\.usda is outside the scene folder"):
+        open_scene(path, asset_root=str(outside / "scene"))
+    assert open_scene(path).evaluate(0).geometries["/Ball"].bounds_max[0] == pytest.approx(3)  # the clip applies
+
+
+def test_asset_arrays_are_anchored_to_their_layer(outside):
+    path = write(outside / "scene", 'def Xform "X"\n{\n    asset[] custom:files = [@./ok.png@, @../../etc/away.png@]\n}\n')
+    with pytest.raises(InvalidScene, match=r"asset /X.custom:files .*/etc/away\.png is outside"):
+        open_scene(path, asset_root=str(outside / "scene"))
+    path = write(outside / "scene", 'def Xform "X"\n{\n    asset[] custom:files = [@./ok.png@]\n}\n')
+    assert open_scene(path, asset_root=str(outside / "scene")).problems == []

@@ -9,7 +9,7 @@ import weakref
 import zipfile
 
 import OpenImageIO as oiio
-from pxr import Ar, Usd
+from pxr import Ar, Sdf, Usd
 
 from ..errors import InvalidScene
 
@@ -31,18 +31,26 @@ def confine(path: str, root: str | None, what: str) -> None:
         raise InvalidScene(f"{what} {path} is outside the scene folder {os.path.realpath(root)}")
 
 
-def asset_attribute_path(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> str | None:
-    """Absolute path of an asset-valued attribute: USD's resolved path, or, for a file that does not
-    exist, the authored path anchored to the layer that authored it."""
+def asset_paths(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> list[str]:
+    """Absolute paths of an asset or asset[] attribute's value: USD's resolved path, or, for a file
+    that does not exist, the authored path anchored to the layer that authored it."""
     value = attr.Get(time)
-    if value is None or not value.path:
-        return None
-    if value.resolvedPath:
-        return value.resolvedPath
+    assets = [value] if isinstance(value, Sdf.AssetPath) else list(value or [])
     stack = attr.GetPropertyStack(time)
-    if stack and not os.path.isabs(value.path):
-        return stack[0].layer.ComputeAbsolutePath(value.path)
-    return value.path
+    paths = []
+    for asset in assets:
+        if asset.resolvedPath:
+            paths.append(asset.resolvedPath)
+        elif asset.path:
+            anchored = stack and not os.path.isabs(asset.path)
+            paths.append(stack[0].layer.ComputeAbsolutePath(asset.path) if anchored else asset.path)
+    return paths
+
+
+def asset_attribute_path(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> str | None:
+    """The absolute path of an asset-valued attribute (see asset_paths), None when empty."""
+    paths = asset_paths(attr, time)
+    return paths[0] if paths else None
 
 
 class TextureCatalog:

@@ -12,7 +12,7 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdUtils
 
 from ..errors import InvalidScene, NotFound
 from ..options import check_time
-from .assets import TextureCatalog, asset_attribute_path, confine
+from .assets import TextureCatalog, asset_paths, confine
 from .frame import FrameBuilder, GeometryStore
 from .lights import dome_texture, light_type
 from .materials import MaterialReader
@@ -141,17 +141,9 @@ class StageScene:
                     self._confine_asset_attribute(attr)
 
     def _confine_asset_attribute(self, attr: Usd.Attribute) -> None:
-        times = [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]
-        for time in times:
-            if attr.GetTypeName() == Sdf.ValueTypeNames.Asset:
-                path = asset_attribute_path(attr, time)
-                if path:
-                    confine(path, self.asset_root, f"asset {attr.GetPath()}")
-            else:
-                for value in attr.Get(time) or []:
-                    path = value.resolvedPath or value.path
-                    if path:
-                        confine(path, self.asset_root, f"asset {attr.GetPath()}")
+        for time in [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]:
+            for path in asset_paths(attr, time):
+                confine(path, self.asset_root, f"asset {attr.GetPath()}")
 
     def _read_up_axis(self) -> str:
         axis = str(UsdGeom.GetStageUpAxis(self._stage))
