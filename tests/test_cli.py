@@ -1,0 +1,112 @@
+"""The command line: bad inputs end in exit code 2 and one line naming the problem; good ones work."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from renderer.encode import read_image
+
+REPO = Path(__file__).resolve().parents[1]
+SHOWCASE = REPO / "scenes" / "reflections_showcase.usda"
+ROOM = REPO / "scenes" / "mirror_room.usda"
+
+
+def run_cli(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    env = dict(os.environ, EGL_PLATFORM="surfaceless")
+    return subprocess.run([sys.executable, "-m", "renderer", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=REPO, env=env)
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess, *words: str) -> None:
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, f"expected one line, got: {result.stderr!r}"
+    assert "Traceback" not in result.stderr
+    for word in words:
+        assert word.lower() in lines[0].lower(), lines[0]
+
+
+@pytest.fixture(scope="module")
+def bad_files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bad")
+    (folder / "not_usd.usda").write_text("this is not a USD layer\n{[(\n")
+    crate = (REPO / "scenes" / "assets" / "stress_assets.usdc").read_bytes()
+    (folder / "truncated.usdc").write_bytes(crate[: len(crate) // 3])
+    text = ROOM.read_text()
+    (folder / "truncated.usda").write_text(text[: len(text) // 2])
+    return folder
+
+
+@pytest.mark.parametrize("args, words", [
+    (("render", "/no/such/scene.usda", "--out", "OUT.png"), ("not found", "/no/such/scene.usda")),
+    (("render", str(ROOM), "--width", "0", "--out", "OUT.png"), ("width",)),
+    (("render", str(ROOM), "--width", "100000", "--out", "OUT.png"), ("width",)),
+    (("render", str(ROOM), "--time", "nan", "--out", "OUT.png"), ("time", "finite")),
+    (("render", str(ROOM), "--time", "inf", "--out", "OUT.png"), ("time", "finite")),
+    (("render", str(ROOM), "--camera", "/World/NoSuchCamera", "--out", "OUT.png"), ("/World/NoSuchCamera",)),
+    (("render", str(ROOM), "--reflections", "shiny", "--out", "OUT.png"), ("reflections",)),
+    (("render", str(ROOM), "--bounces", "9", "--out", "OUT.png"), ("bounces",)),
+    (("render", str(ROOM), "--out", "OUT.jpg"), (".png or .exr",)),
+    (("bake", str(ROOM), "--probe", "/World/Nope", "--out", "OUTDIR"), ("/World/Nope",)),
+    (("bake", str(ROOM), "--position", "1,2", "--out", "OUTDIR"), ("position",)),
+    (("bake", str(ROOM), "--layout", "latlong", "--format", "png", "--probe", "/World/RoomProbe", "--out", "OUTDIR"), ("EXR only",)),
+    (("info", "/no/such.usda"), ("not found",)),
+    (("frobnicate",), ("invalid choice",)),
+])
+def test_bad_arguments_exit_2_with_one_line(args, words, tmp_path):
+    args = tuple(str(tmp_path / a) if a in ("OUT.png", "OUT.jpg", "OUTDIR") else a for a in args)
+    assert_one_line_error(run_cli(*args), *words)
+
+
+@pytest.mark.parametrize("name, words", [("not_usd.usda", ("not_usd.usda",)), ("truncated.usdc", ("truncated.usdc",)),
+                                         ("truncated.usda", ("truncated.usda",))])
+def test_unreadable_usd_exits_2_naming_the_file(bad_files, name, words, tmp_path):
+    assert_one_line_error(run_cli("render", str(bad_files / name), "--out", str(tmp_path / "x.png")), *words)
+
+
+def test_time_outside_the_range_renders_held_values_and_says_so(tmp_path):
+    stats_path = tmp_path / "stats.json"
+    result = run_cli("render", str(SHOWCASE), "--time", "1000", "--width", "96", "--height", "54", "--reflections", "sky",
+                     "--out", str(tmp_path / "held.exr"), "--stats", str(stats_path))
+    assert result.returncode == 0, result.stderr
+    stats = json.loads(stats_path.read_text())
+    assert stats["time_held"] is True and stats["time"] == 1000.0
+    image, attributes = read_image(tmp_path / "held.exr")
+    assert image.shape == (54, 96, 4)
+
+
+def test_render_writes_png_and_stats_with_every_phase(tmp_path):
+    stats_path = tmp_path / "stats.json"
+    result = run_cli("render", str(ROOM), "--width", "128", "--height", "72", "--probe-size", "32", "--strategy", "gs",
+                     "--repeat", "2", "--out", str(tmp_path / "room.png"), "--stats", str(stats_path))
+    assert result.returncode == 0, result.stderr
+    stats = json.loads(stats_path.read_text())
+    assert set(stats["phases_ms"]) >= {"load", "animate", "capture", "shade", "readback", "encode"}
+    assert stats["strategy"] == "gs" and stats["repeat"] == 2 and "llvmpipe" in stats["gl_renderer"] or stats["gl_renderer"]
+    assert stats["captured_faces"]["/World/RoomProbe"] == ["px", "nx", "py", "ny", "pz", "nz"]
+    image, _ = read_image(tmp_path / "room.png")
+    assert image.shape[:2] == (72, 128)
+
+
+def test_sequence_writes_one_file_per_time_code(tmp_path):
+    stats_path = tmp_path / "stats.json"
+    result = run_cli("render", str(SHOWCASE), "--time", "0:2:1", "--width", "64", "--height", "36", "--probe-size", "16",
+                     "--out", str(tmp_path / "seq" / "frame_%04d.exr"), "--stats", str(stats_path))
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["frame_0000.exr", "frame_0001.exr", "frame_0002.exr"]
+    stats = json.loads(stats_path.read_text())
+    assert [s["time"] for s in stats] == [0.0, 1.0, 2.0]
+
+
+def test_info_prints_the_scene_as_json():
+    result = run_cli("info", str(ROOM))
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert {"time_range", "fps", "up_axis", "cameras", "lights", "probes", "reflective", "triangles"} <= set(info)
+    assert [p["path"] for p in info["probes"]] == ["/World/RoomProbe"]
