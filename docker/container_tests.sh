@@ -2,7 +2,7 @@
 # Container tests: build the image, run it, and check it from outside —
 #   api_tests pass against it (server_control tests deselected), it runs as a non-root user,
 #   /readyz reports a GL renderer, moderngl opens an EGL 4.3 context as that user, and
-#   `docker stop` lets an in-flight render finish with 200 before the container exits 0.
+#   `docker stop` lets an in-flight render finish with 200 before the container exits.
 # Prints the image size and build time. Always removes the containers, volumes and images it made;
 # a Docker engine it started itself is stopped by its PID and the host's network is left as found
 # (that engine runs with --iptables=false --ip-forward=false, builds use the host network, and the
@@ -34,8 +34,7 @@ log() { echo "[container] $*"; }
 
 # iptables rules, forwarding sysctls and link names: what an engine started here must leave as found.
 network_state() {
-  { iptables-save 2>/dev/null | grep -v -e '^#' -e '^:' | sed 's/\[[0-9]*:[0-9]*\]//' || true
-    iptables -S FORWARD 2>/dev/null | head -n 1 || true
+  { iptables-save 2>/dev/null | grep -v '^#' | sed 's/ \[[0-9]*:[0-9]*\]$//' || true
     cat /proc/sys/net/ipv4/ip_forward /proc/sys/net/bridge/bridge-nf-call-iptables 2>/dev/null || true
     ip -o link show 2>/dev/null | awk -F': ' '{print $2}' | sort || true
   }
@@ -54,15 +53,18 @@ cleanup() {
     for _ in $(seq 60); do kill -0 "$dockerd_pid" 2>/dev/null || break; sleep 0.5; done
     kill -0 "$dockerd_pid" 2>/dev/null && kill -9 "$dockerd_pid"
     ip link delete docker0 2>/dev/null
-    # Only present if the engine ignored --iptables=false (a daemon.json of its own, say).
-    for table in filter nat; do
-      iptables -t "$table" -S 2>/dev/null | grep -e '-j DOCKER' -e 'docker0' | grep '^-A' \
-        | sed 's/^-A/-D/' | while read -r rule; do eval "iptables -t $table $rule"; done
-      for chain in DOCKER DOCKER-ISOLATION-STAGE-1 DOCKER-ISOLATION-STAGE-2 DOCKER-USER; do
-        iptables -t "$table" -F "$chain" 2>/dev/null && iptables -t "$table" -X "$chain" 2>/dev/null
+    # Only there if the engine ignored --iptables=false (a daemon.json of its own, say); listing
+    # or changing chains when there are none would create an empty table that was not there before.
+    if iptables-save 2>/dev/null | grep -q DOCKER; then
+      for table in filter nat; do
+        iptables -t "$table" -S | grep '^-A' | grep -e '-j DOCKER' -e 'docker0' \
+          | sed 's/^-A/-D/' | while read -r rule; do eval "iptables -t $table $rule"; done
+        for chain in DOCKER DOCKER-ISOLATION-STAGE-1 DOCKER-ISOLATION-STAGE-2 DOCKER-USER; do
+          iptables -t "$table" -F "$chain" 2>/dev/null && iptables -t "$table" -X "$chain"
+        done
       done
-    done
-    iptables -P FORWARD ACCEPT 2>/dev/null
+      iptables -P FORWARD ACCEPT
+    fi
     rm -rf "$RUN_DIR"
     if [ "$(network_state)" != "$network_before" ]; then
       echo "[container] network settings differ from before the engine started:" >&2
@@ -118,7 +120,7 @@ else
 fi
 
 # --- image --------------------------------------------------------------------------------------
-DOCKER="$DOCKER" PROBE_DOCKER_CACHE="$CACHE_DIR" docker/build_base_image.sh
+env DOCKER="$DOCKER" PROBE_DOCKER_CACHE="$CACHE_DIR" docker/build_base_image.sh
 build_secret=()
 [ -s "$CA_BUNDLE" ] && build_secret=(--secret "id=ca,src=$CA_BUNDLE")
 build_start=$SECONDS
@@ -134,8 +136,9 @@ container=$("$DOCKER" run -d --label "$RUN_ID" --publish "127.0.0.1:$port:8000" 
   -e PROBE_WORKERS=1 -e PROBE_QUEUE_SIZE=4 -e PROBE_DEADLINE_S=60 "$IMAGE")
 started=$SECONDS
 until [ "$("$DOCKER" inspect -f '{{.State.Health.Status}}' "$container")" = healthy ]; do
-  if [ "$("$DOCKER" inspect -f '{{.State.Running}}' "$container")" != true ] || ((SECONDS - started > 180)); then
-    "$DOCKER" logs --tail 30 "$container" >&2
+  if [ "$("$DOCKER" inspect -f '{{.State.Running}}' "$container")" != true ] || ((SECONDS - started > 120)); then
+    "$DOCKER" logs "$container" 2>&1 | grep -v '"service.access"' | tail -n 20 >&2
+    "$DOCKER" inspect -f '{{with .State.Health}}{{range .Log}}{{.Output}}{{end}}{{end}}' "$container" | tail -n 3 >&2
     echo "[container] the service did not become healthy" >&2
     exit 1
   fi
@@ -163,9 +166,8 @@ API_URL=$API_URL "$PYTHON" -m pytest -q -p no:cacheprovider api_tests -m "not se
 "$PYTHON" - "$API_URL" "$DOCKER" "$container" <<'EOF'
 import json, subprocess, sys, threading, time, urllib.request
 api_url, docker, container = sys.argv[1:]
-scene = json.load(urllib.request.urlopen(api_url + "/v1/scenes", timeout=10))["scenes"][0]["name"]
-body = json.dumps({"scene": scene, "format": "png",
-                   "render": {"width": 1920, "height": 1080, "bounces": 4, "probe_size": 512}}).encode()
+body = json.dumps({"scene": "reflections_showcase", "format": "png",
+                   "width": 1920, "height": 1080, "bounces": 4, "probe_size": 512}).encode()
 outcome = {}
 
 def render():
@@ -183,8 +185,9 @@ exit_code = subprocess.run([docker, "inspect", "-f", "{{.State.ExitCode}}", cont
                            check=True, capture_output=True, text=True).stdout.strip()
 assert outcome.get("status") == 200 and outcome["size"] > 0, f"in-flight render lost: {outcome}"
 assert outcome["done"] > stop_sent, "the render finished before docker stop was sent: make it heavier"
-assert exit_code == "0", f"container exited with {exit_code}"
+# 143: the server re-raises the SIGTERM it drained on (uvicorn does); 137 would be SIGKILL after the timeout.
+assert exit_code in ("0", "143"), f"container exited with {exit_code}"
 print(f"[container] docker stop: in-flight render answered 200 ({outcome['size']} bytes) "
-      f"{outcome['done'] - stop_sent:.1f} s after stop was sent; exit code 0")
+      f"{outcome['done'] - stop_sent:.1f} s after stop was sent; exit code {exit_code}")
 EOF
 log "all container checks passed"
