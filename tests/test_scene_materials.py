@@ -353,3 +353,12 @@ def test_dome_pole_in_a_z_up_stage(tmp_path, dome, local_of_render_down_z, local
     sky = open_scene(str(path)).evaluate(0).sky
     assert np.allclose(sky.world_to_local @ [0, 0, -1], local_of_render_down_z, atol=1e-6)
     assert np.allclose(sky.world_to_local @ [0, 1, 0], local_of_render_up, atol=1e-6)
+
+
+def test_animated_material_inputs_are_read_at_the_time(tmp_path):
+    body = TEXTURED.replace("color3f inputs:emissiveColor = (1, 2, 3)", "color3f inputs:emissiveColor.timeSamples = {0: (0, 0, 0), 10: (10, 0, 0)}")
+    scene = open_scene(write(tmp_path, body))
+    assert scene.evaluate(0).items[0].material.emissive == (0, 0, 0)
+    assert scene.evaluate(4).items[0].material.emissive == pytest.approx((4, 0, 0))
+    static = open_scene(write(tmp_path, TEXTURED, name="static.usda"))
+    assert static.evaluate(0).items[0].material is static.evaluate(4).items[0].material

@@ -72,6 +72,9 @@ class _Resolved:
 
 
 class FrameBuilder:
+    """Builds one SceneFrame: walks the scanned stage with transforms, visibility and instancer
+    arrays at the time, reusing the stage-lifetime geometry store and material reader."""
+
     def __init__(
         self,
         time: float,

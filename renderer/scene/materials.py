@@ -62,6 +62,7 @@ class MaterialReader:
         self.textures = textures
         self.problems = problems
         self._static: dict[str, Material] = {}
+        self._animated: set[str] = set()
         self._uv_primvar: dict[str, str] = {}
 
     def bound_material(self, prim: Usd.Prim) -> UsdShade.Material | None:
@@ -73,7 +74,11 @@ class MaterialReader:
         if path in self._static:
             return self._static[path]
         result = self._read(material, time)
-        if not any(a.ValueMightBeTimeVarying() for p in Usd.PrimRange(material.GetPrim()) for a in p.GetAttributes()):
+        if path in self._animated:
+            return result
+        if any(a.ValueMightBeTimeVarying() for p in Usd.PrimRange(material.GetPrim()) for a in p.GetAttributes()):
+            self._animated.add(path)
+        else:
             self._static[path] = result
         return result
 
