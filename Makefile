@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 export EGL_PLATFORM ?= surfaceless
 
-.PHONY: setup system-deps venv serve test test-unit test-api scenes bench clean
+.PHONY: setup system-deps venv serve test test-unit test-api test-container scenes bench clean
 
 setup: system-deps venv
 
@@ -27,8 +27,19 @@ scenes: venv
 serve: setup
 	$(PY) -m service
 
+# Every test: renderer unit tests, API tests against a local server, then the container tests.
 test: setup
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -p no:cacheprovider tests api_tests
+	bash docker/container_tests.sh
+
+test-unit: setup
+	$(PY) -m pytest -q -p no:cacheprovider tests
+
+test-api: setup
+	$(PY) -m pytest -q -p no:cacheprovider api_tests
+
+test-container: setup
+	bash docker/container_tests.sh
 
 clean:
 	rm -rf $(VENV) test-artifacts .pytest_cache

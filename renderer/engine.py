@@ -129,6 +129,9 @@ class RenderEngine:
         probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.base.read_faces())
         loaded = LoadedScene(stage, mtime, GpuScene(self.ctx), sky, probes)
         self.scenes[path] = loaded
+        if first.probes:
+            # `auto` is measured once per scene and GL renderer, here, outside any frame's time
+            self._choose_auto_strategy(loaded, first)
         self._enforce_cache_budget()
         check_gl(self.ctx, f"load {Path(path).name}")
         return loaded
@@ -198,6 +201,8 @@ class RenderEngine:
             "phases_ms": phases,
             "gpu_ms": {k: round(v, 3) for k, v in gpu_ms.items()},
             "strategy": strategy,
+            "strategy_requested": options.strategy,
+            "auto_strategy_ms": {k: round(v, 3) for k, v in loaded.auto_timings.items()},
             "gl_renderer": self.gl_renderer,
             "captured_faces": captured,
             "time": frame.time,
@@ -228,11 +233,14 @@ class RenderEngine:
         if options.strategy != "auto":
             return options.strategy
         if loaded.auto_strategy is None:
-            loaded.auto_timings = self._measure_strategies(loaded, frame, options)
-            loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.get)
+            self._choose_auto_strategy(loaded, frame)
         return loaded.auto_strategy
 
-    def _measure_strategies(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> dict[str, float]:
+    def _choose_auto_strategy(self, loaded: LoadedScene, frame: SceneFrame) -> None:
+        loaded.auto_timings = self._measure_strategies(loaded, frame)
+        loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.get)
+
+    def _measure_strategies(self, loaded: LoadedScene, frame: SceneFrame, lighting: str = "lights") -> dict[str, float]:
         """Capture the scene around its first probe (or its centre) at a small face size with each
         strategy, interleaved, and keep the medians (ms)."""
         loaded.gpu.sync(frame)
@@ -241,10 +249,10 @@ class RenderEngine:
         env = self._environment(loaded, frame, position, None)
         draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items])
         for strategy in STRATEGIES:
-            self.forward.get(STRATEGY_TARGET[strategy], "sky", options.lighting)
+            self.forward.get(STRATEGY_TARGET[strategy], "sky", lighting)
 
         def run(strategy: str) -> None:
-            self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", options.lighting)
+            self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)
             self.ctx.finish()
 
         try:
