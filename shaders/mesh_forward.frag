@@ -37,4 +37,9 @@ void main() {
     color += albedo * INV_PI * evaluateIrradiance(P, N);
     color += specularWeight * evaluateReflection(P, R, m.roughness);
     fragColor = vec4(color * m.opacity, m.opacity);
+#if DEBUG_VIEW == 1
+    fragColor = vec4(debugProbeWeights(P), 1.0);
+#elif DEBUG_VIEW == 2
+    fragColor = vec4(debugProbeCoverage(P, R), 1.0);
+#endif
 }

@@ -28,6 +28,7 @@ uniform vec3 u_probeInfluenceMax[MAX_DRAW_PROBES];
 uniform float u_probeBlend[MAX_DRAW_PROBES];
 uniform int u_probePriority[MAX_DRAW_PROBES];
 uniform vec3 u_probeSH[MAX_DRAW_PROBES * 9];
+uniform vec3 u_probeDebugColor[MAX_DRAW_PROBES];      // debug views: one colour per probe
 
 float probeFalloff(int i, vec3 P) {
     if (u_probeHasInfluence[i] == 0) return 1.0;
@@ -126,4 +127,30 @@ vec3 evaluateIrradiance(vec3 P, vec3 N) {
 #else
     return skyE;
 #endif
+}
+
+// Debug views (DEBUG_VIEW 1): each probe's weight painted in its colour, the sky's share in grey.
+vec3 debugProbeWeights(vec3 P) {
+    float weights[MAX_DRAW_PROBES];
+    float skyWeight = probeWeights(P, weights);
+    vec3 color = vec3(0.15) * skyWeight;
+    for (int i = 0; i < u_probeCount; ++i) color += weights[i] * u_probeDebugColor[i];
+    return color;
+}
+
+// Debug view (DEBUG_VIEW 2): the weighted coverage a that the reflection along R' sees;
+// white where a probe saw geometry, black where the sky shows through.
+vec3 debugProbeCoverage(vec3 P, vec3 R) {
+    float weights[MAX_DRAW_PROBES];
+    probeWeights(P, weights);
+    float coverage = 0.0;
+    for (int i = 0; i < u_probeCount; ++i) {
+#if REFLECTION_MODE == REFLECTION_PARALLAX
+        vec3 dir = boxProjectedDirection(i, P, R);
+#else
+        vec3 dir = R;
+#endif
+        coverage += weights[i] * sampleProbe(i, dir, 0.0).a;
+    }
+    return vec3(coverage);
 }

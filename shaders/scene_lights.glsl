@@ -16,6 +16,7 @@ uniform vec3 u_lightPos[MAX_LIGHTS];
 uniform vec3 u_lightDir[MAX_LIGHTS];       // the way light travels
 uniform vec3 u_lightRadiance[MAX_LIGHTS];
 uniform vec3 u_lightSize[MAX_LIGHTS];      // sphere: (r, -, -), rect: (w, h, -)
+uniform vec2 u_lightResponse[MAX_LIGHTS];  // UsdLux inputs:diffuse, inputs:specular multipliers
 uniform int u_shadowLight;                 // index of the shadowed distant light, -1 for none
 uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
@@ -36,7 +37,7 @@ float distantShadow(vec3 P, vec3 N, vec3 L) {
     return 0.25 * lit;
 }
 
-vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha) {
+vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha, vec2 response) {
     vec3 H = normalize(V + L);
     float NoL = saturate(dot(N, L));
     float NoV = max(dot(N, V), 1e-4);
@@ -44,7 +45,7 @@ vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha) {
     float VoH = saturate(dot(V, H));
     vec3 F = F_Schlick(m.F0, VoH);
     vec3 specular = F * (D_GGX(NoH, alpha) * V_SmithGGX(NoV, NoL, alpha));
-    return m.albedo * INV_PI + specular;
+    return response.x * m.albedo * INV_PI + response.y * specular;
 }
 
 vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
@@ -74,7 +75,7 @@ vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
         }
         float NoL = dot(N, L);
         if (NoL <= 0.0) continue;
-        total += brdfTerm(m, N, V, L, lobeAlpha) * E * NoL;
+        total += brdfTerm(m, N, V, L, lobeAlpha, u_lightResponse[i]) * E * NoL;
     }
     return total;
 }

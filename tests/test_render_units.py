@@ -61,3 +61,15 @@ def test_world_point_projects_to_the_pixel_the_usd_camera_model_predicts(engine,
     assert rows.size > 0, "marker not visible"
     centroid = (float(np.average(cols + 0.5, weights=weights[rows, cols])), float(np.average(rows + 0.5, weights=weights[rows, cols])))
     assert abs(centroid[0] - expected[0]) <= 1.0 and abs(centroid[1] - expected[1]) <= 1.0, (centroid, expected)
+
+
+def test_light_diffuse_multiplier_scales_lambert_response(engine, tmp_path):
+    """UsdLux inputs:diffuse = 0.25 on the light quarters the 1/pi Lambert radiance."""
+    stage = new_stage(tmp_path / "half.usda")
+    plane = quad(stage, "/World/Plane", (0.0, 0.0, 0.0), 2.0, "z")
+    bind(plane, preview_material(stage, "/World/White", diffuseColor=(1.0, 1.0, 1.0), ior=1.0))
+    distant_light(stage, "/World/Sun", (0.0, 0.0, 0.0), intensity=1.0).CreateDiffuseAttr(0.25)
+    camera(stage, "/World/Camera", (1.5, 0.8, 4.0), rotate_xyz=(-10.0, 20.0, 0.0))
+    stage.Save()
+    result = engine.render(str(tmp_path / "half.usda"), RenderOptions(width=160, height=90, reflections="sky", msaa=1))
+    assert np.allclose(result.image[40:50, 70:90, :3], 0.25 / math.pi, rtol=0.02)

@@ -150,6 +150,7 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
     _set_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
     _set_array(program, "u_lightSize", [(l.radius if l.type == "sphere" else l.width, l.height, 0.0) for l in lights],
                MAX_LIGHTS, (0.0, 0.0, 0.0))
+    _set_array(program, "u_lightResponse", [(l.diffuse, l.specular) for l in lights], MAX_LIGHTS, (1.0, 1.0))
     env.sky_cube.use(UNIT_SKY)
     _set(program, "u_skyLevels", float(env.sky_levels))
     _set_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], 9, (0.0, 0.0, 0.0))

@@ -53,7 +53,8 @@ class SkyEnvironment:
         programs.to_cube_vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
         if latlong is not None:
             latlong.release()
-        self.sh = project_sh9(downsample_faces(self.base.read_faces(), SH_FACE_SIZE))
+        # the dome's diffuse lighting, scaled by its inputs:diffuse
+        self.sh = project_sh9(downsample_faces(self.base.read_faces(), SH_FACE_SIZE)) * (sky.diffuse if sky else 1.0)
         self.filtered: CubeTarget | None = None
 
     @property

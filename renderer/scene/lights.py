@@ -48,6 +48,13 @@ def _rotation(world: np.ndarray) -> np.ndarray:
     return rotation
 
 
+def _multiplier(api: UsdLux.LightAPI, name: str, time) -> float:
+    """inputs:diffuse / inputs:specular (UsdLux default 1)."""
+    attr = api.GetDiffuseAttr() if name == "diffuse" else api.GetSpecularAttr()
+    value = attr.Get(time) if attr else None
+    return 1.0 if value is None else float(value)
+
+
 def dome_texture(prim: Usd.Prim, time, textures: TextureCatalog) -> str | None:
     """The readable file of a DomeLight's `inputs:texture:file` (checked by the catalog), or None."""
     attr = prim.GetAttribute("inputs:texture:file")
@@ -71,6 +78,7 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
             path=path,
             radiance=tuple(float(c) for c in radiance),
             texture_file=dome_texture(prim, time, textures),
+            diffuse=_multiplier(api, "diffuse", time),
             world_to_local=rotation.T.astype(np.float32),
         )
     scale = axis_scales(world)
@@ -81,6 +89,8 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
         position=tuple(float(c) for c in transform_points(world, np.zeros((1, 3)))[0]),
         direction=tuple(float(c) for c in transform_direction(world, (0.0, 0.0, -1.0))),
         world=world.astype(np.float32),
+        diffuse=_multiplier(api, "diffuse", time),
+        specular=_multiplier(api, "specular", time),
     )
     if kind == "sphere":
         light.radius = float(UsdLux.SphereLight(prim).GetRadiusAttr().Get(time) * scale.mean())

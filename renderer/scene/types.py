@@ -112,6 +112,8 @@ class Light:
     width: float = 1.0  # rect light size, world units
     height: float = 1.0
     angle: float = 0.53  # distant light angular diameter, degrees
+    diffuse: float = 1.0  # UsdLux inputs:diffuse / inputs:specular multipliers
+    specular: float = 1.0
     world: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
 
 
@@ -122,6 +124,7 @@ class Sky:
     path: str
     radiance: Vec3  # color * intensity * 2^exposure
     texture_file: str | None = None
+    diffuse: float = 1.0  # UsdLux inputs:diffuse: scales the dome's diffuse lighting (its SH9)
     # world -> dome-local rotation (3x3) applied to a direction before the lat-long lookup
     world_to_local: np.ndarray = field(default_factory=lambda: np.eye(3, dtype=np.float32))
 
