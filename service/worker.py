@@ -21,6 +21,8 @@ from pathlib import Path
 
 log = logging.getLogger("service.worker")
 
+NEARLY_FULL_BYTES = 16 * 1024 * 1024
+
 
 @dataclass(frozen=True)
 class WorkerConfig:
@@ -94,12 +96,21 @@ class JobRunner:
         except RenderError as error:
             return "error", _error_fields(error)
         except OSError as error:
-            if error.errno == errno.ENOSPC:
-                return "error", {"category": "no_space", "message": f"no space left to write {error.filename or 'the result'}",
-                                 "problems": []}
+            if error.errno == errno.ENOSPC or (kind == "bake" and _nearly_full(payload["out_dir"])):
+                return "error", {"category": "no_space", "message": f"no space left on the device: {error}", "problems": []}
             return "error", _unexpected(self.config.index, kind, error)
         except Exception as error:  # a renderer bug: reported, and the worker carries on
             return "error", _unexpected(self.config.index, kind, error)
+
+
+def _nearly_full(folder: str) -> bool:
+    """Image writers report a full disk as a plain write failure (no errno): call a failed write on a
+    device with under NEARLY_FULL_BYTES left a full disk."""
+    try:
+        usage = os.statvfs(folder)
+    except OSError:
+        return False
+    return usage.f_bavail * usage.f_frsize < NEARLY_FULL_BYTES
 
 
 def _unexpected(worker_index: int, kind: str, error: Exception) -> dict:
