@@ -131,9 +131,11 @@ log "image built in $((SECONDS - build_start)) s, size $("$DOCKER" image inspect
 # --- service ------------------------------------------------------------------------------------
 port=$(free_port)
 readonly API_URL=http://127.0.0.1:$port
+# The settings api_tests/conftest.py gives its own session server (SESSION_SETTINGS).
 container=$("$DOCKER" run -d --label "$RUN_ID" --publish "127.0.0.1:$port:8000" \
   --health-interval 2s --health-start-period 120s \
-  -e PROBE_WORKERS=1 -e PROBE_QUEUE_SIZE=4 -e PROBE_DEADLINE_S=60 "$IMAGE")
+  -e PROBE_WORKERS=1 -e PROBE_QUEUE_SIZE=16 -e PROBE_DEADLINE_S=120 -e PROBE_MAX_UPLOAD_BYTES=4194304 \
+  "$IMAGE")
 started=$SECONDS
 until [ "$("$DOCKER" inspect -f '{{.State.Health.Status}}' "$container")" = healthy ]; do
   if [ "$("$DOCKER" inspect -f '{{.State.Running}}' "$container")" != true ] || ((SECONDS - started > 120)); then
