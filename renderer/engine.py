@@ -26,8 +26,9 @@ from .encode import write_bake
 from .gl.framebuffer import downsample_faces
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions, RenderOptions
-from .passes.forward import (TARGET_FRAME, DummyTextures, Environment, ForwardPrograms, ShadowInfo,
+from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPrograms, ShadowInfo,
                              bind_environment, bind_item, gl_matrix)
+from .passes.debug import ProbeBoxesPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes import SH_FACE_SIZE, ProbeSystem, composite_sky
@@ -102,6 +103,7 @@ class RenderEngine:
         self.prefilter = Prefilter(self.ctx)
         self.capture = CubeCapture(self.ctx, self.forward, self.dummy)
         self.shadow = DistantShadowPass(self.ctx)
+        self.boxes = ProbeBoxesPass(self.ctx)
         self.queries = QueryPool(self.ctx)
         self.scenes: OrderedDict[str, LoadedScene] = OrderedDict()
         self._frame_target: FrameTarget | None = None
@@ -224,7 +226,7 @@ class RenderEngine:
 
     def _prepare_programs(self, options: RenderOptions, strategy: str) -> None:
         """Compile what this frame needs before its clock starts (frame_ms excludes compilation)."""
-        self.forward.get(TARGET_FRAME, options.reflections, options.lighting)
+        self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options))
         if options.reflections in PROBE_MODES:
             for mode in {"sky", options.reflections}:
                 self.forward.get(STRATEGY_TARGET[strategy], mode, options.lighting)
@@ -302,7 +304,7 @@ class RenderEngine:
         target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
-        program = self.forward.get(TARGET_FRAME, options.reflections, options.lighting)
+        program = self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options))
         bind_environment(program, self._environment(loaded, frame, view.eye, shadow))
         program["u_viewProj"].value = gl_matrix(view.view_projection)
         use_probes = options.reflections in PROBE_MODES
@@ -320,6 +322,8 @@ class RenderEngine:
             set_draw_state(ctx, draw.item)
             bind_item(program, draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
+        if options.debug == "boxes":
+            self.boxes.draw(frame.probes, view.view_projection)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
 
@@ -422,10 +426,15 @@ class RenderEngine:
             self.evict(path)
         if self._frame_target is not None:
             self._frame_target.release()
-        for owner in (self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
+        for owner in (self.boxes, self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()
+
+
+def shader_debug_view(options: RenderOptions) -> str | None:
+    """The debug view the forward shader draws (weights, coverage); boxes are drawn as lines."""
+    return options.debug if options.debug in SHADER_DEBUG_VIEWS else None
 
 
 def _transparent(item) -> bool:

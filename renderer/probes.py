@@ -18,7 +18,7 @@ from .cubemap.layouts import sample_cubemap
 from .cubemap.prefilter import Prefilter
 from .cubemap.sh import project_sh9
 from .gl.framebuffer import CubeTarget, downsample_faces
-from .passes.forward import MAX_DRAW_PROBES, Environment, ProbeBinding
+from .passes.forward import MAX_DRAW_PROBES, Environment, ProbeBinding, debug_color
 from .scene.types import DrawItem, ProbeDef
 
 SH_FACE_SIZE = 32
@@ -72,7 +72,7 @@ class ProbeGpu:
             levels=filtered.levels if filtered is not None else 1,
             world_to_local=self.world_to_local, local_to_world=np.asarray(d.world, np.float32),
             position=np.asarray(d.position, np.float32), box=box, influence=influence,
-            blend=d.blend_distance, priority=d.priority, sh=self.sh[index])
+            blend=d.blend_distance, priority=d.priority, sh=self.sh[index], debug_color=debug_color(d.path))
 
     @property
     def nbytes(self) -> int:

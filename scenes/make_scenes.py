@@ -262,10 +262,14 @@ def define_camera(stage: Usd.Stage, path: str, eye, target, focal_length: float,
     return camera
 
 
+INFLUENCE_MARGIN = 0.6  # influence box = proxy box grown by more than the 0.5 default blend distance
+
+
 def define_probe(stage: Usd.Stage, path: str, position, resolution: int = 256, box=None,
                  owner: str | None = None) -> Usd.Prim:
     """A reflection probe (SPEC §2): an Xform whose origin is the capture position; `box` = (min, max)
-    proxy box in its local space."""
+    proxy box in its local space. The influence box is the proxy box grown by INFLUENCE_MARGIN, so
+    that surfaces on the proxy box (walls) still get the probe's full weight, not the fade."""
     probe = UsdGeom.Xform.Define(stage, path)
     probe.AddTranslateOp().Set(vec3(position))
     prim = probe.GetPrim()
@@ -274,6 +278,9 @@ def define_probe(stage: Usd.Stage, path: str, position, resolution: int = 256, b
     if box is not None:
         prim.CreateAttribute("probe:boxMin", Sdf.ValueTypeNames.Float3, False, uniform).Set(Gf.Vec3f(*box[0]))
         prim.CreateAttribute("probe:boxMax", Sdf.ValueTypeNames.Float3, False, uniform).Set(Gf.Vec3f(*box[1]))
+        grown = [[c - INFLUENCE_MARGIN for c in box[0]], [c + INFLUENCE_MARGIN for c in box[1]]]
+        prim.CreateAttribute("probe:influenceMin", Sdf.ValueTypeNames.Float3, False, uniform).Set(Gf.Vec3f(*grown[0]))
+        prim.CreateAttribute("probe:influenceMax", Sdf.ValueTypeNames.Float3, False, uniform).Set(Gf.Vec3f(*grown[1]))
     if owner is not None:
         prim.CreateRelationship("probe:owner", False).SetTargets([Sdf.Path(owner)])
     return prim

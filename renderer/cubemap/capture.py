@@ -123,12 +123,14 @@ class CubeCapture:
 
 
 def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
-    """Back-face culling unless doubleSided; premultiplied blending for opacity < 1."""
+    """Back-face culling unless doubleSided (a mirroring transform, det < 0, turns the front face
+    clockwise); premultiplied blending for opacity < 1."""
     if item.double_sided:
         ctx.disable(moderngl.CULL_FACE)
     else:
         ctx.enable(moderngl.CULL_FACE)
         ctx.cull_face = "back"
+    ctx.front_face = "cw" if np.linalg.det(np.asarray(item.world, np.float64)[:3, :3]) < 0.0 else "ccw"
     if item.material.opacity < 1.0 or "opacity" in item.material.textures:
         ctx.enable(moderngl.BLEND)
         ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)

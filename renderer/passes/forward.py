@@ -28,6 +28,7 @@ SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughne
 CHANNELS = {"rgb": 0, "r": 1, "g": 2, "b": 3, "a": 4}
 UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0 = 5, 6, 7
 LIGHT_TYPES = {"distant": 0, "sphere": 1, "rect": 2}
+SHADER_DEBUG_VIEWS = {"weights": 1, "coverage": 2}  # "boxes" draws lines over the normal frame
 
 
 @dataclass
@@ -54,6 +55,16 @@ class ProbeBinding:
     blend: float
     priority: int
     sh: np.ndarray  # (9, 3)
+    debug_color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+def debug_color(path: str) -> tuple[float, float, float]:
+    """A saturated colour that stays the same for a probe path in every frame (hue from CRC32)."""
+    import colorsys
+    import zlib
+
+    hue = (zlib.crc32(path.encode()) % 360) / 360.0
+    return colorsys.hsv_to_rgb(hue, 0.85, 1.0)
 
 
 @dataclass
@@ -90,13 +101,15 @@ class ForwardPrograms:
         self.ctx = ctx
         self._programs: dict[tuple, moderngl.Program] = {}
 
-    def get(self, target: int, reflections: str, lighting: str) -> moderngl.Program:
-        key = (target, reflections, lighting)
+    def get(self, target: int, reflections: str, lighting: str, debug: str | None = None) -> moderngl.Program:
+        """debug "weights" or "coverage" replaces the shaded colour with that view (frames only)."""
+        key = (target, reflections, lighting, debug)
         if key not in self._programs:
             defines = {
                 "CAPTURE_TARGET": target,
                 "REFLECTION_MODE": REFLECTION_MODES.index(reflections),
                 "LIGHTING_PROBES": lighting == "lights+probes",
+                "DEBUG_VIEW": SHADER_DEBUG_VIEWS.get(debug, 0),
             }
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "mesh_forward.frag",
@@ -226,5 +239,6 @@ def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: Du
     _set_array(program, "u_probeInfluenceMax", [tuple(p.influence[1]) if p.influence else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
     _set_array(program, "u_probeBlend", [float(p.blend) for p in probes], MAX_DRAW_PROBES, 0.0)
     _set_array(program, "u_probePriority", [int(p.priority) for p in probes], MAX_DRAW_PROBES, 0)
+    _set_array(program, "u_probeDebugColor", [p.debug_color for p in probes], MAX_DRAW_PROBES, (1.0, 1.0, 1.0))
     sh = [tuple(c) for p in probes for c in p.sh]
     _set_array(program, "u_probeSH", sh, MAX_DRAW_PROBES * 9, zero3)
