@@ -10,6 +10,10 @@ same per-face draw order):
   multipass  six passes, one per face.
 Every strategy culls per face on the CPU first: an object is drawn into a face only when its
 world bounding sphere meets that face's frustum (cubemap/faces.py's planes).
+
+The viewport is always a power of two (raster_fit): llvmpipe applies the viewport transform with
+fused multiply-adds in its JIT vertex path but unfused in its C path after a geometry shader, and
+only a power-of-two scale (an exact product) makes both round alike, keeping `gs` bit-equal.
 """
 
 from __future__ import annotations
@@ -64,6 +68,18 @@ def face_masks(draws: list[CaptureDraw], position, near: float, far: float, face
     return [int(m) & wanted for m in (visible * weights).sum(axis=0)]
 
 
+def raster_fit(size: int) -> tuple[int, np.ndarray]:
+    """(P, F): the viewport side P, the power of two >= size, and the clip-space matrix F that maps
+    the face's NDC [-1, 1] onto the first `size` of P pixels: x' = s x + (s - 1) w, s = size / P
+    (likewise y), so window x = (x / w + 1) size / 2 as with a size x size viewport."""
+    side = 1 << (int(size) - 1).bit_length()
+    scale = size / side
+    fit = np.eye(4)
+    fit[0, 0] = fit[1, 1] = scale
+    fit[0, 3] = fit[1, 3] = scale - 1.0
+    return side, fit
+
+
 class CubeCapture:
     """Renders CaptureDraws into a CubeTarget with one of the three strategies."""
 
@@ -83,7 +99,8 @@ class CubeCapture:
             ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         if not faces or not draws:
             return 0
-        view_projections = capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
+        raster_side, fit = raster_fit(target.size)
+        view_projections = fit @ capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
         view_projections = view_projections.astype(np.float32)
         masks = face_masks(draws, position, near, far, faces)
         program = self.programs.get(STRATEGY_TARGET[strategy], reflections, lighting)
@@ -91,16 +108,22 @@ class CubeCapture:
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
         face_draws = 0
+
+        def use(fbo: moderngl.Framebuffer) -> None:
+            # drawing is limited to the size x size attachments (GL 4.3 section 9.2.2)
+            target.use(fbo)
+            ctx.viewport = (0, 0, raster_side, raster_side)
+
         if strategy == "multipass":
             for f in faces:
-                target.use(target.faces[f])
+                use(target.faces[f])
                 program["u_viewProj"].value = gl_matrix(view_projections[f])
                 for draw, mask in zip(draws, masks):
                     if mask & (1 << f):
                         self._draw(program, draw, textures, instances=1)
                         face_draws += 1
         else:
-            target.use(target.layered)
+            use(target.layered)
             program["u_faceViewProj"].value = [gl_matrix(m) for m in view_projections]
             for draw, mask in zip(draws, masks):
                 if not mask:
