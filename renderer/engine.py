@@ -212,6 +212,9 @@ class RenderEngine:
             "camera": camera.path,
             "triangles": frame.triangle_count,
             "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
+            # GPU memory the textures and buffers need, bytes: probes (colour + depth cubes, mips)
+            "gpu_bytes": {"scene": loaded.gpu.nbytes + loaded.sky.nbytes,
+                          "probes": {path: gpu.nbytes for path, gpu in loaded.probes.probes.items()}},
         }
         return FrameResult(image=image, stats=stats, frame=frame)
 

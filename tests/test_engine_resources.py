@@ -1,0 +1,43 @@
+"""GPU lifetimes: a probe's memory is what its textures need, and everything a scene made on the
+GPU is released when it leaves the cache."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from renderer.options import RenderOptions
+
+pytestmark = pytest.mark.gl
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+def test_probe_memory_is_its_colour_and_depth_cubes(engine):
+    size = 64
+    stats = engine.render(str(SCENES / "mirror_room.usda"), RenderOptions(width=64, height=36, probe_size=size)).stats
+    # RGBA16F colour (8 B per texel) + 32-bit depth (4 B per texel), six faces, no mips (mirror only)
+    assert stats["gpu_bytes"]["probes"] == {"/World/RoomProbe": 6 * size * size * (8 + 4)}
+
+
+def test_evicting_a_scene_releases_every_gl_object_it_made(engine):
+    showcase = str(SCENES / "reflections_showcase.usda")
+    room = str(SCENES / "mirror_room.usda")
+    options = RenderOptions(width=64, height=36, probe_size=16)
+    engine.render(room, options)  # programs and frame targets exist from here on
+    before = engine.live_gl_objects()
+    engine.render(showcase, options)
+    assert engine.live_gl_objects() > before
+    engine.evict(showcase)
+    assert engine.live_gl_objects() == before
+
+
+def test_static_geometry_is_uploaded_once_per_scene(engine):
+    showcase = str(SCENES / "reflections_showcase.usda")
+    engine.evict(showcase)
+    engine.render(showcase, RenderOptions(time=0.0, width=64, height=36, reflections="none"))
+    loaded = engine.scenes[str(Path(showcase).resolve())]
+    uploads = loaded.gpu.uploads
+    for t in (1.0, 2.0, 3.0):
+        engine.render(showcase, RenderOptions(time=t, width=64, height=36, reflections="none"))
+    assert loaded.gpu.uploads == uploads, "the showcase animates transforms only: no geometry re-upload"
