@@ -1,11 +1,13 @@
 // Single-pass cubemap capture: each triangle is projected with the six face view-projections and
 // emitted, with gl_Layer = face, only to the faces in u_faceMask (per-object CPU culling) whose
-// frustum it touches (all three vertices outside one clip plane => skipped).
+// frustum it touches (all three vertices outside one clip plane => skipped), or to every face of
+// the mask with u_keepAllTriangles (the original scheme, for benchmarks).
 layout(triangles) in;
 layout(triangle_strip, max_vertices = 18) out;
 
 uniform mat4 u_faceViewProj[6];
 uniform int u_faceMask;
+uniform bool u_keepAllTriangles;
 
 in Surface {
     vec3 worldPos;
@@ -32,7 +34,7 @@ void main() {
         if ((u_faceMask & (1 << face)) == 0) continue;
         vec4 clip[3];
         for (int k = 0; k < 3; ++k) clip[k] = u_faceViewProj[face] * gl_in[k].gl_Position;
-        if (outsideFrustum(clip[0], clip[1], clip[2])) continue;
+        if (!u_keepAllTriangles && outsideFrustum(clip[0], clip[1], clip[2])) continue;
         for (int k = 0; k < 3; ++k) {
             gl_Layer = face;
             gl_Position = clip[k];

@@ -9,7 +9,9 @@ same per-face draw order):
              the vertex shader);
   multipass  six passes, one per face.
 Every strategy culls per face on the CPU first: an object is drawn into a face only when its
-world bounding sphere meets that face's frustum (cubemap/faces.py's planes).
+world bounding sphere meets that face's frustum (cubemap/faces.py's planes). `culling=False` runs
+the original single-pass scheme instead (every object to every face and, in `gs`, every triangle
+to all six faces), for benchmarks.
 
 The viewport is always a power of two (raster_fit): llvmpipe applies the viewport transform with
 fused multiply-adds in its JIT vertex path but unfused in its C path after a geometry shader, and
@@ -90,7 +92,7 @@ class CubeCapture:
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
-                lighting: str, faces: Iterable[int] = ALL_FACES) -> int:
+                lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> int:
         """Clear and render `faces` of `target`; returns the number of (object, face) draws."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
@@ -102,7 +104,8 @@ class CubeCapture:
         raster_side, fit = raster_fit(target.size)
         view_projections = fit @ capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
         view_projections = view_projections.astype(np.float32)
-        masks = face_masks(draws, position, near, far, faces)
+        wanted = sum(1 << f for f in faces)
+        masks = face_masks(draws, position, near, far, faces) if culling else [wanted] * len(draws)
         program = self.programs.get(STRATEGY_TARGET[strategy], reflections, lighting)
         bind_environment(program, env)
         ctx.enable(moderngl.DEPTH_TEST)
@@ -125,6 +128,8 @@ class CubeCapture:
         else:
             use(target.layered)
             program["u_faceViewProj"].value = [gl_matrix(m) for m in view_projections]
+            if strategy == "gs":
+                program["u_keepAllTriangles"].value = not culling
             for draw, mask in zip(draws, masks):
                 if not mask:
                     continue
