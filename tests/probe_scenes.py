@@ -146,6 +146,12 @@ class Pinhole:
         d = forward + x[None, :, None] * right + y[:, None, None] * up
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
+    def sphere_pixels(self, centre, radius: float, width: int, height: int, inset: float = 0.05) -> np.ndarray:
+        """(H, W) bool: pixels whose centre ray hits the sphere shrunk by `inset` of its radius
+        (so the outline's antialiased pixels are left out)."""
+        t, _ = ray_sphere(self.eye, self.rays(width, height), np.asarray(centre, np.float64), radius * (1.0 - inset))
+        return np.isfinite(t)
+
     def project(self, points, width: int, height: int) -> np.ndarray:
         """Continuous (column, row) pixel coordinates of world points (..., 3); pixel centres at k + 1/2."""
         right, up, forward = self.basis()
