@@ -4,7 +4,7 @@
 //            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
 //   rect:    a one-sided Lambertian emitter approximated at its centre:
 //            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
-// The first distant light casts a shadow through u_shadowMap (4-tap bilinear PCF).
+// The first distant light casts a shadow through u_shadowMap (bilinear 2 x 2 PCF).
 #define MAX_LIGHTS 16
 #define LIGHT_DISTANT 0
 #define LIGHT_SPHERE 1
@@ -20,7 +20,6 @@ uniform vec2 u_lightResponse[MAX_LIGHTS];  // UsdLux inputs:diffuse, inputs:spec
 uniform int u_shadowLight;                 // index of the shadowed distant light, -1 for none
 uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
-uniform float u_shadowTexel;               // 1 / shadow map size
 uniform float u_shadowTexelWorld;          // one shadow texel in world units
 
 float distantShadow(vec3 P, vec3 N, vec3 L) {
@@ -28,13 +27,8 @@ float distantShadow(vec3 P, vec3 N, vec3 L) {
     vec4 clip = u_shadowViewProj * vec4(P + N * u_shadowTexelWorld, 1.0);
     vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
     if (any(lessThan(ndc, vec3(0.0))) || any(greaterThan(ndc, vec3(1.0)))) return 1.0;
-    // four bilinear comparison taps half a texel apart: a smooth 3 x 3 texel footprint
-    float lit = 0.0;
-    for (int k = 0; k < 4; ++k) {
-        vec2 offset = (vec2(k & 1, k >> 1) - 0.5) * u_shadowTexel;
-        lit += texture(u_shadowMap, vec3(ndc.xy + offset, ndc.z - 0.0015));
-    }
-    return 0.25 * lit;
+    // one bilinear comparison tap: 2 x 2 texel PCF
+    return texture(u_shadowMap, vec3(ndc.xy, ndc.z - 0.0015));
 }
 
 vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha, vec2 response) {
@@ -57,6 +51,7 @@ vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
         float lobeAlpha = alpha;
         if (u_lightType[i] == LIGHT_DISTANT) {
             L = -u_lightDir[i];
+            if (dot(N, L) <= 0.0) continue;
             E = u_lightRadiance[i];
             if (i == u_shadowLight) E *= distantShadow(P, N, L);
         } else {

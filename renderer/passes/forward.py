@@ -171,7 +171,6 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
         env.shadow.texture.use(UNIT_SHADOW)
         _set(program, "u_shadowLight", env.shadow.light_index)
         _set(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
-        _set(program, "u_shadowTexel", 1.0 / env.shadow.texture.width)
         _set(program, "u_shadowTexelWorld", env.shadow.texel_world)
     else:
         env.dummy.shadow.use(UNIT_SHADOW)
