@@ -12,9 +12,9 @@ from usd_builders import bind, dome_light, new_stage, preview_material
 
 
 def emissive_material(stage: Usd.Stage, path: str, radiance) -> UsdShade.Material:
-    """Black diffuse, emission = `radiance` (unlit: its pixels are exactly that radiance)."""
+    """Black diffuse, no specular (ior 1: F0 = 0), emission = `radiance`: its pixels are exactly that radiance."""
     return preview_material(stage, path, diffuseColor=(0.0, 0.0, 0.0), emissiveColor=tuple(map(float, radiance)),
-                            roughness=1.0)
+                            roughness=1.0, ior=1.0)
 
 
 def mirror_material(stage: Usd.Stage, path: str, roughness: float = 0.0, color=(1.0, 1.0, 1.0)) -> UsdShade.Material:
