@@ -4,6 +4,7 @@ probes of USD scenes. Not thread-safe: call it from the thread that created it."
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
@@ -38,6 +39,48 @@ from .scene.types import ProbeDef, SceneFrame
 PROBE_MODES = ("probes", "parallax")
 AUTO_MEASURE_FACE_SIZE = 64
 DEFAULT_SCENE_CACHE_BYTES = 2 << 30
+WARM_UP_SCENE = """#usda 1.0
+(
+    upAxis = "Y"
+)
+def Xform "World"
+{
+    def Sphere "Mirror" (prepend apiSchemas = ["MaterialBindingAPI"])
+    {
+        double radius = 0.5
+        rel material:binding = </World/Chrome>
+    }
+    def Mesh "Floor"
+    {
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        point3f[] points = [(-2, -0.5, 2), (2, -0.5, 2), (2, -0.5, -2), (-2, -0.5, -2)]
+        color3f[] primvars:displayColor = [(0.5, 0.5, 0.5)]
+    }
+    def Material "Chrome"
+    {
+        token outputs:surface.connect = </World/Chrome/Surface.outputs:surface>
+        def Shader "Surface"
+        {
+            uniform token info:id = "UsdPreviewSurface"
+            color3f inputs:diffuseColor = (0.9, 0.9, 0.9)
+            float inputs:metallic = 1
+            float inputs:roughness = 0
+            token outputs:surface
+        }
+    }
+    def DistantLight "Sun"
+    {
+        float inputs:intensity = 2
+        float3 xformOp:rotateXYZ = (-50, 30, 0)
+        uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
+    }
+    def DomeLight "Sky"
+    {
+        color3f inputs:color = (0.4, 0.6, 1.0)
+    }
+}
+"""
 
 
 @dataclass
@@ -416,6 +459,16 @@ class RenderEngine:
             sky_level = min(level * (sky.levels - 1) // max(1, filtered.levels - 1), sky.levels - 1)
             levels.append(composite_sky(filtered.read_level(level), sky.read_level(sky_level)))
         return levels
+
+    def warm_up(self) -> FrameResult:
+        """Compile the default programs and render one small frame of a built-in scene (a mirror
+        sphere with its automatic probe, a floor, a sun and a sky), then forget the scene."""
+        with tempfile.TemporaryDirectory(prefix="probe-warm-up-") as folder:
+            path = Path(folder) / "warm_up.usda"
+            path.write_text(WARM_UP_SCENE)
+            result = self.render(str(path), RenderOptions(width=64, height=36, probe_size=16))
+            self.evict(str(path))
+        return result
 
     # -- lifetime -------------------------------------------------------------------------------
 
