@@ -27,16 +27,18 @@ readonly RUN_DIR=/run/$RUN_ID
 export DOCKER_BUILDKIT=1
 
 dockerd_pid=
-network_before=
+host_before=
 
 skip() { echo "container tests skipped: $*"; exit 0; }
 log() { echo "[container] $*"; }
 
-# iptables rules, forwarding sysctls and link names: what an engine started here must leave as found.
-network_state() {
+# iptables rules, forwarding sysctls, link names and mounts under the cache: what an engine started
+# here must leave as found.
+host_state() {
   { iptables-save 2>/dev/null | grep -v '^#' | sed 's/ \[[0-9]*:[0-9]*\]$//' || true
     cat /proc/sys/net/ipv4/ip_forward /proc/sys/net/bridge/bridge-nf-call-iptables 2>/dev/null || true
     ip -o link show 2>/dev/null | awk -F': ' '{print $2}' | sort || true
+    grep -F " $CACHE_DIR/" /proc/self/mounts || true
   }
 }
 
@@ -52,6 +54,8 @@ cleanup() {
     kill "$dockerd_pid" 2>/dev/null
     for _ in $(seq 60); do kill -0 "$dockerd_pid" 2>/dev/null || break; sleep 0.5; done
     kill -0 "$dockerd_pid" 2>/dev/null && kill -9 "$dockerd_pid"
+    # dockerd makes its data root a private bind mount of itself and leaves it behind.
+    mountpoint -q "$CACHE_DIR/docker" && umount "$CACHE_DIR/docker"
     ip link delete docker0 2>/dev/null
     # Only there if the engine ignored --iptables=false (a daemon.json of its own, say); listing
     # or changing chains when there are none would create an empty table that was not there before.
@@ -66,12 +70,12 @@ cleanup() {
       iptables -P FORWARD ACCEPT
     fi
     rm -rf "$RUN_DIR"
-    if [ "$(network_state)" != "$network_before" ]; then
-      echo "[container] network settings differ from before the engine started:" >&2
-      diff <(echo "$network_before") <(network_state) >&2
+    if [ "$(host_state)" != "$host_before" ]; then
+      echo "[container] host settings differ from before the engine started:" >&2
+      diff <(echo "$host_before") <(host_state) >&2
       status=1
     else
-      log "engine stopped; iptables, forwarding sysctls and links are as before"
+      log "engine stopped; iptables, forwarding sysctls, links and mounts are as before"
     fi
   fi
   exit "$status"
@@ -89,7 +93,7 @@ install_docker_tools() {
 start_engine() {
   [ "$(id -u)" = 0 ] || return 1
   mkdir -p "$RUN_DIR" "$CACHE_DIR"
-  network_before=$(network_state)
+  host_before=$(host_state)
   /usr/sbin/dockerd --data-root "$CACHE_DIR/docker" --exec-root "$RUN_DIR/exec" \
     --pidfile "$RUN_DIR/dockerd.pid" --host "unix://$RUN_DIR/docker.sock" \
     --iptables=false --ip-forward=false >"$RUN_DIR/dockerd.log" 2>&1 &
@@ -130,12 +134,12 @@ log "image built in $((SECONDS - build_start)) s, size $("$DOCKER" image inspect
 
 # --- service ------------------------------------------------------------------------------------
 port=$(free_port)
-readonly API_URL=http://127.0.0.1:$port
+export API_URL=http://127.0.0.1:$port
 # The settings api_tests/conftest.py gives its own session server (SESSION_SETTINGS).
 container=$("$DOCKER" run -d --label "$RUN_ID" --publish "127.0.0.1:$port:8000" \
   --health-interval 2s --health-start-period 120s \
   -e PROBE_WORKERS=1 -e PROBE_QUEUE_SIZE=16 -e PROBE_DEADLINE_S=120 -e PROBE_MAX_UPLOAD_BYTES=4194304 \
-  "$IMAGE")
+  "$IMAGE" 2> >(grep -v 'IPv4 forwarding is disabled' >&2))
 started=$SECONDS
 until [ "$("$DOCKER" inspect -f '{{.State.Health.Status}}' "$container")" = healthy ]; do
   if [ "$("$DOCKER" inspect -f '{{.State.Running}}' "$container")" != true ] || ((SECONDS - started > 120)); then
@@ -162,7 +166,9 @@ print(f"[container] /readyz: GL_RENDERER {renderer!r}")
 EOF
 "$DOCKER" exec "$container" python -c "import moderngl; ctx = moderngl.create_context(standalone=True, backend='egl', require=430); print('[container] moderngl as', __import__('os').getuid(), 'on', ctx.info['GL_RENDERER'])"
 
-API_URL=$API_URL "$PYTHON" -m pytest -q -p no:cacheprovider api_tests -m "not server_control"
+# A failure here is reported at the end, after the stop check has run too.
+api_tests_status=0
+"$PYTHON" -m pytest -q -p no:cacheprovider api_tests -m "not server_control" || api_tests_status=$?
 
 # --- graceful stop: a render in flight when `docker stop` is sent still answers 200 ---------------
 "$PYTHON" - "$API_URL" "$DOCKER" "$container" <<'EOF'
@@ -192,4 +198,8 @@ assert exit_code in ("0", "143"), f"container exited with {exit_code}"
 print(f"[container] docker stop: in-flight render answered 200 ({outcome['size']} bytes) "
       f"{outcome['done'] - stop_sent:.1f} s after stop was sent; exit code {exit_code}")
 EOF
+if [ "$api_tests_status" != 0 ]; then
+  echo "[container] api_tests failed against the container" >&2
+  exit "$api_tests_status"
+fi
 log "all container checks passed"
