@@ -24,16 +24,16 @@ def assert_bit_equal(images: dict[str, np.ndarray], label: str) -> None:
             pytest.fail(f"{label}: {strategy} differs from multipass in {differing} pixels")
 
 
-@pytest.mark.parametrize("scene, time, bounces", [
-    ("reflections_showcase", 12.0, 1),
-    ("reflections_showcase", 30.0, 2),
-    ("stress", 6.0, 1),
+@pytest.mark.parametrize("scene, time, bounces, probe_size", [
+    ("reflections_showcase", 12.0, 1, 40),
+    ("reflections_showcase", 30.0, 2, 32),
+    ("stress", 6.0, 1, 48),
 ])
-def test_strategies_give_bit_equal_frames(engine, scene, time, bounces):
+def test_strategies_give_bit_equal_frames(engine, scene, time, bounces, probe_size):
     images = {}
     for strategy in STRATEGIES:
         options = RenderOptions(time=time, width=192, height=108, reflections="parallax", bounces=bounces,
-                                probe_size=32, strategy=strategy)
+                                probe_size=probe_size, strategy=strategy)
         result = engine.render(str(SCENES / f"{scene}.usda"), options)
         assert result.stats["strategy"] == strategy
         assert result.stats["captured_faces"], "no probe was captured"
