@@ -16,12 +16,7 @@ services:
       PROBE_WORKERS: "1"
     volumes:
       - probe-data:/data
-    healthcheck:
-      test: ["CMD", "python", "-c", "import sys, urllib.request; sys.exit(urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=4).status != 200)"]
-      interval: 15s
-      timeout: 5s
-      start_period: 120s
-      retries: 3
+    # Health: the image's HEALTHCHECK (GET /readyz every 15 s); api-tests waits for it.
     # SIGTERM lets in-flight renders finish; give them time before SIGKILL.
     stop_grace_period: 2m
     restart: unless-stopped
