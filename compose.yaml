@@ -37,7 +37,8 @@ services:
 volumes:
   probe-data:
 
-# The host's CA bundle, for pip during the build (needed where HTTPS is re-signed; harmless elsewhere).
+# The CA bundle pip trusts during the build: needed where HTTPS is re-signed, harmless elsewhere.
+# CA_BUNDLE=PATH where the host keeps it somewhere else.
 secrets:
   ca:
-    file: /etc/ssl/certs/ca-certificates.crt
+    file: ${CA_BUNDLE:-/etc/ssl/certs/ca-certificates.crt}
