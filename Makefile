@@ -8,11 +8,14 @@ export EGL_PLATFORM ?= surfaceless
 
 setup: system-deps venv
 
-# Mesa's EGL (llvmpipe) for headless OpenGL; skipped when already present.
+# Mesa's EGL (llvmpipe) for headless OpenGL, and Debian's Chromium for the viewer's page tests;
+# each skipped when already present.
 system-deps:
 	@if ! ldconfig -p | grep -q libEGL_mesa; then \
 	  apt-get update -qq && apt-get install -y -qq --no-install-recommends \
 	    libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 ; fi
+	@if [ ! -x /usr/bin/chromium ]; then \
+	  apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium ; fi
 
 venv: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
