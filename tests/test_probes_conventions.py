@@ -50,14 +50,13 @@ def faces_pixel(face: str, d, n: int) -> tuple[float, float] | None:
     """Continuous (column, row) of direction d in the `faces` image of `face` (None: not on it).
     Inverts the FACE_DIRECTION table: the major component is 1 after dividing by it."""
     d = np.asarray(d, np.float64)
-    probe_sc, probe_tc = np.array([1.0, 0.0]), np.array([0.0, 1.0])
     major = np.array(FACE_DIRECTION[face](0.0, 0.0))
     along = d @ major
     if along <= 0 or np.max(np.abs(d)) > along + 1e-12:
         return None
     q = d / along
-    s_axis = np.array(FACE_DIRECTION[face](*probe_sc)) - major
-    t_axis = np.array(FACE_DIRECTION[face](*probe_tc)) - major
+    s_axis = np.array(FACE_DIRECTION[face](1.0, 0.0)) - major
+    t_axis = np.array(FACE_DIRECTION[face](0.0, 1.0)) - major
     sc, tc = q @ s_axis, q @ t_axis
     return (sc + 1) / 2 * n - 0.5, (tc + 1) / 2 * n - 0.5
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import OpenImageIO as oiio
 import pytest
 
 import probe_scenes as ps
@@ -14,6 +15,7 @@ from renderer.options import BakeOptions, RenderOptions
 
 SKY = (0.6, 0.45, 0.3)  # radiance; no lights
 SIZE = 96
+FACES = ("px", "nx", "py", "ny", "pz", "nz")
 
 
 @pytest.fixture(scope="module")
@@ -57,3 +59,8 @@ def test_probe_sh9_of_a_uniform_sky_is_a_constant(engine, furnace, tmp_path):
     assert sh.shape == (9, 3)
     np.testing.assert_allclose(sh[0], 2.0 * math.sqrt(math.pi) * np.asarray(SKY), rtol=0.01)
     assert np.abs(sh[1:]).max() <= 0.01 * sh[0].max(), f"non-constant SH terms {sh[1:].round(4).tolist()}"
+    # the files hold rgb + sky (1 - a): the furnace everywhere, with the mirror's coverage in alpha
+    faces = np.stack([oiio.ImageBuf(str(tmp_path / f"{name}.exr")).get_pixels(oiio.FLOAT) for name in FACES])
+    assert np.abs(faces[..., :3] / np.asarray(SKY) - 1.0).max() <= 0.01
+    assert set(np.unique(faces[..., 3])) == {0.0, 1.0}
+    assert faces[FACES.index("nx"), ..., 3].mean() > 0.05, "the mirror covers part of the probe's view along -X"
