@@ -6,12 +6,14 @@
 # Prints the image size and build time. Always removes the containers, volumes and images it made;
 # a Docker engine it started itself is stopped by its PID and the host's network is left as found
 # (that engine runs with --iptables=false --ip-forward=false, builds use the host network, and the
-# docker0 bridge it creates is deleted; the script fails if iptables, sysctls or links differ).
+# docker0 bridge and data-root mount it leaves are removed; the script fails if iptables,
+# forwarding sysctls, links or mounts differ from before).
 # Where no engine can be used or started it prints one line and exits 0.
 #
 # Environment: PYTHON (runs pytest; default .venv/bin/python), PROBE_DOCKER_CACHE (default
 # /var/cache/probe-render: base rootfs tarball, and the data root of an engine started here, which
-# keeps the base image and the build cache between runs), CA_BUNDLE (pip's CA bundle for the build).
+# keeps the base image and up to 2 GB of build cache between runs), CA_BUNDLE (pip's CA bundle
+# for the build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -51,6 +53,8 @@ cleanup() {
     "$DOCKER" image rm -f "$IMAGE" >/dev/null 2>&1
   fi
   if [ -n "$dockerd_pid" ]; then
+    # The data root is this script's cache: keep the newest build cache, at most 2 GB of it.
+    "$DOCKER" builder prune -f --keep-storage 2GB >/dev/null 2>&1
     kill "$dockerd_pid" 2>/dev/null
     for _ in $(seq 60); do kill -0 "$dockerd_pid" 2>/dev/null || break; sleep 0.5; done
     kill -0 "$dockerd_pid" 2>/dev/null && kill -9 "$dockerd_pid"
