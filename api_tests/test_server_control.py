@@ -3,9 +3,11 @@ queue, deadlines, limits, a full disk, and no GL in the server process."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -14,7 +16,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from .support import SCENES_DIR, decode, wait_until
+from .support import REPO_ROOT, SCENES_DIR, decode, wait_until
 from .test_load import CLIENTS, FRAME, REQUESTS_PER_CLIENT, hammer
 
 pytestmark = pytest.mark.server_control
@@ -128,7 +130,14 @@ def test_sigterm_drains_in_flight_work_then_exits(start_server):
 
 def test_api_key_guards_v1_and_is_never_logged(start_server):
     key = "k3y-" + os.urandom(8).hex()
-    server = start_server(api_key=key)
+    origin = "https://viewer.example"
+    server = start_server(api_key=key, cors_origins=origin)
+    preflight = httpx.options(server.url + "/v1/render", headers={
+        "Origin": origin, "Access-Control-Request-Method": "POST",
+        "Access-Control-Request-Headers": "authorization,content-type"})
+    assert preflight.status_code == 200 and preflight.headers["access-control-allow-origin"] == origin
+    assert httpx.options(server.url + "/v1/render", headers={"Origin": "https://other.example",
+                                                             "Access-Control-Request-Method": "POST"}).status_code == 400
     missing = render(server)
     assert missing.status_code == 401 and missing.json()["error"] == "unauthorized"
     assert missing.headers["www-authenticate"] == "Bearer"
@@ -141,7 +150,23 @@ def test_api_key_guards_v1_and_is_never_logged(start_server):
         assert httpx.get(server.url + open_path).status_code == 200, open_path
     schema = httpx.get(server.url + "/openapi.json").json()
     assert schema["paths"]["/v1/render"]["post"]["security"] == [{"bearer": []}]
-    assert key not in server.log_path.read_text()
+    log = server.log_path.read_text()
+    assert key not in log
+    requests = [json.loads(line) for line in log.splitlines() if line.startswith("{") and '"request"' in line]
+    rendered = [entry for entry in requests if entry.get("method") == "POST" and entry.get("path") == "/v1/render"
+                and entry.get("status") == 200]
+    assert rendered and {"method", "path", "status", "duration_ms", "request_id"} <= set(rendered[0])
+    assert rendered[0]["duration_ms"] > 0
+
+
+def test_bad_settings_stop_the_server_at_start_with_one_line(tmp_path):
+    for variable, value, mentions in (("PROBE_WORKERS", "0", "PROBE_WORKERS"), ("PROBE_QUEUE_SIZ", "3", "PROBE_QUEUE_SIZ"),
+                                      ("PROBE_SCENES_DIR", str(tmp_path / "none"), "PROBE_SCENES_DIR")):
+        started = subprocess.run([sys.executable, "-m", "service", "--port", "1"], cwd=REPO_ROOT, capture_output=True,
+                                 text=True, timeout=60, env=dict(os.environ, **{variable: value}))
+        assert started.returncode == 2, started.stderr
+        lines = started.stderr.strip().splitlines()
+        assert len(lines) == 1 and mentions in lines[0] and "Traceback" not in started.stderr
 
 
 def test_full_queue_answers_429_with_retry_after(start_server):

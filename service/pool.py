@@ -251,7 +251,11 @@ class WorkerPool:
                 backoff = min(backoff * 2, MAX_START_BACKOFF_S)
                 continue
             backoff = 1.0
-            await self._serve(slot)
+            try:
+                await self._serve(slot)
+            except Exception:  # a bug here must not cost the pool a worker slot
+                log.exception("worker %d: slot failed; replacing the worker", slot.index)
+                self._reap(slot)
             if not self._closing:
                 slot.deaths += 1
                 self._on_worker_event("died", slot)
@@ -261,7 +265,8 @@ class WorkerPool:
         slot.starts += 1
         loop = asyncio.get_running_loop()
         server_end, worker_end = SPAWN.Pipe(duplex=True)
-        config = WorkerConfig(index=slot.index, device=slot.device, max_triangles=self.settings.max_triangles,
+        config = WorkerConfig(index=slot.index, device=slot.device, log_level=self.settings.log_level,
+                              max_triangles=self.settings.max_triangles,
                               max_texture_size=self.settings.max_texture_size,
                               scene_cache_bytes=self.settings.scene_cache_bytes)
         process = SPAWN.Process(target=worker_main, args=(worker_end, config), name=f"render-worker-{slot.index}",
@@ -375,7 +380,9 @@ def _receive(conn, timeout: float | None):
         if timeout is not None and not conn.poll(timeout):
             raise WorkerGone(f"no answer within {timeout:g} s")
         return conn.recv()
-    except (EOFError, OSError) as error:
+    except WorkerGone:
+        raise
+    except Exception as error:  # EOF, a closed pipe, or a message cut short by the worker's death
         raise WorkerGone(f"connection closed ({type(error).__name__})") from None
 
 

@@ -3,6 +3,7 @@ once at start-up. Sizes are bytes, durations seconds."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated
 
@@ -86,6 +87,16 @@ class Settings(BaseSettings):
     def _devices_are_indices(self):
         if any(index < 0 for index in self.devices):
             raise ValueError("devices must be EGL device indices ≥ 0")
+        return self
+
+    @model_validator(mode="after")
+    def _no_unknown_variables(self):
+        """A misspelt PROBE_ variable is an error, not a silently ignored setting."""
+        prefix = self.model_config["env_prefix"]
+        unknown = sorted(name for name in os.environ
+                         if name.upper().startswith(prefix) and name[len(prefix):].lower() not in type(self).model_fields)
+        if unknown:
+            raise ValueError(f"unknown setting {', '.join(unknown)}")
         return self
 
     def device_for_worker(self, worker_index: int) -> int | None:

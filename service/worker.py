@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import errno
 import logging
+import logging.config
 import os
 import signal
 import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
+
+from .logs import log_config
 
 log = logging.getLogger("service.worker")
 
@@ -28,6 +31,7 @@ NEARLY_FULL_BYTES = 16 * 1024 * 1024
 class WorkerConfig:
     index: int
     device: int | None
+    log_level: str
     max_triangles: int
     max_texture_size: int
     scene_cache_bytes: int
@@ -127,7 +131,7 @@ def worker_main(conn, config: WorkerConfig) -> None:
     os.environ.setdefault("EGL_PLATFORM", "surfaceless")
     # Ctrl-C reaches the whole process group; the server decides when its workers stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.basicConfig(level=logging.INFO, format=f"worker {config.index}: %(message)s")
+    logging.config.dictConfig(log_config(config.log_level))
     started = time.perf_counter()
     try:
         from renderer.engine import RenderEngine
