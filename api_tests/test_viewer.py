@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import base64
 import io
+import os
 import time
 import zipfile
 from pathlib import Path
@@ -16,8 +17,8 @@ import pytest
 from .support import REPO_ROOT, decode, open_stage, project, world_position
 
 CHROMIUM = Path("/usr/bin/chromium")
-pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="headless Chromium is not installed "
-                                "(/usr/bin/chromium; `make system-deps` installs Debian's chromium)")
+needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(), reason="headless Chromium is not installed "
+                                    "(/usr/bin/chromium; `make system-deps` installs Debian's chromium)")
 
 ARTIFACTS = REPO_ROOT / "test-artifacts" / "viewer"
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -124,6 +125,24 @@ def block(pixels: np.ndarray, column: float, row: float, half: int) -> np.ndarra
     return pixels[r - half:r + half + 1, c - half:c + half + 1, :3]
 
 
+def test_page_and_its_files_are_served_with_a_strict_policy(api):
+    page = api.get("/")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    policy = page.headers["content-security-policy"]
+    assert "default-src 'none'" in policy and "script-src 'self'" in policy and "connect-src 'self'" in policy
+    for src in ('src="/static/viewer.js"', 'href="/static/viewer.css"', 'href="/static/favicon.svg"'):
+        assert src in page.text
+    assert "http://" not in page.text and "https://" not in page.text
+    for name, media_type in (("viewer.js", "text/javascript"), ("viewer.css", "text/css"),
+                             ("favicon.svg", "image/svg+xml")):
+        answer = api.get(f"/static/{name}")
+        assert answer.status_code == 200 and answer.headers["content-type"].startswith(media_type), name
+    for name in ("nothing.js", "..%2Fmain.py", ".hidden.js", "viewer.py"):
+        answer = api.get(f"/static/{name}")
+        assert answer.status_code == 404 and answer.json()["error"] == "not_found", name
+
+
+@needs_chromium
 def test_shown_frame_is_the_apis_and_reflection_modes_change_the_sphere(api, page):
     """In `sky` mode mirror_room's sphere reflects the outside dome (dim magenta); in `parallax` it shows
     the room's walls. The page's pixels equal the API's PNG for the query it sent; only the sphere changes."""
@@ -154,7 +173,16 @@ def test_shown_frame_is_the_apis_and_reflection_modes_change_the_sphere(api, pag
     change = np.abs(parallax[..., :3] - sky[..., :3])[away]
     assert change.mean() < 0.01 and change.max() < 0.03, f"mean {change.mean():.4f}, max {change.max():.4f}"
 
+    # A placement aid is the renderer's debug view, asked for in the frame request.
+    page.select_option("#debug", "weights")
+    wait_for_frame(page, debug="weights", reflections="parallax")
+    weights = image_pixels(page, "#frame")
+    direct = api.get(f"/v1/scenes/mirror_room/frame.png?{shown_query(page)}")
+    assert np.abs(weights[..., :3] - decode(direct.content, ".png").pixels[..., :3]).max() <= 1 / 255
+    assert np.abs(weights[..., :3] - parallax[..., :3]).mean() > 0.05
 
+
+@needs_chromium
 def test_time_slider_and_playback_change_the_frame_one_request_at_a_time(api, page):
     """reflections_showcase's mirror sphere orbits: moving the slider from 0 to 6 changes the pixels at its
     centre at both times (read from the stage) but not the sky corner. Playing advances time by the scene's
@@ -192,6 +220,7 @@ def test_time_slider_and_playback_change_the_frame_one_request_at_a_time(api, pa
     assert page.traffic.most_open == 1
 
 
+@needs_chromium
 def test_probe_panel_bakes_and_shows_the_six_faces_as_a_cross(api, page):
     """Opening the panel bakes /World/RoomProbe as a PNG cross: 4N × 3N with N the chosen face size, the
     six cells opaque and showing their walls' colours, the unused cells transparent, the same pixels as
@@ -220,8 +249,8 @@ def test_probe_panel_bakes_and_shows_the_six_faces_as_a_cross(api, page):
         rgb = cross[int((row + 0.5) * n), int((column + 0.5) * n), :3]
         assert rgb[channel] > 1.5 * np.delete(rgb, channel).max(), f"{face} centre {rgb}"
 
-    links = dict(zip(page.locator("#probe-downloads a").all_inner_texts(),
-                     page.eval_on_selector_all("#probe-downloads a", "links => links.map(a => a.getAttribute('href'))")))
+    hrefs = page.eval_on_selector_all("#probe-downloads a", "links => links.map(a => a.getAttribute('href'))")
+    links = dict(zip(page.locator("#probe-downloads a").all_inner_texts(), hrefs))
     assert set(links) == {"Everything (.zip)", "manifest.json", "cross.png", *(f"{face}.exr" for face in FACE_CELLS)}
     served_cross = api.get(links["cross.png"])
     assert served_cross.status_code == 200
@@ -233,23 +262,30 @@ def test_probe_panel_bakes_and_shows_the_six_faces_as_a_cross(api, page):
     manifest = api.get(links["manifest.json"]).json()
     assert manifest["probe"] == "/World/RoomProbe" and manifest["face_size"] == PROBE_SIZE
 
-    # Timing: one legend entry per Server-Timing phase with the header's numbers; the bar spans 100 %.
+    # Timing: a legend entry per render phase with the last frame's Server-Timing numbers, `other` the
+    # rest of the total; the bar's segments span 100 %.
     timing = {entry.split(";")[0]: float(entry.split("dur=")[1].split(";")[0])
               for entry in page.traffic.last_timing.split(", ")}
+    phases = ["queue", "load", "animate", "capture", "shade", "readback", "encode"]
+    expected = {phase: timing[phase] for phase in phases}
+    expected["other"] = max(0.0, timing["total"] - sum(expected.values()))
     legend = dict(zip(page.eval_on_selector_all("#timing-legend li", "items => items.map(i => i.dataset.phase)"),
                       page.locator("#timing-legend li").all_inner_texts()))
-    assert list(legend) == ["queue", "load", "animate", "capture", "shade", "readback", "encode", "other"]
-    shade = timing["shade"]
-    assert f"shade {shade:.2f} ms" in legend["shade"] or f"shade {shade:.1f} ms" in legend["shade"]
-    widths = page.eval_on_selector_all("#timing-bar .segment", "segments => segments.map(s => parseFloat(s.style.width))")
+    assert list(legend) == [*phases, "other"]
+    for phase, value in expected.items():
+        number = float(legend[phase].removesuffix(" ms").split()[-1])
+        assert number == pytest.approx(value, abs=0.06), f"{legend[phase]!r} vs {value}"
+    widths = page.eval_on_selector_all("#timing-bar .segment", "parts => parts.map(s => parseFloat(s.style.width))")
     assert sum(widths) == pytest.approx(100, abs=0.5)
-    page.wait_for_function("[...document.querySelectorAll('#stats-table th[scope=row]')].some(h => h.textContent === 'shade')",
-                           timeout=WAIT_MS)
+    assert widths[phases.index("shade")] == pytest.approx(100 * timing["shade"] / timing["total"], abs=0.1)
+    page.wait_for_function("""[...document.querySelectorAll("#stats-table th[scope=row]")]
+                              .some(header => header.textContent === "shade")""", timeout=WAIT_MS)
 
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "viewer.png"), full_page=True)
 
 
+@needs_chromium
 def test_keyboard_shortcuts_set_lighting_and_step_reflection_modes(api, page):
     """L → lighting `lights`, M → `lights+probes`, R → the next reflection mode (none → sky → probes →
     parallax → none); the controls, the URL and the frame request follow. Typing in a text field is no
@@ -279,6 +315,7 @@ def test_keyboard_shortcuts_set_lighting_and_step_reflection_modes(api, page):
     assert page.traffic.most_open == 1
 
 
+@needs_chromium
 def test_errors_from_the_api_are_shown_in_words(api, page):
     """A scene that does not exist (?scene=nope) and a frame the server refuses (413, too wide) show the
     API's own detail with a sentence and the status, and a placeholder instead of a blank frame."""
@@ -308,3 +345,22 @@ def test_errors_from_the_api_are_shown_in_words(api, page):
     assert "HTTP 413 · too_large" in message
     assert page.is_visible("#frame-placeholder")
 
+
+
+@needs_chromium
+@pytest.mark.server_control
+def test_api_key_entered_in_the_page_unlocks_the_api(start_server, page):
+    """On a server with an API key the page says that one is needed; once it is entered under Connection,
+    scenes and frames load with it (the page itself needs no key)."""
+    key = "k3y-" + os.urandom(8).hex()
+    server = start_server(api_key=key)
+    page.goto(f"{server.url}/?scene=mirror_room&{SMALL}")
+    page.wait_for_selector("#frame-error:not([hidden])", timeout=WAIT_MS)
+    message = page.inner_text("#frame-error")
+    assert "this server needs an API key (enter it under Connection)" in message and "HTTP 401" in message
+    page.click(".connection summary")
+    page.fill("#api-key", key)
+    page.press("#api-key", "Enter")
+    wait_for_frame(page, width=WIDTH)
+    assert page.is_hidden("#frame-error")
+    assert "mirror_room" in page.eval_on_selector_all("#scene option", "options => options.map(o => o.value)")

@@ -132,13 +132,14 @@ function clearError(box) {
 }
 
 function describeFailure(error) {
-  return error instanceof ApiError ? error : new ApiError(0, "viewer", String(error.message || error));
+  return error instanceof ApiError ? error : new ApiError(null, "viewer", String(error.message || error));
 }
 
 // ---- URL ⇄ state -----------------------------------------------------------------------------------
 
-function isAllowed(allowed, value) {
-  if (allowed === null) return true;
+function accepts(name, value) {
+  const { fallback, allowed } = OPTIONS[name];
+  if (value === fallback || allowed === null) return true;
   return Array.isArray(allowed) ? allowed.includes(value) : allowed.test(value);
 }
 
@@ -150,9 +151,9 @@ function readUrl() {
   const width = parseInt(params.get("width"), 10);
   const height = parseInt(params.get("height"), 10);
   if (width > 0 && height > 0) [state.width, state.height] = [width, height];
-  for (const [name, spec] of Object.entries(OPTIONS)) {
+  for (const name of Object.keys(OPTIONS)) {
     const value = params.get(name);
-    if (value !== null && isAllowed(spec.allowed, value)) state.options[name] = value;
+    if (value !== null && accepts(name, value)) state.options[name] = value;
   }
 }
 
@@ -206,9 +207,8 @@ function bindControls() {
   });
   for (const [name, id] of Object.entries(CONTROL_IDS)) {
     $(id).addEventListener("change", (event) => {
-      const value = event.target.value;
-      if (isAllowed(OPTIONS[name].allowed, value) || value === OPTIONS[name].fallback) {
-        state.options[name] = value;
+      if (accepts(name, event.target.value)) {
+        state.options[name] = event.target.value;
         optionsChanged();
       }
     });
@@ -456,21 +456,20 @@ async function pumpFrames() {
   }
 }
 
+// The <img> keeps showing the previous frame until the new one has decoded.
 async function showFrame(blob, query) {
   const image = $("frame");
   const url = URL.createObjectURL(blob);
-  const loaded = new Image();
-  loaded.src = url;
-  await loaded.decode();
   image.src = url;
   await image.decode();
   if (frames.url) URL.revokeObjectURL(frames.url);
   frames.url = url;
+  const shown = new URLSearchParams(query);
   image.dataset.query = query;
-  image.alt = `Frame of ${state.scene} at time ${state.time}, ${state.options.reflections} reflections`;
+  image.alt = `Frame of ${state.scene} at time ${shown.get("time")}, ${shown.get("reflections")} reflections`;
   image.hidden = false;
   $("frame-placeholder").hidden = true;
-  document.documentElement.style.setProperty("--frame-aspect", `${loaded.naturalWidth} / ${loaded.naturalHeight}`);
+  document.documentElement.style.setProperty("--frame-aspect", `${image.naturalWidth} / ${image.naturalHeight}`);
 }
 
 function showPlaceholder(text) {
@@ -654,7 +653,7 @@ async function bakeProbe() {
       method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(request),
     });
     const crossUrl = manifest.urls.files["cross.png"];
-    if (!crossUrl) throw new ApiError(0, "viewer", "the bake's manifest lists no cross.png");
+    if (!crossUrl) throw new ApiError(null, "viewer", "the bake's manifest lists no cross.png");
     const blob = await (await api(crossUrl)).blob();
     if (serial !== bakes.serial) return;
     await showCross(blob, manifest);
