@@ -482,7 +482,7 @@ class RenderEngine:
             self.evict(path)
         if self._frame_target is not None:
             self._frame_target.release()
-        for owner in (self.boxes, self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
+        for owner in (self.capture, self.boxes, self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()

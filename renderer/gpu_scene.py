@@ -10,6 +10,7 @@ import moderngl
 import numpy as np
 import OpenImageIO as oiio
 
+from .cubemap.clusters import Clusters, build_clusters
 from .scene.types import MeshGeometry, SceneFrame, TextureRef
 
 # Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
@@ -24,6 +25,7 @@ class GpuGeometry:
     ibo: moderngl.Buffer
     triangle_count: int
     has_colors: bool  # per-vertex displayColor present
+    clusters: Clusters | None  # triangle clusters for per-face culling (large meshes)
     # bounding sphere in object space, for per-face culling
     centre: np.ndarray
     radius: float
@@ -85,7 +87,8 @@ class GpuScene:
 
     def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
         vertices = interleave(geometry)
-        indices = np.ascontiguousarray(geometry.indices.astype(np.uint32))
+        indices, clusters = build_clusters(geometry.positions, geometry.indices)
+        indices = np.ascontiguousarray(np.asarray(indices, np.uint32))
         lo = np.asarray(geometry.bounds_min, np.float64)
         hi = np.asarray(geometry.bounds_max, np.float64)
         self.uploads += 1
@@ -95,6 +98,7 @@ class GpuScene:
             ibo=self.ctx.buffer(indices.tobytes()),
             triangle_count=int(indices.shape[0]),
             has_colors=geometry.colors is not None,
+            clusters=clusters,
             centre=0.5 * (lo + hi),
             radius=0.5 * float(np.linalg.norm(hi - lo)),
             vaos={},

@@ -9,7 +9,9 @@ same per-face draw order):
              the vertex shader);
   multipass  six passes, one per face.
 Every strategy culls per face on the CPU first: an object is drawn into a face only when its
-world bounding sphere meets that face's frustum (cubemap/faces.py's planes). `culling=False` runs
+world bounding sphere meets that face's frustum (cubemap/faces.py's planes), and large meshes are
+culled finer, per cluster of triangles (clusters.py: frustum and back-facing cones), drawing the
+surviving triangles as runs of consecutive clusters that share a face mask. `culling=False` runs
 the original single-pass scheme instead (every object to every face and, in `gs`, every triangle
 to all six faces), for benchmarks.
 
@@ -28,9 +30,11 @@ import moderngl
 import numpy as np
 
 from ..gl.framebuffer import CubeTarget
-from ..passes.forward import (TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures, Environment,
-                              ForwardPrograms, ProbeBinding, bind_environment, bind_item, gl_matrix)
+from ..gl.shaders import load_program
+from ..passes.forward import (LAYER_EXTENSION, TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures,
+                              Environment, ForwardPrograms, ProbeBinding, bind_environment, bind_item, gl_matrix)
 from ..scene.types import DrawItem
+from .clusters import backfacing
 from .faces import capture_projection, capture_views, face_frustum_planes, spheres_visible
 
 STRATEGIES = ("gs", "instanced", "multipass")
@@ -82,18 +86,104 @@ def raster_fit(size: int) -> tuple[int, np.ndarray]:
     return side, fit
 
 
+@dataclass
+class Run:
+    """Consecutive triangles of one draw that go to the same faces."""
+
+    first: int  # first triangle
+    count: int
+    mask: int  # bit f: face f
+
+
+def draw_runs(draw: CaptureDraw, object_mask: int, planes: np.ndarray, position, cluster_culling: bool) -> list[Run]:
+    """The draw's triangles split into runs by face mask. Clustered geometry (clusters.py) is culled
+    per cluster: against each face frustum, and wholly back-facing clusters of single-sided,
+    unmirrored geometry are dropped (the rasteriser would cull them anyway)."""
+    geometry = draw.geometry
+    clusters = geometry.clusters
+    if not object_mask:
+        return []
+    if clusters is None or not cluster_culling:
+        return [Run(0, geometry.triangle_count, object_mask)]
+    model = np.asarray(draw.item.world, np.float64)
+    centres = clusters.centre @ model[:3, :3].T + model[:3, 3]
+    radii = clusters.radius * float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
+    visible = spheres_visible(planes, centres, radii)  # (6, K)
+    masks = (visible * (1 << np.arange(6))[:, None]).sum(axis=0) & object_mask
+    if not draw.item.double_sided and np.linalg.det(model[:3, :3]) > 0.0:
+        masks[backfacing(clusters, model, position)] = 0
+    runs: list[Run] = []
+    for first, count, mask in zip(clusters.first, clusters.count, masks):
+        mask = int(mask)
+        if not mask:
+            continue
+        if runs and runs[-1].mask == mask and runs[-1].first + runs[-1].count == first:
+            runs[-1].count += int(count)
+        else:
+            runs.append(Run(int(first), int(count), mask))
+    return runs
+
+
+def face_runs(runs: list[Run], face: int) -> list[Run]:
+    """The runs that reach `face`, adjacent ones merged (for one pass per face)."""
+    merged: list[Run] = []
+    for run in runs:
+        if not run.mask & (1 << face):
+            continue
+        if merged and merged[-1].first + merged[-1].count == run.first:
+            merged[-1].count += run.count
+        else:
+            merged.append(Run(run.first, run.count, 1 << face))
+    return merged
+
+
 class CubeCapture:
-    """Renders CaptureDraws into a CubeTarget with one of the three strategies."""
+    """Renders CaptureDraws into a CubeTarget with one of the three strategies: shaded (probes) or
+    depth only (SphereLight shadow cubes)."""
 
     def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures):
         self.ctx = ctx
         self.programs = programs
         self.dummy = dummy
+        self._depth_programs: dict[str, moderngl.Program] = {}
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
                 lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> int:
-        """Clear and render `faces` of `target`; returns the number of (object, face) draws."""
+        """Clear and render `faces` of `target` shaded; returns the number of (object, face) draws."""
+        program = self.programs.get(STRATEGY_TARGET[strategy], reflections, lighting)
+        bind_environment(program, env)
+
+        def bind(draw: CaptureDraw) -> None:
+            set_draw_state(self.ctx, draw.item)
+            bind_item(program, draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes)
+
+        return self._render(strategy, program, bind, target, position, near, far, draws, faces, culling)
+
+    def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
+                      draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> int:
+        """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
+        program = self._depth_program(strategy)
+
+        def bind(draw: CaptureDraw) -> None:
+            self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+            program["u_model"].value = gl_matrix(draw.item.world)
+
+        return self._render(strategy, program, bind, target, position, near, far, draws, faces, True,
+                            cluster_culling=False)
+
+    def _depth_program(self, strategy: str) -> moderngl.Program:
+        if strategy not in self._depth_programs:
+            target = STRATEGY_TARGET[strategy]
+            self._depth_programs[strategy] = load_program(
+                self.ctx, "mesh_transform.vert", "shadow_depth.frag",
+                geometry="probe_capture.geom" if target == TARGET_GS else None,
+                defines={"CAPTURE_TARGET": target}, extensions=LAYER_EXTENSION if target == TARGET_INSTANCED else ())
+        return self._depth_programs[strategy]
+
+    def _render(self, strategy: str, program: moderngl.Program, bind: Callable, target: CubeTarget, position,
+                near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
+                cluster_culling: bool = True) -> int:
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
@@ -105,9 +195,9 @@ class CubeCapture:
         view_projections = fit @ capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
         view_projections = view_projections.astype(np.float32)
         wanted = sum(1 << f for f in faces)
+        planes = face_frustum_planes(position, near, far)
         masks = face_masks(draws, position, near, far, faces) if culling else [wanted] * len(draws)
-        program = self.programs.get(STRATEGY_TARGET[strategy], reflections, lighting)
-        bind_environment(program, env)
+        runs = [draw_runs(draw, mask, planes, position, culling and cluster_culling) for draw, mask in zip(draws, masks)]
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
         face_draws = 0
@@ -121,33 +211,43 @@ class CubeCapture:
             for f in faces:
                 use(target.faces[f])
                 program["u_viewProj"].value = gl_matrix(view_projections[f])
-                for draw, mask in zip(draws, masks):
-                    if mask & (1 << f):
-                        self._draw(program, draw, textures, instances=1)
+                for draw, draw_run_list in zip(draws, runs):
+                    per_face = face_runs(draw_run_list, f)
+                    if per_face:
+                        bind(draw)
+                        for run in per_face:
+                            _render_run(ctx, program, draw, run, instances=1)
                         face_draws += 1
         else:
             use(target.layered)
             program["u_faceViewProj"].value = [gl_matrix(m) for m in view_projections]
             if strategy == "gs":
                 program["u_keepAllTriangles"].value = not culling
-            for draw, mask in zip(draws, masks):
-                if not mask:
+            for draw, draw_run_list, mask in zip(draws, runs, masks):
+                if not draw_run_list:
                     continue
-                face_list = [f for f in ALL_FACES if mask & (1 << f)]
-                if strategy == "gs":
-                    program["u_faceMask"].value = mask
-                    self._draw(program, draw, textures, instances=1)
-                else:
-                    program["u_faceList"].value = face_list + [0] * (6 - len(face_list))
-                    self._draw(program, draw, textures, instances=len(face_list))
-                face_draws += len(face_list)
+                bind(draw)
+                for run in draw_run_list:
+                    face_list = [f for f in ALL_FACES if run.mask & (1 << f)]
+                    if strategy == "gs":
+                        program["u_faceMask"].value = run.mask
+                        _render_run(ctx, program, draw, run, instances=1)
+                    else:
+                        program["u_faceList"].value = face_list + [0] * (6 - len(face_list))
+                        _render_run(ctx, program, draw, run, instances=len(face_list))
+                face_draws += bin(mask).count("1")
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         return face_draws
 
-    def _draw(self, program: moderngl.Program, draw: CaptureDraw, textures: Callable, instances: int) -> None:
-        set_draw_state(self.ctx, draw.item)
-        bind_item(program, draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes)
-        draw.geometry.vao(self.ctx, program).render(moderngl.TRIANGLES, instances=instances)
+    def release(self) -> None:
+        for program in self._depth_programs.values():
+            program.release()
+        self._depth_programs.clear()
+
+
+def _render_run(ctx: moderngl.Context, program: moderngl.Program, draw: CaptureDraw, run: Run, instances: int) -> None:
+    draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES, vertices=3 * run.count, first=3 * run.first,
+                                           instances=instances)
 
 
 def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:

@@ -124,7 +124,7 @@ class ForwardPrograms:
             _set(program, name, unit)
         _set(program, "u_skyCube", UNIT_SKY)
         _set(program, "u_shadowMap", UNIT_SHADOW)
-        if "u_probeCube" in program:
+        if program.get("u_probeCube", None) is not None:
             program["u_probeCube"].value = [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)]
 
     def release(self) -> None:
@@ -133,10 +133,21 @@ class ForwardPrograms:
         self._programs.clear()
 
 
+def _write(program: moderngl.Program, name: str, uniform: moderngl.Uniform, value) -> None:
+    """Write a uniform unless it already holds `value` (the last value written is kept per
+    program in program.extra: many draws in a row share materials, lights and probes)."""
+    if program.extra is None:
+        program.extra = {}
+    if program.extra.get(name) != value:
+        uniform.value = value
+        program.extra[name] = value
+
+
 def _set(program: moderngl.Program, name: str, value) -> None:
     """Set a uniform if the compiled program still has it (unused uniforms are optimised away)."""
-    if name in program:
-        program[name].value = value
+    uniform = program.get(name, None)  # a dict lookup; `name in program` walks every member
+    if uniform is not None:
+        _write(program, name, uniform, value)
 
 
 def gl_matrix(matrix: np.ndarray) -> tuple:
@@ -147,10 +158,11 @@ def gl_matrix(matrix: np.ndarray) -> tuple:
 def _set_array(program: moderngl.Program, name: str, values: list, length: int, fill) -> None:
     """Set a uniform array padded to `length`; the driver may report a shorter array when the
     shader only reads its first elements, and then only those are set."""
-    if name in program:
-        active = min(length, program[name].array_length)
+    uniform = program.get(name, None)
+    if uniform is not None:
+        active = min(length, uniform.array_length)
         padded = list(values) + [fill] * (length - len(values))
-        program[name].value = padded[:active] if active > 1 else padded[0]
+        _write(program, name, uniform, padded[:active] if active > 1 else padded[0])
 
 
 def bind_environment(program: moderngl.Program, env: Environment) -> None:
@@ -220,9 +232,9 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
 
 def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:
     probes = probes[:MAX_DRAW_PROBES]
-    _set(program, "u_probeCount", len(probes))
-    if "u_probeCount" not in program:
+    if program.get("u_probeCount", None) is None:
         return
+    _set(program, "u_probeCount", len(probes))
     zero3, eye4 = (0.0, 0.0, 0.0), tuple(np.eye(4, dtype=np.float32).ravel())
     for k in range(MAX_DRAW_PROBES):
         (probes[k].cube if k < len(probes) else dummy.empty_cube).use(UNIT_PROBE0 + k)

@@ -1,0 +1,101 @@
+"""Triangle clusters for finer per-face culling in captures, built once per mesh.
+
+A mesh's triangles are reordered so that clusters of CLUSTER_SIZE consecutive triangles are compact
+in space and in orientation: sorted by the major axis of the face normal (6 bins), then by the
+Morton code of the centroid. Each cluster keeps a bounding sphere and a normal cone (axis a,
+half-angle alpha, all in object space). From a capture position c a cluster with centre x and
+radius r is wholly back-facing when, with v = x - c, d = |v|:
+    angle(a, v) + alpha + asin(r / d) < 90 deg   <=>   a . v / d > sin(alpha + asin(r / d))
+and then the rasteriser would cull all of it anyway (single-sided geometry only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+CLUSTER_SIZE = 256  # triangles per cluster
+MIN_CLUSTERED_TRIANGLES = 2 * CLUSTER_SIZE  # smaller meshes are culled per object only
+
+
+@dataclass
+class Clusters:
+    """Clusters of a reordered index buffer (object space)."""
+
+    first: np.ndarray  # (K,) first triangle
+    count: np.ndarray  # (K,) triangles
+    centre: np.ndarray  # (K, 3)
+    radius: np.ndarray  # (K,)
+    cone_axis: np.ndarray  # (K, 3) unit mean normal
+    cone_angle: np.ndarray  # (K,) half-angle, radians (pi: no cone, never back-face culled)
+
+
+def _morton_keys(points: np.ndarray) -> np.ndarray:
+    """30-bit Morton code of points quantised to 1024 steps per axis of their bounding box."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    q = ((points - lo) / np.maximum(hi - lo, 1e-12) * 1023.0).astype(np.uint64)
+
+    def spread(v: np.ndarray) -> np.ndarray:
+        v = (v | (v << 16)) & 0x030000FF
+        v = (v | (v << 8)) & 0x0300F00F
+        v = (v | (v << 4)) & 0x030C30C3
+        return (v | (v << 2)) & 0x09249249
+
+    return spread(q[:, 0]) | (spread(q[:, 1]) << 1) | (spread(q[:, 2]) << 2)
+
+
+def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, Clusters | None]:
+    """(reordered indices, clusters); meshes below MIN_CLUSTERED_TRIANGLES keep their order."""
+    triangles = np.asarray(indices, np.int64).reshape(-1, 3)
+    if triangles.shape[0] < MIN_CLUSTERED_TRIANGLES:
+        return indices, None
+    corners = np.asarray(positions, np.float64)[triangles]  # (T, 3 corners, 3)
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    unit = normals / np.maximum(lengths, 1e-20)[:, None]
+    axis_bin = np.argmax(np.abs(unit), axis=1) * 2 + (np.take_along_axis(unit, np.argmax(np.abs(unit), axis=1)[:, None], 1)[:, 0] < 0)
+    order = np.lexsort((_morton_keys(corners.mean(axis=1)), axis_bin))
+    triangles, corners, unit, lengths = triangles[order], corners[order], unit[order], lengths[order]
+
+    first = np.arange(0, triangles.shape[0], CLUSTER_SIZE)
+    count = np.minimum(CLUSTER_SIZE, triangles.shape[0] - first)
+    k = first.size
+    centre = np.empty((k, 3))
+    radius = np.empty(k)
+    axis = np.empty((k, 3))
+    angle = np.empty(k)
+    for c, (start, n) in enumerate(zip(first, count)):
+        points = corners[start:start + n].reshape(-1, 3)
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        centre[c] = 0.5 * (lo + hi)
+        radius[c] = float(np.max(np.linalg.norm(points - centre[c], axis=1)))
+        n_unit = unit[start:start + n][lengths[start:start + n] > 0]
+        mean = n_unit.sum(axis=0)
+        norm = np.linalg.norm(mean)
+        if n_unit.shape[0] == 0 or norm < 1e-9:
+            axis[c], angle[c] = (0.0, 1.0, 0.0), np.pi
+            continue
+        axis[c] = mean / norm
+        angle[c] = float(np.arccos(np.clip(np.min(n_unit @ axis[c]), -1.0, 1.0)))
+    clusters = Clusters(first.astype(np.int64), count.astype(np.int64), centre, radius, axis, angle)
+    return triangles.astype(np.uint32), clusters
+
+
+def backfacing(clusters: Clusters, model: np.ndarray, position: np.ndarray, margin: float = 1e-3) -> np.ndarray:
+    """(K,) True where a cluster is wholly back-facing from `position` (world). `model` maps object
+    to world; its normal matrix carries the cone axes (cone angles grow by `margin` radians and by
+    any anisotropic scale, conservatively)."""
+    m3 = np.asarray(model, np.float64)[:3, :3]
+    centres = clusters.centre @ m3.T + np.asarray(model, np.float64)[:3, 3]
+    scales = np.linalg.norm(m3, axis=0)
+    radii = clusters.radius * scales.max()
+    axes = clusters.cone_axis @ np.linalg.inv(m3)  # normal matrix (M^-1)^T applied as rows
+    axes /= np.maximum(np.linalg.norm(axes, axis=1), 1e-20)[:, None]
+    anisotropy = np.arccos(np.clip(scales.min() / scales.max(), -1.0, 1.0))
+    v = centres - np.asarray(position, np.float64)
+    d = np.linalg.norm(v, axis=1)
+    inside = d <= radii
+    spread = clusters.cone_angle + anisotropy + margin + np.arcsin(np.clip(radii / np.maximum(d, 1e-20), 0.0, 1.0))
+    facing = np.einsum("ij,ij->i", axes, v) / np.maximum(d, 1e-20)
+    return ~inside & (spread < 0.5 * np.pi) & (facing > np.sin(np.minimum(spread, 0.5 * np.pi)))
