@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 import uuid
 
 import pytest
@@ -14,6 +15,10 @@ def unique_copy(name: str) -> bytes:
     """A bundled .usda with a unique comment, so each run uploads a new file."""
     text = (SCENES_DIR / f"{name}.usda").read_text()
     return text.replace("\n", f"\n# upload {uuid.uuid4().hex}\n", 1).encode()
+
+
+def assert_no_server_paths(text: str) -> None:
+    assert "staging" not in text and not re.search(r"(^|[\s\"'@(])/[A-Za-z]", text), text
 
 
 def upload(api, content: bytes, filename: str = "scene.usda"):
@@ -75,6 +80,7 @@ def test_upload_whose_sublayer_leaves_its_folder_is_refused(api):
     assert answer.status_code == 422, answer.text
     body = answer.json()
     assert body["error"] == "invalid_scene" and "outside" in body["detail"]
+    assert_no_server_paths(answer.text)
     escaping_id = "u-" + hashlib.sha256(escaping).hexdigest()[:16]
     assert api.get(f"/v1/scenes/{escaping_id}").status_code == 404
     api.delete(f"/v1/scenes/{neighbour.json()['id']}")
@@ -87,7 +93,7 @@ def test_truncated_usdc_is_refused_with_usd_diagnostics(api):
     body = answer.json()
     assert body["error"] == "invalid_scene" and body["problems"]
     assert any("corrupt" in problem or "truncated" in problem for problem in body["problems"])
-    assert "staging" not in answer.text and "/uploads/" not in answer.text  # no server paths
+    assert_no_server_paths(answer.text)
     truncated_id = "u-" + hashlib.sha256(truncated).hexdigest()[:16]
     assert truncated_id not in {entry["id"] for entry in api.get("/v1/scenes").json()["scenes"]}
 

@@ -257,3 +257,21 @@ def test_a_full_disk_answers_507_and_leaves_nothing(start_server, tiny_disk):
     assert [path.name for path in (tiny_disk / "bakes").iterdir()] == []
     filler.unlink()
     assert httpx.post(server.url + "/v1/bakes", json=bake, timeout=120).status_code == 201
+
+
+def test_retention_keeps_the_newest_bakes_and_drops_old_ones(start_server):
+    server = start_server(workers=2, bake_retention_count=2, bake_retention_age_s=3)
+    workers = httpx.get(server.url + "/readyz").json()["workers"]
+    assert len(workers) == 2 and len({worker["pid"] for worker in workers}) == 2
+    bake = {"scene": "cubemap_markers", "position": [0, 1, 0], "size": 8}
+    made = []
+    for _ in range(3):
+        answer = httpx.post(server.url + "/v1/bakes", json=bake, timeout=120)
+        assert answer.status_code == 201, answer.text
+        made.append(answer.json()["id"])
+        time.sleep(0.05)  # distinct creation times
+    listed = [entry["id"] for entry in httpx.get(server.url + "/v1/bakes").json()["bakes"]]
+    assert listed == [made[2], made[1]]
+    assert httpx.get(f"{server.url}/v1/bakes/{made[0]}/manifest.json").status_code == 404
+    wait_until(lambda: httpx.get(server.url + "/v1/bakes").json()["bakes"] == [], 10, interval=0.25,
+               what="age-based retention")

@@ -40,7 +40,8 @@ class Services:
     def _without_server_paths(self, error: ApiError, payload: dict) -> ApiError:
         """Worker messages name files by absolute path; answer them relative to the scene's folder
         (an upload's staging folder, the scenes folder) so no server path leaks."""
-        roots = {payload.get("asset_root"), payload.get("out_dir")} | {scene.get("asset_root") for scene in payload.get("scenes", [])}
+        roots = {payload.get("asset_root"), payload.get("out_dir"), str(self.settings.data_dir),
+                 str(self.settings.scenes_dir)} | {scene.get("asset_root") for scene in payload.get("scenes", [])}
         for root in sorted(filter(None, roots), key=len, reverse=True):
             error.detail = strip_folder(error.detail, root)
             if error.problems:

@@ -4,6 +4,7 @@ diagnostics), and the handlers that turn every failure into it."""
 from __future__ import annotations
 
 import logging
+import os
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -65,8 +66,11 @@ class ApiError(Exception):
 
 
 def strip_folder(text: str, folder: str) -> str:
-    """`/srv/data/uploads/.staging-1f/scene.usda: …` → `scene.usda: …`: answers name no server paths."""
-    return text.replace(folder.rstrip("/") + "/", "")
+    """`/srv/data/uploads/.staging-1f/scene.usda: …` → `scene.usda: …`, and the folder itself → `.`:
+    answers name no server paths."""
+    for spelling in sorted({folder.rstrip("/"), os.path.realpath(folder)}, key=len, reverse=True):
+        text = text.replace(spelling + "/", "").replace(spelling, ".")
+    return text
 
 
 def error_response(status: int, code: str, detail: str, headers: dict | None = None,
