@@ -24,14 +24,14 @@ vec3 F_Schlick(vec3 F0, float VoH) {
     return F0 + (F90 - F0) * f;
 }
 
-// Split-sum environment BRDF, analytic fit (Karis, "Physically based shading on mobile"):
-// specular weight = F0 * A + F90 * B. At roughness 0 with F0 = 1, A + B = 1 exactly.
+// Split-sum environment BRDF: specular weight = F0 * A + F90 * B with (A, B) from a table
+// integrated once on the CPU (renderer/passes/brdf_lut.py), x = n.v, y = perceptual roughness.
+uniform sampler2D u_brdfLut;
+
 vec3 envBRDF(vec3 F0, float roughness, float NoV) {
-    const vec4 c0 = vec4(-1.0, -0.0275, -0.572, 0.022);
-    const vec4 c1 = vec4(1.0, 0.0425, 1.04, -0.04);
-    vec4 r = roughness * c0 + c1;
-    float a004 = min(r.x * r.x, exp2(-9.28 * NoV)) * r.x + r.y;
-    vec2 AB = vec2(-1.04, 1.04) * a004 + r.zw;
+    const float size = 32.0;  // LUT_SIZE: cell centres at (k + 0.5) / size
+    vec2 uv = (vec2(NoV, roughness) * (size - 1.0) + 0.5) / size;
+    vec2 AB = texture(u_brdfLut, uv).rg;
     float F90 = saturate(50.0 * dot(F0, vec3(0.33)));
     return F0 * AB.x + F90 * AB.y;
 }

@@ -13,6 +13,7 @@ import moderngl
 import numpy as np
 
 from ..gl.shaders import load_program
+from .brdf_lut import environment_brdf_texture
 from ..scene.types import DrawItem, Light, Material
 from ..options import REFLECTION_MODES
 
@@ -26,7 +27,7 @@ MAX_DRAW_PROBES = 4
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")
 SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity")
 CHANNELS = {"rgb": 0, "r": 1, "g": 2, "b": 3, "a": 4}
-UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0 = 5, 6, 7
+UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0, UNIT_BRDF_LUT = 5, 6, 7, 15
 LIGHT_TYPES = {"distant": 0, "sphere": 1, "rect": 2}
 SHADER_DEBUG_VIEWS = {"weights": 1, "coverage": 2}  # "boxes" draws lines over the normal frame
 
@@ -81,16 +82,18 @@ class Environment:
 
 
 class DummyTextures:
-    """Valid stand-ins for unused samplers (a sampler must never read an incompatible unit)."""
+    """Textures every pass binds: the environment BRDF table, and valid stand-ins for unused
+    samplers (a sampler must never read an incompatible unit)."""
 
     def __init__(self, ctx: moderngl.Context):
+        self.brdf_lut = environment_brdf_texture(ctx)
         self.white = ctx.texture((1, 1), 4, np.ones(4, np.float16).tobytes(), dtype="f2")
         self.empty_cube = ctx.texture_cube((1, 1), 4, np.zeros(24, np.float16).tobytes(), dtype="f2")
         self.shadow = ctx.depth_texture((1, 1), np.ones(1, np.float32).tobytes())
         self.shadow.compare_func = "<="
 
     def release(self) -> None:
-        for texture in (self.white, self.empty_cube, self.shadow):
+        for texture in (self.brdf_lut, self.white, self.empty_cube, self.shadow):
             texture.release()
 
 
@@ -124,6 +127,7 @@ class ForwardPrograms:
             _set(program, name, unit)
         _set(program, "u_skyCube", UNIT_SKY)
         _set(program, "u_shadowMap", UNIT_SHADOW)
+        _set(program, "u_brdfLut", UNIT_BRDF_LUT)
         if program.get("u_probeCube", None) is not None:
             program["u_probeCube"].value = [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)]
 
@@ -176,6 +180,7 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
     _set_array(program, "u_lightSize", [(l.radius if l.type == "sphere" else l.width, l.height, 0.0) for l in lights],
                MAX_LIGHTS, (0.0, 0.0, 0.0))
     _set_array(program, "u_lightResponse", [(l.diffuse, l.specular) for l in lights], MAX_LIGHTS, (1.0, 1.0))
+    env.dummy.brdf_lut.use(UNIT_BRDF_LUT)
     env.sky_cube.use(UNIT_SKY)
     _set(program, "u_skyLevels", float(env.sky_levels))
     _set_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], 9, (0.0, 0.0, 0.0))
