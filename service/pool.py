@@ -20,7 +20,7 @@ import signal
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .errors import ApiError
 from .settings import Settings
@@ -67,7 +67,6 @@ class WorkerSlot:
     deaths: int = 0
     last_error: str | None = None
     job: Job | None = None
-    ready_once: bool = False
 
     def describe(self) -> dict:
         return {"index": self.index, "state": self.state, "pid": self.pid, "device": self.device,
@@ -80,7 +79,6 @@ class JobResult:
     value: dict
     queue_wait_ms: float
     worker_ms: float
-    worker_index: int = field(default=0)
 
 
 class WorkerPool:
@@ -207,7 +205,7 @@ class WorkerPool:
                 self._queue.remove(job)
             raise
         worker_ms = (time.monotonic() - job.started_at) * 1000.0
-        return JobResult(value, job.queue_wait_ms, worker_ms, job.slot.index if job.slot else 0)
+        return JobResult(value, job.queue_wait_ms, worker_ms)
 
     def _idle_worker_waiting(self) -> bool:
         """A job may pass a full (or zero-size) queue when a worker is idle and about to take it."""
@@ -287,7 +285,7 @@ class WorkerPool:
             raise WorkerGone(message[1])
         info = message[1]
         slot.gl_renderer, slot.gl_vendor, slot.last_error = info["gl_renderer"], info["gl_vendor"], None
-        slot.state, slot.ready_once = "ready", True
+        slot.state = "ready"
         log.info("worker %d ready: pid %d, %s, warm-up %.0f ms", slot.index, process.pid, slot.gl_renderer,
                  info["warm_up_ms"])
         self._on_worker_event("ready", slot)
