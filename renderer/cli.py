@@ -27,16 +27,13 @@ class OneLineParser(argparse.ArgumentParser):
 
 def parse_time_range(text: str) -> list[float]:
     """A:B:STEP -> [A, A + STEP, ...] up to and including B (within half a step's rounding)."""
+    from .batch import time_codes
+
     parts = text.split(":")
     if len(parts) != 3:
         raise BadOption(f"--time range must be A:B:STEP (got {text!r})")
     start, end, step = (parse_number(p, "--time") for p in parts)
-    if step <= 0:
-        raise BadOption(f"--time step must be positive (got {step})")
-    if end < start:
-        raise BadOption(f"--time range is empty: end {end} < start {start}")
-    count = int(math.floor((end - start) / step + 1e-9)) + 1
-    return [start + k * step for k in range(count)]
+    return time_codes(start, end, step, name="--time range")
 
 
 def parse_number(text: str, name: str) -> float:
@@ -98,6 +95,26 @@ def build_parser() -> OneLineParser:
 
     info = commands.add_parser("info", help="print what a scene holds, as JSON")
     info.add_argument("scene")
+
+    batch = commands.add_parser("batch", help="render a sequence (or bake probes over time) on local workers or Ray")
+    batch.add_argument("scene")
+    batch.add_argument("--time", required=True, help="A:B:STEP")
+    batch.add_argument("--probe", nargs="+", help="bake these probes at every time instead of rendering frames")
+    batch.add_argument("--executor", choices=("local", "ray"), default="local")
+    batch.add_argument("--address", help="Ray cluster address (default $RAY_ADDRESS, else a local Ray instance)")
+    batch.add_argument("--workers", type=int, help="local worker processes (default 1) or Ray actors (default one per GPU, else per CPU)")
+    batch.add_argument("--max-chunk", type=int, help="at most this many items per chunk")
+    batch.add_argument("--width", type=int, default=1280)
+    batch.add_argument("--height", type=int, default=720)
+    batch.add_argument("--camera")
+    batch.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
+    batch.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
+    batch.add_argument("--bounces", type=int, default=1)
+    batch.add_argument("--probe-size", type=int, help="frames: face size of every probe")
+    batch.add_argument("--size", type=int, help="bakes: face size")
+    batch.add_argument("--layout", choices=LAYOUTS, default="faces")
+    batch.add_argument("--strategy", choices=STRATEGIES, default="auto")
+    batch.add_argument("--out", required=True, help="output folder: frame_%%04d.exr, or <probe-name>/t<time>/ per bake")
     return parser
 
 
@@ -204,7 +221,54 @@ def write_json(path: str, data) -> None:
     Path(path).write_text(json.dumps(data, indent=2))
 
 
-COMMANDS = {"render": command_render, "bake": command_bake, "info": command_info}
+def command_batch(args) -> None:
+    from .batch import BatchSpec, ItemStore, make_executor, run_batch
+
+    scene = scene_file(args.scene)
+    times = parse_time_range(args.time)
+    render = RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
+                           lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
+                           strategy=args.strategy).validate()
+    if args.probe:
+        bake = BakeOptions(probe=args.probe[0], size=args.size, layout=args.layout, strategy=args.strategy,
+                           render=render).validate()
+        spec = BatchSpec("bakes", scene, tuple(times), render, bake, tuple(args.probe))
+    else:
+        spec = BatchSpec("frames", scene, tuple(times), render)
+    executor = make_executor(args.executor, args.workers, args.address)
+    progress = None
+    if sys.stderr.isatty():
+        progress = ProgressBar(spec.total, "bakes" if args.probe else "frames", len(ItemStore(args.out).committed()))
+    report = run_batch(spec, args.out, executor, args.max_chunk, on_item=progress.advance if progress else None)
+    if progress:
+        progress.finish()
+    if report.failed:
+        index, error = min(report.failed.items())
+        raise RenderError(f"{len(report.failed)} of {spec.total} items failed; item {index}: {error['message']}")
+
+
+class ProgressBar:
+    """`[#####-----] 12/48 frames  3.1/s  eta 12 s` on one stderr line."""
+
+    WIDTH = 30
+
+    def __init__(self, total: int, noun: str, done: int = 0):
+        self.total, self.noun, self.done, self.first = total, noun, done, done
+        self.started = time.monotonic()
+
+    def advance(self, record=None) -> None:
+        self.done += 1
+        rate = (self.done - self.first) / max(time.monotonic() - self.started, 1e-9)  # items per second, this run
+        filled = self.WIDTH * self.done // self.total
+        eta = (self.total - self.done) / rate
+        print(f"\r[{'#' * filled}{'-' * (self.WIDTH - filled)}] {self.done}/{self.total} {self.noun}  "
+              f"{rate:.1f}/s  eta {eta:.0f} s ", end="", file=sys.stderr, flush=True)
+
+    def finish(self) -> None:
+        print(file=sys.stderr)
+
+
+COMMANDS = {"render": command_render, "bake": command_bake, "info": command_info, "batch": command_batch}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,6 +30,7 @@ from .options import BakeOptions, RenderOptions
 from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPrograms, ShadowInfo,
                              bind_environment, bind_item, gl_matrix)
 from .passes.debug import ProbeBoxesPass
+from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes import SH_FACE_SIZE, ProbeSystem, composite_sky
@@ -113,6 +114,12 @@ class LoadedScene:
         self.gpu.release()
 
 
+@dataclass
+class FrameShadows:
+    distant: ShadowInfo | None = None
+    points: list[PointShadow] = field(default_factory=list)
+
+
 class FrameTarget:
     """Multisampled RGBA16F colour + depth, resolved into a single-sample RGBA16F texture."""
 
@@ -146,6 +153,7 @@ class RenderEngine:
         self.prefilter = Prefilter(self.ctx)
         self.capture = CubeCapture(self.ctx, self.forward, self.dummy)
         self.shadow = DistantShadowPass(self.ctx)
+        self.point_shadows = PointShadowPass(self.ctx, self.capture)
         self.boxes = ProbeBoxesPass(self.ctx)
         self.queries = QueryPool(self.ctx)
         self.scenes: OrderedDict[str, LoadedScene] = OrderedDict()
@@ -227,14 +235,13 @@ class RenderEngine:
         if rough and options.reflections != "none":
             loaded.sky.ensure_prefiltered(self.prefilter)
         captured: dict[str, list[str]] = {}
-        shadow = None
         with timer.phase("capture"):
-            shadow = self._shadow(frame, loaded)
+            shadows = self._shadows(frame, loaded, strategy)
             if options.reflections in PROBE_MODES and frame.probes:
-                captured = self._capture_probes(loaded, frame, options, strategy, shadow)
+                captured = self._capture_probes(loaded, frame, options, strategy, shadows)
         with timer.phase("shade"):
             target = self._target(options.width, options.height, options.msaa)
-            self._shade(loaded, frame, view, options, shadow, target)
+            self._shade(loaded, frame, view, options, shadows, target)
         with timer.phase("readback"):
             raw = target.resolved.read(alignment=1)
             image = np.frombuffer(raw, np.float16).reshape(options.height, options.width, 4)[::-1].astype(np.float32)
@@ -309,27 +316,36 @@ class RenderEngine:
         finally:
             target.release()
 
-    def _environment(self, loaded: LoadedScene, frame: SceneFrame, eye, shadow: ShadowInfo | None) -> Environment:
+    def _environment(self, loaded: LoadedScene, frame: SceneFrame, eye, shadows: FrameShadows | None) -> Environment:
+        shadows = shadows or FrameShadows()
         return Environment(lights=frame.lights, sky_cube=loaded.sky.cube, sky_levels=loaded.sky.levels,
-                           sky_sh=loaded.sky.sh, shadow=shadow, eye=np.asarray(eye, np.float32), dummy=self.dummy)
+                           sky_sh=loaded.sky.sh, shadow=shadows.distant, eye=np.asarray(eye, np.float32),
+                           point_shadows=shadows.points, dummy=self.dummy)
 
-    def _shadow(self, frame: SceneFrame, loaded: LoadedScene) -> ShadowInfo | None:
+    def _shadows(self, frame: SceneFrame, loaded: LoadedScene, strategy: str) -> FrameShadows:
+        """The first DistantLight's shadow map and the first SphereLights' shadow cubes."""
+        shadows = FrameShadows()
+        if not frame.items:
+            return shadows
         index = next((k for k, light in enumerate(frame.lights[:16]) if light.type == "distant"), None)
-        if index is None or not frame.items:
-            return None
-        view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
-        self.shadow.render(view_projection, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items])
-        return ShadowInfo(index, self.shadow.depth, view_projection, texel)
+        if index is not None:
+            view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
+            self.shadow.render(view_projection, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items])
+            shadows.distant = ShadowInfo(index, self.shadow.depth, view_projection, texel)
+        if any(light.type == "sphere" for light in frame.lights[:16]):
+            draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]
+            shadows.points = self.point_shadows.render(strategy, frame.lights, draws, frame.bounds_min, frame.bounds_max)
+        return shadows
 
     def _capture_probes(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,
-                        shadow: ShadowInfo | None, extra_probes=(), force_mips: bool = False, need_sh: bool = False) -> dict:
+                        shadows: FrameShadows | None, extra_probes=(), force_mips: bool = False, need_sh: bool = False) -> dict:
         probes = loaded.probes
         definitions = list(frame.probes) + list(extra_probes)
         probes.sync(definitions, options.probe_size, sets=2 if options.bounces > 1 else 1)
         rough_reflective = force_mips or any(
             item.reflective and (item.material.roughness > 0.0 or "roughness" in item.material.textures) for item in frame.items)
         return probes.run(strategy, frame.items, loaded.gpu.geometries,
-                          lambda position: self._environment(loaded, frame, position, shadow),
+                          lambda position: self._environment(loaded, frame, position, shadows),
                           loaded.gpu.texture, options.reflections, options.lighting, options.bounces,
                           loaded.frame_index, need_sh=need_sh or options.lighting == "lights+probes",
                           rough_needed=rough_reflective)
@@ -343,7 +359,7 @@ class RenderEngine:
         return target
 
     def _shade(self, loaded: LoadedScene, frame: SceneFrame, view: ViewSetup, options: RenderOptions,
-               shadow: ShadowInfo | None, target: FrameTarget) -> None:
+               shadows: FrameShadows | None, target: FrameTarget) -> None:
         ctx = self.ctx
         target.fbo.use()
         ctx.viewport = (0, 0, *target.size)
@@ -351,7 +367,7 @@ class RenderEngine:
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
         program = self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options))
-        bind_environment(program, self._environment(loaded, frame, view.eye, shadow))
+        bind_environment(program, self._environment(loaded, frame, view.eye, shadows))
         program["u_viewProj"].value = gl_matrix(view.view_projection)
         use_probes = options.reflections in PROBE_MODES
         draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
@@ -397,11 +413,11 @@ class RenderEngine:
         if rough or options.mips:
             loaded.sky.ensure_prefiltered(self.prefilter)
         with timer.phase("capture"):
-            shadow = self._shadow(frame, loaded)
+            shadows = self._shadows(frame, loaded, strategy)
             others = [p for p in frame.probes if p.path != probe.path]
             extra = [replace(probe, resolution=size)]
             frame_for_capture = replace(frame, probes=others)
-            self._capture_probes(loaded, frame_for_capture, render, strategy, shadow, extra_probes=extra,
+            self._capture_probes(loaded, frame_for_capture, render, strategy, shadows, extra_probes=extra,
                                  force_mips=options.mips)
         gpu = loaded.probes.probes[probe.path]
         with timer.phase("readback"):
@@ -482,7 +498,7 @@ class RenderEngine:
             self.evict(path)
         if self._frame_target is not None:
             self._frame_target.release()
-        for owner in (self.capture, self.boxes, self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
+        for owner in (self.point_shadows, self.capture, self.boxes, self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()

@@ -4,7 +4,8 @@
 //            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
 //   rect:    a one-sided Lambertian emitter approximated at its centre:
 //            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
-// The first distant light casts a shadow through u_shadowMap (bilinear 2 x 2 PCF).
+// The first distant light casts a shadow through u_shadowMap (bilinear 2 x 2 PCF); the first four
+// sphere lights through shadow cubes.
 #define MAX_LIGHTS 16
 #define LIGHT_DISTANT 0
 #define LIGHT_SPHERE 1
@@ -21,6 +22,30 @@ uniform int u_shadowLight;                 // index of the shadowed distant ligh
 uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
 uniform float u_shadowTexelWorld;          // one shadow texel in world units
+
+// SphereLight shadow cubes (renderer/passes/point_shadow.py): slot per light, -1 for none
+#define MAX_POINT_SHADOWS 4
+uniform int u_lightShadowSlot[MAX_LIGHTS];
+// separate samplers (set with glProgramUniform1i: renderer/gl/context.py set_sampler_unit)
+uniform samplerCubeShadow u_pointShadow0;
+uniform samplerCubeShadow u_pointShadow1;
+uniform samplerCubeShadow u_pointShadow2;
+uniform samplerCubeShadow u_pointShadow3;
+uniform vec3 u_pointShadowRange[MAX_POINT_SHADOWS];    // near, far, one texel at unit distance
+
+float pointShadow(int slot, vec3 P, vec3 N, vec3 lightPos) {
+    vec3 range = u_pointShadowRange[slot];
+    vec3 d = P - lightPos;
+    d += N * (range.z * length(d));                  // normal offset: one texel at this distance
+    float z = max(abs(d.x), max(abs(d.y), abs(d.z)));
+    float n = range.x, f = range.y;
+    float depth = ((f + n) / (f - n) - 2.0 * f * n / ((f - n) * z)) * 0.5 + 0.5;
+    vec4 coord = vec4(d, depth - 2e-4);
+    if (slot == 0) return texture(u_pointShadow0, coord);
+    if (slot == 1) return texture(u_pointShadow1, coord);
+    if (slot == 2) return texture(u_pointShadow2, coord);
+    return texture(u_pointShadow3, coord);
+}
 
 float distantShadow(vec3 P, vec3 N, vec3 L) {
     // normal offset against acne: half a shadow texel in world units along N
@@ -60,8 +85,10 @@ vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
             float d = sqrt(d2);
             L = toLight / d;
             if (u_lightType[i] == LIGHT_SPHERE) {
+                if (dot(N, L) <= 0.0) continue;
                 float r = u_lightSize[i].x;
                 E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
+                if (u_lightShadowSlot[i] >= 0) E *= pointShadow(u_lightShadowSlot[i], P, N, u_lightPos[i]);
                 lobeAlpha = saturate(alpha + r / (2.0 * d));
             } else {
                 float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from renderer.camera import camera_view
 from renderer.options import RenderOptions
 from tests.conftest import save_failure_images
 from tests.usd_builders import bind, camera, distant_light, new_stage, preview_material, quad
@@ -73,3 +74,37 @@ def test_light_diffuse_multiplier_scales_lambert_response(engine, tmp_path):
     stage.Save()
     result = engine.render(str(tmp_path / "half.usda"), RenderOptions(width=160, height=90, reflections="sky", msaa=1))
     assert np.allclose(result.image[40:50, 70:90, :3], 0.25 / math.pi, rtol=0.02)
+
+
+def test_sphere_light_lights_a_plane_as_pi_L_r2_over_d2_and_casts_a_shadow_cube(engine, tmp_path):
+    """A SphereLight (radius r, radiance L) at height h over a white Lambert plane: directly below,
+    E = pi L (r / h)^2 and radiance E / pi; a small occluder halfway hides that point (shadow cube)."""
+    from pxr import Gf, UsdGeom, UsdLux
+
+    radius, height, radiance = 0.1, 2.0, 50.0
+    stage = new_stage(tmp_path / "sphere_light.usda")
+    floor = quad(stage, "/World/Floor", (0.0, 0.0, 0.0), 3.0, "y")
+    bind(floor, preview_material(stage, "/World/White", diffuseColor=(1.0, 1.0, 1.0), ior=1.0, roughness=0.8))
+    light = UsdLux.SphereLight.Define(stage, "/World/Lamp")
+    light.CreateRadiusAttr(radius)
+    light.CreateIntensityAttr(radiance)
+    UsdGeom.XformCommonAPI(light).SetTranslate(Gf.Vec3d(0.0, height, 0.0))
+    blocker = UsdGeom.Cube.Define(stage, "/World/Blocker")
+    blocker.CreateSizeAttr(0.2)
+    UsdGeom.XformCommonAPI(blocker).SetTranslate(Gf.Vec3d(1.2, 1.0, 0.0))
+    camera(stage, "/World/Camera", (0.0, 6.0, 0.01), rotate_xyz=(-90.0, 0.0, 0.0), focal=20.0)
+    stage.Save()
+    result = engine.render(str(tmp_path / "sphere_light.usda"), RenderOptions(width=160, height=90, reflections="none", msaa=1))
+    frame = result.frame
+    view = camera_view(frame.cameras["/World/Camera"], 160, 90)
+
+    def pixel(point):
+        clip = view.view_projection.astype(np.float64) @ np.append(point, 1.0)
+        ndc = clip[:3] / clip[3]
+        return int((1.0 - ndc[1]) / 2.0 * 90), int((ndc[0] + 1.0) / 2.0 * 160)
+
+    below = result.image[pixel((0.0, 0.0, 0.0))][:3]
+    assert np.allclose(below, radiance * (radius / height) ** 2, rtol=0.03), below
+    shadowed = result.image[pixel((2.4, 0.0, 0.0))][:3]  # the blocker lies on the ray to the lamp
+    lit_twin = result.image[pixel((0.0, 0.0, 2.4))][:3]  # same distance, nothing in the way
+    assert np.all(shadowed < 0.05 * lit_twin), (shadowed, lit_twin)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
+from ..gl.context import set_sampler_unit
 from ..gl.shaders import load_program
 from .brdf_lut import environment_brdf_texture
 from ..scene.types import DrawItem, Light, Material
@@ -27,7 +28,8 @@ MAX_DRAW_PROBES = 4
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")
 SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity")
 CHANNELS = {"rgb": 0, "r": 1, "g": 2, "b": 3, "a": 4}
-UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0, UNIT_BRDF_LUT = 5, 6, 7, 15
+UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0, UNIT_POINT_SHADOW0, UNIT_BRDF_LUT = 5, 6, 7, 11, 15
+MAX_POINT_SHADOWS = 4
 LIGHT_TYPES = {"distant": 0, "sphere": 1, "rect": 2}
 SHADER_DEBUG_VIEWS = {"weights": 1, "coverage": 2}  # "boxes" draws lines over the normal frame
 
@@ -78,6 +80,7 @@ class Environment:
     sky_sh: np.ndarray  # (9, 3)
     shadow: ShadowInfo | None
     eye: np.ndarray
+    point_shadows: list = field(default_factory=list)  # point_shadow.PointShadow per shadowed SphereLight
     dummy: "DummyTextures" = field(default=None)
 
 
@@ -91,9 +94,11 @@ class DummyTextures:
         self.empty_cube = ctx.texture_cube((1, 1), 4, np.zeros(24, np.float16).tobytes(), dtype="f2")
         self.shadow = ctx.depth_texture((1, 1), np.ones(1, np.float32).tobytes())
         self.shadow.compare_func = "<="
+        self.shadow_cube = ctx.depth_texture_cube((1, 1), np.ones(6, np.float32).tobytes())
+        self.shadow_cube.compare_func = "<="
 
     def release(self) -> None:
-        for texture in (self.brdf_lut, self.white, self.empty_cube, self.shadow):
+        for texture in (self.brdf_lut, self.white, self.empty_cube, self.shadow, self.shadow_cube):
             texture.release()
 
 
@@ -130,6 +135,8 @@ class ForwardPrograms:
         _set(program, "u_brdfLut", UNIT_BRDF_LUT)
         if program.get("u_probeCube", None) is not None:
             program["u_probeCube"].value = [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)]
+        for k in range(MAX_POINT_SHADOWS):
+            set_sampler_unit(program, f"u_pointShadow{k}", UNIT_POINT_SHADOW0 + k)
 
     def release(self) -> None:
         for program in self._programs.values():
@@ -192,6 +199,13 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
     else:
         env.dummy.shadow.use(UNIT_SHADOW)
         _set(program, "u_shadowLight", -1)
+    slots = {shadow.light_index: slot for slot, shadow in enumerate(env.point_shadows)}
+    _set_array(program, "u_lightShadowSlot", [slots.get(k, -1) for k in range(len(lights))], MAX_LIGHTS, -1)
+    for slot in range(MAX_POINT_SHADOWS):
+        cube = env.point_shadows[slot].cube if slot < len(env.point_shadows) else env.dummy.shadow_cube
+        cube.use(UNIT_POINT_SHADOW0 + slot)
+    _set_array(program, "u_pointShadowRange", [(s.near, s.far, s.texel_world) for s in env.point_shadows],
+               MAX_POINT_SHADOWS, (0.05, 1.0, 0.0))
     _set(program, "u_eye", tuple(float(v) for v in env.eye))
 
 

@@ -28,7 +28,8 @@ def inside(path: str, root: str) -> bool:
 
 def confine(path: str, root: str | None, what: str) -> None:
     if root is not None and not inside(path, root):
-        raise InvalidScene(f"{what} {path} is outside the scene folder {os.path.realpath(root)}")
+        raise InvalidScene(f"{what} {path} is outside the scene folder {os.path.realpath(root)}",
+                           problems=[f"{path}: outside the scene folder"])
 
 
 def asset_paths(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> list[str]:

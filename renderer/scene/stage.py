@@ -127,13 +127,16 @@ class StageScene:
         return stage
 
     def _check_confined(self) -> None:
-        """Every layer the stage composed (sublayers, references, payloads, clips) and every asset
-        path authored on any prim must lie inside asset_root."""
+        """Every layer the stage composed (sublayers, references, payloads, clips), every layer one
+        of them names whether or not it could be opened, and every asset path authored on any prim
+        must lie inside asset_root."""
         if self.asset_root is None:
             return
         for layer in self._stage.GetUsedLayers():
             if not layer.anonymous:
                 confine(layer.realPath or layer.identifier, self.asset_root, "layer")
+                for named in filter(None, layer.GetCompositionAssetDependencies()):
+                    confine(layer.ComputeAbsolutePath(named), self.asset_root, "layer")
         everything = Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)
         for prim in Usd.PrimRange.Stage(self._stage, everything):
             for attr in prim.GetAttributes():

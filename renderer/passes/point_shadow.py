@@ -1,0 +1,63 @@
+"""Shadow cubes of SphereLights: depth-only captures from the light's centre with the same layered
+machinery as probes (CubeCapture.capture_depth), sampled with samplerCubeShadow. The stored depth
+along direction d is the face projection's window depth of z = max(|d.x|, |d.y|, |d.z|):
+    depth = ((f + n) / (f - n) - 2 f n / ((f - n) z)) / 2 + 1/2."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from ..cubemap.capture import CaptureDraw, CubeCapture
+from ..gl.framebuffer import CubeTarget
+from ..scene.types import Light
+
+MAX_POINT_SHADOWS = 4
+POINT_SHADOW_SIZE = 512
+POINT_SHADOW_NEAR = 0.05  # scene units
+
+
+@dataclass
+class PointShadow:
+    light_index: int
+    cube: moderngl.TextureCube  # depth, compare mode on
+    near: float
+    far: float
+    texel_world: float  # one texel at unit distance (2 / size): the normal offset scales with distance
+
+
+class PointShadowPass:
+    def __init__(self, ctx: moderngl.Context, capture: CubeCapture, size: int = POINT_SHADOW_SIZE):
+        self.ctx = ctx
+        self.capture = capture
+        self.size = size
+        self.targets: list[CubeTarget] = []
+
+    def render(self, strategy: str, lights: list[Light], draws: list[CaptureDraw], bounds_min, bounds_max) -> list[PointShadow]:
+        """A shadow cube for each of the first MAX_POINT_SHADOWS sphere lights (of the first 16 lights)."""
+        spheres = [(k, light) for k, light in enumerate(lights[:16]) if light.type == "sphere"][:MAX_POINT_SHADOWS]
+        while len(self.targets) < len(spheres):
+            target = CubeTarget(self.ctx, self.size, f"point-shadow#{len(self.targets)}", with_color=False)
+            target.depth.compare_func = "<="
+            target.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self.targets.append(target)
+        corners = np.array([[x, y, z] for x in (bounds_min[0], bounds_max[0]) for y in (bounds_min[1], bounds_max[1])
+                            for z in (bounds_min[2], bounds_max[2])], np.float64)
+        shadows = []
+        for (index, light), target in zip(spheres, self.targets):
+            position = np.asarray(light.position, np.float64)
+            far = max(float(np.max(np.linalg.norm(corners - position, axis=1))) * 1.01, POINT_SHADOW_NEAR * 10.0)
+            self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws)
+            shadows.append(PointShadow(index, target.depth, POINT_SHADOW_NEAR, far, 2.0 / self.size))
+        return shadows
+
+    @property
+    def nbytes(self) -> int:
+        return sum(t.nbytes for t in self.targets)
+
+    def release(self) -> None:
+        for target in self.targets:
+            target.release()
+        self.targets.clear()
