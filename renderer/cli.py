@@ -90,6 +90,8 @@ def build_parser() -> OneLineParser:
     bake.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
     bake.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
     bake.add_argument("--bounces", type=int, default=1)
+    bake.add_argument("--exposure", type=float, default=0.0, help="PNG only: EV before the tonemap")
+    bake.add_argument("--tonemap", choices=TONEMAPS, default="aces", help="PNG only")
     bake.add_argument("--stats", help="write timing stats as JSON")
     bake.add_argument("--out", required=True, help="output folder")
 
@@ -198,7 +200,8 @@ def command_bake(args) -> None:
     from .engine import RenderEngine
 
     scene = scene_file(args.scene)
-    render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces)
+    render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces,
+                           exposure=args.exposure, tonemap=args.tonemap)
     options = BakeOptions(probe=args.probe, position=parse_position(args.position) if args.position else None,
                           time=None if args.time is None else parse_number(args.time, "--time"), size=args.size,
                           layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
