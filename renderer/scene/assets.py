@@ -86,12 +86,14 @@ class TextureCatalog:
             return None
         image = oiio.ImageInput.open(file)
         if image is None:
-            self.problems.append(f"{where}: texture {path} is unreadable ({oiio.geterror()}); rendered without it")
+            reason = " ".join(oiio.geterror().split())  # the reader's message may span lines
+            self.problems.append(f"{where}: texture {path} is unreadable ({reason}); rendered without it")
             return None
         spec = image.spec()
         image.close()
         if max(spec.width, spec.height) > self.max_size:
-            raise InvalidScene(f"texture {path} is {spec.width}x{spec.height}, over the limit of {self.max_size} texels a side")
+            raise InvalidScene(f"texture {path} is {spec.width}x{spec.height}, over the limit of {self.max_size} texels a side",
+                               problems=[f"{where}: texture {path} is {spec.width}x{spec.height} texels"])
         return file
 
     def _extract(self, path: str, where: str) -> str | None:
