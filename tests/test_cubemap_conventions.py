@@ -18,37 +18,7 @@ from renderer.cubemap.faces import (
     texel_solid_angles,
 )
 from renderer.errors import BadOption
-
-# SPEC §4: the `faces` pixel (i, j) with sc = 2(i + 1/2)/N - 1, tc = 2(j + 1/2)/N - 1 holds
-SPEC_FACES = {
-    "px": lambda sc, tc: (1.0, -tc, -sc),
-    "nx": lambda sc, tc: (-1.0, -tc, sc),
-    "py": lambda sc, tc: (sc, 1.0, tc),
-    "ny": lambda sc, tc: (sc, -1.0, -tc),
-    "pz": lambda sc, tc: (sc, -tc, 1.0),
-    "nz": lambda sc, tc: (-sc, -tc, -1.0),
-}
-
-
-def spec_direction(name, i, j, n):
-    sc, tc = 2 * (i + 0.5) / n - 1, 2 * (j + 0.5) / n - 1
-    d = np.array(SPEC_FACES[name](sc, tc), float)
-    return d / np.linalg.norm(d)
-
-
-def spec_texel(d, n):
-    """SPEC's table inverted by hand: (face name, column, row) of the texel seen along d."""
-    x, y, z = d
-    ax, ay, az = abs(x), abs(y), abs(z)
-    if ax >= ay and ax >= az:
-        name, sc, tc = ("px", -z / ax, -y / ax) if x > 0 else ("nx", z / ax, -y / ax)
-    elif ay >= az:
-        name, sc, tc = ("py", x / ay, z / ay) if y > 0 else ("ny", x / ay, -z / ay)
-    else:
-        name, sc, tc = ("pz", x / az, -y / az) if z > 0 else ("nz", -x / az, -y / az)
-    column = min(int((sc + 1) / 2 * n), n - 1)
-    row = min(int((tc + 1) / 2 * n), n - 1)
-    return name, column, row
+from tests.spec_tables import SPEC_FACES, spec_direction, spec_texel
 
 
 def test_face_enum_is_gl_layer_order_with_spec_names():

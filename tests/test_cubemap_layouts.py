@@ -17,19 +17,7 @@ from renderer.cubemap.layouts import (
 )
 from renderer.encode import read_image, write_bake
 from renderer.errors import BadOption
-from test_cubemap_conventions import spec_direction, spec_texel
-
-# SPEC §4 `cube`: a pinhole photograph along the face axis, image right = forward x up
-CUBE_CAMERA = {
-    "px": ((1, 0, 0), (0, 1, 0)),
-    "nx": ((-1, 0, 0), (0, 1, 0)),
-    "py": ((0, 1, 0), (0, 0, 1)),
-    "ny": ((0, -1, 0), (0, 0, -1)),
-    "pz": ((0, 0, 1), (0, 1, 0)),
-    "nz": ((0, 0, -1), (0, 1, 0)),
-}
-# SPEC §4 `cross` cells (row, column) in units of N
-CROSS_CELL = {"py": (0, 1), "nx": (1, 0), "nz": (1, 1), "px": (1, 2), "pz": (1, 3), "ny": (2, 1)}
+from tests.spec_tables import CROSS_CELL, CUBE_CAMERA, spec_direction, spec_texel
 
 
 def photo_direction(name, i, j, n):

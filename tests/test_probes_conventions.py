@@ -13,32 +13,11 @@ from pxr import Sdf
 
 from conftest import SCENES, save_failure_images
 from renderer.options import BakeOptions
+from tests.spec_tables import CROSS_CELL, CUBE_CAMERA, SPEC_FACES
 
 MARKERS_SCENE = SCENES / "cubemap_markers.usda"
 N = 64
 FACES = ("px", "nx", "py", "ny", "pz", "nz")
-
-# SPEC §4 `faces`: pixel (i, j), sc = 2(i + 1/2)/N - 1, tc = 2(j + 1/2)/N - 1, looks along
-FACE_DIRECTION = {
-    "px": lambda sc, tc: (1.0, -tc, -sc),
-    "nx": lambda sc, tc: (-1.0, -tc, sc),
-    "py": lambda sc, tc: (sc, 1.0, tc),
-    "ny": lambda sc, tc: (sc, -1.0, -tc),
-    "pz": lambda sc, tc: (sc, -tc, 1.0),
-    "nz": lambda sc, tc: (-sc, -tc, -1.0),
-}
-# SPEC §4 `cube`: a pinhole photograph along the face axis, (forward, up), image right = forward x up
-CUBE_CAMERA = {
-    "px": ((1, 0, 0), (0, 1, 0)),
-    "nx": ((-1, 0, 0), (0, 1, 0)),
-    "py": ((0, 1, 0), (0, 0, 1)),
-    "ny": ((0, -1, 0), (0, 0, -1)),
-    "pz": ((0, 0, 1), (0, 1, 0)),
-    "nz": ((0, 0, -1), (0, 1, 0)),
-}
-# SPEC §4 `cross` cells (row, column) in units of N
-CROSS_CELL = {"py": (0, 1), "nx": (1, 0), "nz": (1, 1), "px": (1, 2), "pz": (1, 3), "ny": (2, 1)}
-
 
 def read_exr(path) -> np.ndarray:
     image = oiio.ImageBuf(str(path))
@@ -48,15 +27,15 @@ def read_exr(path) -> np.ndarray:
 
 def faces_pixel(face: str, d, n: int) -> tuple[float, float] | None:
     """Continuous (column, row) of direction d in the `faces` image of `face` (None: not on it).
-    Inverts the FACE_DIRECTION table: the major component is 1 after dividing by it."""
+    Inverts the SPEC_FACES table: the major component is 1 after dividing by it."""
     d = np.asarray(d, np.float64)
-    major = np.array(FACE_DIRECTION[face](0.0, 0.0))
+    major = np.array(SPEC_FACES[face](0.0, 0.0))
     along = d @ major
     if along <= 0 or np.max(np.abs(d)) > along + 1e-12:
         return None
     q = d / along
-    s_axis = np.array(FACE_DIRECTION[face](1.0, 0.0)) - major
-    t_axis = np.array(FACE_DIRECTION[face](0.0, 1.0)) - major
+    s_axis = np.array(SPEC_FACES[face](1.0, 0.0)) - major
+    t_axis = np.array(SPEC_FACES[face](0.0, 1.0)) - major
     sc, tc = q @ s_axis, q @ t_axis
     return (sc + 1) / 2 * n - 0.5, (tc + 1) / 2 * n - 0.5
 
