@@ -45,13 +45,29 @@ class ProblemList(list):
             super().append(line)
 
 
+def _text(read) -> str:
+    """`read()`, a USD message as text. USD quotes the file's bytes in its messages, and reading one
+    that is not valid UTF-8 raises: such bytes are replaced."""
+    try:
+        return read()
+    except UnicodeDecodeError as undecodable:
+        return undecodable.object.decode("utf-8", "replace")
+
+
+def _tf_error_text(error: Exception) -> str:
+    """A Tf.ErrorException's text, one error per line."""
+    return "\n".join(_text(lambda: str(part)) for part in error.args)
+
+
 def _tf_error_lines(error: Exception) -> list[str]:
-    lines = [_INTERNAL_NAMESPACE.sub("", " ".join(m.group(1).split())) for m in _TF_ERROR.finditer(str(error))]
-    return lines or [str(error).strip()]
+    text = _tf_error_text(error)
+    lines = [_INTERNAL_NAMESPACE.sub("", " ".join(m.group(1).split())) for m in _TF_ERROR.finditer(text)]
+    return lines or [" ".join(text.split())]
 
 
 def _diagnostic_lines(delegate: UsdUtils.CoalescingDiagnosticDelegate) -> list[str]:
-    return [_ANONYMOUS_LAYER.sub("anon:", _STAGE_CONTEXT.sub("", d.commentary)) for d in delegate.TakeUncoalescedDiagnostics()]
+    return [_ANONYMOUS_LAYER.sub("anon:", _STAGE_CONTEXT.sub("", _text(lambda: d.commentary)))
+            for d in delegate.TakeUncoalescedDiagnostics()]
 
 
 def open_scene(
