@@ -18,7 +18,7 @@ from .probes import automatic_probes, read_probe
 from .shapes import build_shape
 from .traversal import GprimSource, InstancerSource, Subtree
 from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky
-from .xform import from_gf, transform_bounds
+from .xform import from_gf, invertible, transform_bounds
 
 F32 = np.float32
 
@@ -108,7 +108,13 @@ class FrameBuilder:
     def build(self, top: Subtree, time_held: bool) -> SceneFrame:
         self._emit(top, self.stage_world, "", None, np.eye(4))
         lights, sky = self._lights(top)
-        cameras = {str(p.GetPath()): read_camera(UsdGeom.Camera(p), self.stage_world(p), self.code) for p in top.cameras}
+        cameras = {}
+        for prim in top.cameras:
+            world = self.stage_world(prim)
+            if invertible(world):
+                cameras[str(prim.GetPath())] = read_camera(UsdGeom.Camera(prim), world, self.code, self.problems)
+            else:
+                self.problems.append(f"{prim.GetPath()}: camera transform is singular or not finite; camera skipped")
         probes = self._probes(top)
         if self.items:
             bounds_min = np.min([i.world_bounds_min for i in self.items], axis=0)
@@ -173,6 +179,9 @@ class FrameBuilder:
     def _emit(self, subtree: Subtree, world_of: Callable, prefix: str, root: Usd.Prim | None, parent: np.ndarray):
         for r in self._resolve(subtree, world_of, root):
             world = parent @ r.world
+            if not invertible(world):
+                self.problems.append(f"{r.gprim.prim.GetPath()}: transform is singular or not finite; not drawn there")
+                continue
             self.triangles += r.geometry.triangle_count
             if self.max_triangles is not None and self.triangles > self.max_triangles:
                 raise TooLarge(f"the scene has over {self.max_triangles} triangles")
@@ -241,4 +250,11 @@ class FrameBuilder:
         return lights, sky
 
     def _probes(self, top: Subtree) -> list[ProbeDef]:
-        return [read_probe(prim, self.stage_world(prim), self.problems) for prim in top.probes]
+        probes = []
+        for prim in top.probes:
+            world = self.stage_world(prim)
+            if invertible(world):
+                probes.append(read_probe(prim, world, self.problems))
+            else:
+                self.problems.append(f"{prim.GetPath()}: probe transform is singular or not finite; probe skipped")
+        return probes

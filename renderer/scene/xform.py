@@ -50,3 +50,15 @@ def translation_matrix(position) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = position
     return m
+
+
+def invertible(matrix: np.ndarray) -> bool:
+    """Finite, with a finite inverse in float32: what drawing needs (normal matrices, probe boxes)."""
+    single = np.asarray(matrix, np.float32)
+    if not np.isfinite(single).all():
+        return False
+    try:
+        inverse = np.linalg.inv(single)
+    except np.linalg.LinAlgError:
+        return False
+    return bool(np.isfinite(inverse).all())
