@@ -297,11 +297,14 @@ class WorkerLost(Exception):
 class InProcessRunner:
     """Chunks rendered by a RenderEngine in this process."""
 
-    def __init__(self, engine=None):
+    def __init__(self, engine=None, device_index: int | None = None):
+        """`engine`: a RenderEngine of this thread that the caller keeps (None: a new one on
+        `device_index`, closed with the runner)."""
+        self.owns_engine = engine is None
         if engine is None:
             from .engine import RenderEngine
 
-            engine = RenderEngine()
+            engine = RenderEngine(device_index)
         self.engine = engine
         self.name = f"local pid {os.getpid()}"
 
@@ -312,7 +315,8 @@ class InProcessRunner:
         """The stop event is asked before every item."""
 
     def close(self) -> None:
-        self.engine.close()
+        if self.owns_engine:
+            self.engine.close()
 
 
 def _process_worker_main(conn, device_index) -> None:
@@ -437,11 +441,7 @@ class LocalExecutor:
         self.device_index = device_index
 
     def runner(self, slot: int):
-        if self.workers == 1:
-            from .engine import RenderEngine
-
-            return InProcessRunner(RenderEngine(self.device_index))
-        return ProcessRunner(self.device_index)
+        return InProcessRunner(device_index=self.device_index) if self.workers == 1 else ProcessRunner(self.device_index)
 
     def close(self) -> None:
         pass
@@ -450,11 +450,12 @@ class LocalExecutor:
 class RayExecutor:
     """Ray actors, one RenderEngine each, on the cluster at `address` (None: $RAY_ADDRESS, else a
     local Ray instance with `workers` CPUs and a small object store). `workers` None: one actor per
-    GPU of the cluster, or per CPU where it has none."""
+    GPU of the cluster, or per CPU where it has none. `node_ip`: this driver's address where it
+    must not be the machine's default one (a test cluster on loopback addresses)."""
 
     name = "ray"
 
-    def __init__(self, address: str | None = None, workers: int | None = None):
+    def __init__(self, address: str | None = None, workers: int | None = None, node_ip: str | None = None):
         try:
             import ray
         except ImportError:
@@ -465,6 +466,8 @@ class RayExecutor:
             local = {} if address else {"num_cpus": workers or 1, "object_store_memory": RAY_OBJECT_STORE_BYTES,
                                         "include_dashboard": False}
             try:
+                if node_ip:  # the driver's address on a cluster whose nodes run on this machine
+                    local["_node_ip_address"] = node_ip
                 ray.init(address=address, log_to_driver=False, configure_logging=False, **local)
             except (ConnectionError, RuntimeError, ValueError) as error:
                 raise BadOption(f"cannot reach the Ray cluster at {address}: {error}") from None
@@ -534,8 +537,11 @@ class ChunkScheduler:
         started = time.monotonic()
         attempts = attempts or {}
         self._queue.extend(Chunk(c, 1 + max(attempts.get(i, 0) for i in c)) for c in chunks)
+        slots = min(self.slots, len(chunks))
+        if slots == 1:  # in this thread: an in-process engine stays on the thread that made it
+            self._serve(0)
         threads = [threading.Thread(target=self._serve, args=(slot,), name=f"batch-slot-{slot}", daemon=True)
-                   for slot in range(min(self.slots, len(chunks)))]
+                   for slot in range(slots)] if slots > 1 else []
         for thread in threads:
             thread.start()
         for thread in threads:
@@ -552,12 +558,10 @@ class ChunkScheduler:
         for runner in runners:
             runner.interrupt()
 
-    def runner_names(self) -> dict[int, str]:
-        return {slot: runner.name for slot, runner in self._runners.items()}
-
-    def interrupt_slot(self, slot: int) -> None:
-        """Interrupt one slot's worker without stopping the batch (its items are retried)."""
-        self._runners[slot].interrupt()
+    def runners(self) -> dict[int, object]:
+        """Slot → the runner working for it now."""
+        with self._changed:
+            return dict(self._runners)
 
     def _take(self) -> Chunk | None:
         with self._changed:
