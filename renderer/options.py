@@ -17,6 +17,7 @@ BAKE_FORMATS = ("exr", "png")
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
+MAX_EXPOSURE_EV = 64  # |exposure|: 2^64 keeps any half-float radiance finite in float32
 
 
 def _choice(name: str, value, allowed: tuple[str, ...]) -> None:
@@ -70,6 +71,8 @@ class RenderOptions:
         _choice("strategy", self.strategy, STRATEGIES)
         if isinstance(self.exposure, bool) or not isinstance(self.exposure, (int, float)) or not math.isfinite(self.exposure):
             raise BadOption(f"exposure must be a finite number (got {self.exposure!r})")
+        if abs(self.exposure) > MAX_EXPOSURE_EV:
+            raise BadOption(f"exposure must be between {-MAX_EXPOSURE_EV} and {MAX_EXPOSURE_EV} EV (got {self.exposure:g})")
         _choice("tonemap", self.tonemap, TONEMAPS)
         if self.debug is not None:
             _choice("debug", self.debug, DEBUG_VIEWS)
