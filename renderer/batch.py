@@ -308,7 +308,7 @@ class InProcessRunner:
         self.engine = engine
         self.name = f"local pid {os.getpid()}"
 
-    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event) -> Iterator[ItemOutput]:
+    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int) -> Iterator[ItemOutput]:
         return render_chunk(self.engine, spec, indices, stop.is_set)
 
     def interrupt(self) -> None:
@@ -355,7 +355,7 @@ class ProcessRunner:
         except (EOFError, OSError) as error:
             raise WorkerLost(f"{self.name} exited (exit code {self.process.exitcode})") from error
 
-    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event) -> Iterator[ItemOutput]:
+    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int) -> Iterator[ItemOutput]:
         try:
             self.conn.send((spec, indices))
         except OSError as error:
@@ -410,7 +410,7 @@ class RayRunner:
             raise WorkerLost(f"a Ray actor failed to start: {error}") from error
         self.name = f"ray node {self.identity['node'][:12]} pid {self.identity['pid']}"
 
-    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event) -> Iterator[ItemOutput]:
+    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int) -> Iterator[ItemOutput]:
         import ray
         from ray.exceptions import ObjectLostError, RayActorError, WorkerCrashedError
 
@@ -516,7 +516,10 @@ class ChunkScheduler:
     """Runs a batch's chunks on `slots` workers (one thread each, a runner from `make_runner(slot)`),
     commits what they stream back, and puts the unfinished items of a worker that died back at the
     front of the queue as a new chunk on a fresh worker. `stop()`: no new item starts; what is
-    committed stays."""
+    committed stays.
+
+    A runner has `name`, `stream(spec, indices, stop, attempt)` → ItemOutputs in order (raising
+    WorkerLost when its worker dies), `interrupt()` (stop now, from another thread) and `close()`."""
 
     def __init__(self, spec: BatchSpec, store: ItemStore, make_runner, slots: int, max_attempts: int = MAX_ATTEMPTS,
                  on_item=None, on_retry=None, on_failure=None):
@@ -583,7 +586,7 @@ class ChunkScheduler:
                         runner = self.make_runner(slot)
                         with self._changed:
                             self._runners[slot] = runner
-                    for output in runner.stream(self.spec, chunk.indices, self._stop):
+                    for output in runner.stream(self.spec, chunk.indices, self._stop, chunk.attempt):
                         pending.remove(output.index)
                         self._settle(output, chunk.attempt, runner.name)
                 except WorkerLost as lost:
@@ -662,6 +665,6 @@ def run_chunk_into(engine, payload: dict) -> dict:
         if output.error is not None:
             failed[output.index] = output.error
         else:
-            store.commit(spec, output, worker=payload["worker"], attempt=payload["attempt"])
+            store.commit(spec, output, worker=f"{payload['worker']} pid {os.getpid()}", attempt=payload["attempt"])
     return {"failed": failed}
 

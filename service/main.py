@@ -15,7 +15,7 @@ from .deps import Services
 from .errors import install_error_handlers
 from .middleware import BodyLimitMiddleware, GateMiddleware, RequestContextMiddleware
 from .pool import WorkerPool
-from .routes import bakes, frames, health, scenes, viewer
+from .routes import bakes, frames, health, jobs, scenes, viewer
 from .scenes import SceneCatalog
 from .settings import Settings
 from .stats import ServiceStats
@@ -65,7 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   lifespan=lifespan)
     app.state.services = services
     install_error_handlers(app)
-    for module in (frames, bakes, scenes, health, viewer):
+    for module in (frames, bakes, jobs, scenes, health, viewer):
         app.include_router(module.router)
 
     def limit_for(scope) -> int:

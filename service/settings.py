@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -55,6 +55,11 @@ class Settings(BaseSettings):
     bake_retention_age_s: float = Field(0.0, ge=0, description="older bakes are deleted; 0: no age limit")
     scene_cache_bytes: int = Field(2 << 30, ge=0, description="GPU memory each worker keeps for loaded scenes (LRU)")
     stats_window: int = Field(2048, ge=16, description="samples per phase in /v1/stats percentiles")
+    jobs_executor: Literal["local", "ray"] = Field(
+        "local", description="batch jobs run on the render workers (local) or on Ray actors at $RAY_ADDRESS (ray)")
+    jobs_max_items: int = Field(100_000, ge=1, description="items per job (frames, or times × probes); more → 413")
+    jobs_chunk_items: int = Field(32, ge=1, description="items a job hands one worker at a time (within deadline_s)")
+    jobs_ray_actors: int = Field(0, ge=0, description="Ray actors per job; 0: one per GPU of the cluster, else per CPU")
 
     api_key: SecretStr | None = Field(None, description="when set, /v1 needs `Authorization: Bearer KEY`")
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list, description="empty: CORS off")

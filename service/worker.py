@@ -3,7 +3,7 @@ by the server over a pipe, one at a time. Everything GL and every encode happens
 
 Protocol (pickled tuples over a multiprocessing Pipe):
   worker → server once:  ("ready", {pid, gl_renderer, gl_vendor, warm_up_ms}) or ("failed", message)
-  server → worker:       (kind, payload) with kind render | bake | info | validate, or ("evict", path),
+  server → worker:       (kind, payload) with kind render | bake | batch | info | validate, or ("evict", path),
                          or ("stop", None)
   worker → server:       ("ok", result) or ("error", {category, message, problems}) for each job
 """
@@ -68,6 +68,12 @@ class JobRunner:
                                     asset_root=payload["asset_root"])
         return {"manifest": manifest}
 
+    def batch(self, payload: dict) -> dict:
+        """A chunk of a batch job: each finished item is committed into the job's folder here."""
+        from renderer.batch import run_chunk_into
+
+        return run_chunk_into(self.engine, payload)
+
     def info(self, payload: dict) -> dict:
         """Info for several scenes in one job; a scene that fails carries its error instead."""
         from renderer.errors import RenderError
@@ -92,7 +98,8 @@ class JobRunner:
     def run(self, kind: str, payload: dict) -> tuple[str, dict]:
         from renderer.errors import RenderError
 
-        handler = {"render": self.render, "bake": self.bake, "info": self.info, "validate": self.validate}.get(kind)
+        handler = {"render": self.render, "bake": self.bake, "batch": self.batch, "info": self.info,
+                   "validate": self.validate}.get(kind)
         if handler is None:
             return "error", {"category": "internal", "message": f"unknown job kind {kind!r}", "problems": []}
         try:
