@@ -6,7 +6,8 @@
 #
 # The `ca` secret is optional: it replaces the CA bundle pip trusts, for networks that re-sign HTTPS.
 # Targets: `runtime` (the default, last stage) and `api-tests` (the same plus the [dev] extra;
-# runs api_tests against $API_URL).
+# runs api_tests against $API_URL). With `--build-arg EXTRAS=ray` the image is also a Ray node:
+#   docker run --gpus all --shm-size 1g probe-render ray start --address=HEAD:6379 --block
 ARG BASE_IMAGE=debian:bookworm-slim
 
 # /opt/venv with the build requirements and dependencies from pyproject.toml, binary wheels only.
@@ -23,8 +24,10 @@ ENV PIP_CERT=/etc/ssl/certs/ca-certificates.crt \
 RUN python3 -m venv /opt/venv
 WORKDIR /app
 COPY pyproject.toml ./
+# EXTRAS: optional-dependency groups to add, comma-separated (`--build-arg EXTRAS=ray`: a Ray worker image).
+ARG EXTRAS=""
 RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
-    python3 -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); print(*p['build-system']['requires'], *p['project']['dependencies'], sep='\n')" \
+    python3 -c "import os, tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); extras = [p['project']['optional-dependencies'][e] for e in os.environ['EXTRAS'].split(',') if e]; print(*p['build-system']['requires'], *p['project']['dependencies'], *sum(extras, []), sep='\n')" \
       > /tmp/requirements.txt \
  && /opt/venv/bin/pip install --only-binary=:all: -r /tmp/requirements.txt
 

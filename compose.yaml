@@ -1,6 +1,8 @@
 # docker compose up --build                       the service on http://127.0.0.1:8000
 # docker compose --profile test run --rm api-tests  api_tests against it, by service name
 # On a GPU host add `gpus: all` under `service` (Compose ≥ 2.30) or a device reservation.
+# EXTRAS=ray PROBE_JOBS_EXECUTOR=ray RAY_ADDRESS=ray-head:6379 docker compose --profile ray up --build
+#   batch jobs on a Ray head and two Ray workers (one render actor each; `gpus: all` on GPU hosts)
 name: probe-render
 
 services:
@@ -9,11 +11,15 @@ services:
       context: .
       target: runtime
       secrets: [ca]
+      args:
+        EXTRAS: ${EXTRAS:-}
     image: probe-render:latest
     ports:
       - "127.0.0.1:8000:8000"
     environment:
       PROBE_WORKERS: "1"
+      PROBE_JOBS_EXECUTOR: ${PROBE_JOBS_EXECUTOR:-local}
+      RAY_ADDRESS: ${RAY_ADDRESS:-}
     volumes:
       - probe-data:/data
     # Health: the image's HEALTHCHECK (GET /readyz every 15 s); api-tests waits for it.
@@ -33,6 +39,29 @@ services:
     depends_on:
       service:
         condition: service_healthy
+
+  ray-head:
+    profiles: [ray]
+    build:
+      context: .
+      target: runtime
+      secrets: [ca]
+      args:
+        EXTRAS: ray
+    image: probe-render:ray
+    command: ["ray", "start", "--head", "--port=6379", "--num-cpus=0", "--object-store-memory=200000000",
+              "--include-dashboard=false", "--disable-usage-stats", "--block"]
+    shm_size: 256m
+
+  ray-worker:
+    profiles: [ray]
+    image: probe-render:ray
+    command: ["ray", "start", "--address=ray-head:6379", "--num-cpus=1", "--object-store-memory=200000000",
+              "--disable-usage-stats", "--block"]
+    depends_on: [ray-head]
+    deploy:
+      replicas: 2
+    shm_size: 256m
 
 volumes:
   probe-data:
