@@ -78,7 +78,9 @@ async def bake_face(bake_id: BakeId, face: FaceName, services: ServicesDep):
 
 
 @router.get("/v1/bakes/{bake_id}/files/{name}", response_class=FileResponse, summary="Any file the manifest lists",
-            responses={200: {"content": {"image/x-exr": {}, "image/png": {}}}, **error_responses(400, 401, 404)})
+            responses={200: {"content": {media_type: {} for media_type in sorted(set(FILE_TYPES.values()))},
+                             "description": "the file: EXR, PNG or the manifest (JSON)"},
+                       **error_responses(400, 401, 404)})
 async def bake_file(bake_id: BakeId, name: str, services: ServicesDep):
     path = services.bakes.file(bake_id, name)
     return FileResponse(path, media_type=FILE_TYPES.get(Path(name).suffix, "application/octet-stream"))
