@@ -43,6 +43,11 @@ def write_json_atomically(path: Path, value: dict) -> None:
     os.replace(temporary, path)
 
 
+def _plain_file(path: Path) -> bool:
+    """A regular file that is not a symbolic link: nothing planted in the data folder is followed."""
+    return path.is_file() and not path.is_symlink()
+
+
 def remove_tree(path: Path) -> None:
     shutil.rmtree(path, ignore_errors=True)
 
@@ -102,7 +107,7 @@ class BakeStore:
 
     def folder(self, bake_id: str) -> Path:
         folder = self.root / bake_id
-        if not re.match(BAKE_ID_PATTERN, bake_id) or not (folder / "manifest.json").is_file():
+        if not re.match(BAKE_ID_PATTERN, bake_id) or not _plain_file(folder / "manifest.json") or folder.is_symlink():
             raise ApiError(404, f"no bake {bake_id}")
         return folder
 
@@ -115,15 +120,16 @@ class BakeStore:
     def file(self, bake_id: str, name: str) -> Path:
         """A file the bake's manifest lists, and only such a file."""
         manifest = self.manifest(bake_id)
-        if name not in manifest.get("files", []) or Path(name).name != name:
+        path = self.root / bake_id / name
+        if name not in manifest.get("files", []) or Path(name).name != name or not _plain_file(path):
             raise ApiError(404, f"bake {bake_id} has no file {name!r} (it has {', '.join(manifest.get('files', []))})")
-        return self.root / bake_id / name
+        return path
 
     def list(self) -> list[dict]:
         """Every bake, newest first: id, creation time, and the manifest's summary fields."""
         entries = []
         for folder in self.root.iterdir():
-            if not re.match(BAKE_ID_PATTERN, folder.name):
+            if not re.match(BAKE_ID_PATTERN, folder.name) or folder.is_symlink():
                 continue
             try:
                 manifest_path = folder / "manifest.json"
@@ -220,6 +226,9 @@ class UploadStore:
         try:
             record = json.loads((folder / "info.json").read_text())
         except (OSError, ValueError):
+            return None
+        scene_names = {f"scene{extension}" for extension in SCENE_EXTENSIONS}
+        if folder.is_symlink() or record.get("file") not in scene_names or not _plain_file(folder / record["file"]):
             return None
         return folder / record["file"], record["info"]
 

@@ -122,6 +122,8 @@ def zip_stream(folder: Path, names: list[str]):
 async def bake_zip(bake_id: BakeId, services: ServicesDep):
     manifest = services.bakes.manifest(bake_id)
     names = list(manifest.get("files", []))
+    for name in names:  # each one a plain file of the bake, before the answer starts
+        services.bakes.file(bake_id, name)
     return StreamingResponse(zip_stream(services.bakes.folder(bake_id), names), media_type="application/zip",
                              headers={"Content-Disposition": f'attachment; filename="{bake_id}.zip"'})
 
