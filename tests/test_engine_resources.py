@@ -24,7 +24,8 @@ def test_evicting_a_scene_releases_every_gl_object_it_made(engine):
     showcase = str(SCENES / "reflections_showcase.usda")
     room = str(SCENES / "mirror_room.usda")
     options = RenderOptions(width=64, height=36, probe_size=16)
-    engine.render(room, options)  # programs and frame targets exist from here on
+    engine.evict(showcase)  # other tests may have left it in the cache
+    engine.render(room, options)  # programs, frame targets and shadow cubes exist from here on
     before = engine.live_gl_objects()
     engine.render(showcase, options)
     assert engine.live_gl_objects() > before

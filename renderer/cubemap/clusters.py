@@ -1,12 +1,18 @@
 """Triangle clusters for finer per-face culling in captures, built once per mesh.
 
 A mesh's triangles are reordered so that clusters of CLUSTER_SIZE consecutive triangles are compact
-in space and in orientation: sorted by the major axis of the face normal (6 bins), then by the
-Morton code of the centroid. Each cluster keeps a bounding sphere and a normal cone (axis a,
+in orientation and in space: sorted by an octahedral bin of the face normal (NORMAL_BINS^2 bins),
+then by the Morton code of the centroid, and cut so that no cluster straddles two bins. Each cluster keeps a bounding sphere and a normal cone (axis a,
 half-angle alpha, all in object space). From a capture position c a cluster with centre x and
 radius r is wholly back-facing when, with v = x - c, d = |v|:
     angle(a, v) + alpha + asin(r / d) < 90 deg   <=>   a . v / d > sin(alpha + asin(r / d))
 and then the rasteriser would cull all of it anyway (single-sided geometry only).
+
+What it buys on llvmpipe (bench/capture.py, measured): each run of clusters is one more draw call
+(tens of microseconds of Python and driver work) and sorting by normal costs vertex reuse, so only
+meshes of MIN_CLUSTERED_TRIANGLES or more are clustered: on the showcase (16k-triangle spheres, a
+9k statue) the `gs` capture gets about 10 % faster and the others are unchanged; the stress
+scene's 2k-triangle objects stay culled per object, where clustering them measured 10 % slower.
 """
 
 from __future__ import annotations
@@ -15,8 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-CLUSTER_SIZE = 256  # triangles per cluster
-MIN_CLUSTERED_TRIANGLES = 2 * CLUSTER_SIZE  # smaller meshes are culled per object only
+CLUSTER_SIZE = 512  # triangles per cluster
+NORMAL_BINS = 8  # octahedral normal bins per axis (64 in all)
+MIN_CLUSTERED_TRIANGLES = 4 * CLUSTER_SIZE  # smaller meshes are culled per object only
 
 
 @dataclass
@@ -45,6 +52,17 @@ def _morton_keys(points: np.ndarray) -> np.ndarray:
     return spread(q[:, 0]) | (spread(q[:, 1]) << 1) | (spread(q[:, 2]) << 2)
 
 
+def _normal_bins(unit: np.ndarray) -> np.ndarray:
+    """Bin of each unit normal on an octahedral map quantised to NORMAL_BINS x NORMAL_BINS cells
+    (cells span at most about 180 / NORMAL_BINS degrees, which bounds the clusters' cones)."""
+    octahedral = unit[:, :2] / np.maximum(np.abs(unit).sum(axis=1), 1e-20)[:, None]
+    lower = unit[:, 2] < 0
+    folded = (1.0 - np.abs(octahedral[:, ::-1])) * np.where(octahedral >= 0, 1.0, -1.0)
+    octahedral = np.where(lower[:, None], folded, octahedral)
+    cells = np.clip(((octahedral + 1.0) * 0.5 * NORMAL_BINS).astype(np.int64), 0, NORMAL_BINS - 1)
+    return cells[:, 0] * NORMAL_BINS + cells[:, 1]
+
+
 def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, Clusters | None]:
     """(reordered indices, clusters); meshes below MIN_CLUSTERED_TRIANGLES keep their order."""
     triangles = np.asarray(indices, np.int64).reshape(-1, 3)
@@ -54,12 +72,16 @@ def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarr
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
     unit = normals / np.maximum(lengths, 1e-20)[:, None]
-    axis_bin = np.argmax(np.abs(unit), axis=1) * 2 + (np.take_along_axis(unit, np.argmax(np.abs(unit), axis=1)[:, None], 1)[:, 0] < 0)
-    order = np.lexsort((_morton_keys(corners.mean(axis=1)), axis_bin))
-    triangles, corners, unit, lengths = triangles[order], corners[order], unit[order], lengths[order]
+    bins = _normal_bins(unit)
+    order = np.lexsort((_morton_keys(corners.mean(axis=1)), bins))
+    triangles, corners, unit, lengths, bins = triangles[order], corners[order], unit[order], lengths[order], bins[order]
 
-    first = np.arange(0, triangles.shape[0], CLUSTER_SIZE)
-    count = np.minimum(CLUSTER_SIZE, triangles.shape[0] - first)
+    # clusters never straddle two normal bins: each bin's run is cut into CLUSTER_SIZE pieces
+    bin_starts = np.flatnonzero(np.diff(bins, prepend=-1))
+    bin_ends = np.append(bin_starts[1:], triangles.shape[0])
+    first = np.concatenate([np.arange(a, b, CLUSTER_SIZE) for a, b in zip(bin_starts, bin_ends)])
+    ends = np.concatenate([np.minimum(np.arange(a, b, CLUSTER_SIZE) + CLUSTER_SIZE, b) for a, b in zip(bin_starts, bin_ends)])
+    count = ends - first
     k = first.size
     centre = np.empty((k, 3))
     radius = np.empty(k)
