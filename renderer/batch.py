@@ -22,6 +22,7 @@ contiguous chunks, chunks run by an executor, each finished item committed exact
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing
 import os
@@ -241,16 +242,12 @@ class ItemStore:
         return self.folder / RECORDS_DIR / f"{index:06d}.json"
 
     def read(self, index: int) -> dict | None:
-        import json
-
         try:
             return json.loads(self.record_path(index).read_text())
         except FileNotFoundError:
             return None
 
     def committed(self) -> dict[int, dict]:
-        import json
-
         records = {}
         for path in (self.folder / RECORDS_DIR).glob("[0-9]*.json"):
             record = json.loads(path.read_text())
@@ -260,8 +257,6 @@ class ItemStore:
     def commit(self, spec: BatchSpec, output: ItemOutput, **details) -> dict | None:
         """Write the item's files, then create its record; None (and nothing changed but identical
         files rewritten) when the item was committed already."""
-        import json
-
         from .encode import atomic_target
 
         target = self.record_path(output.index)
@@ -458,8 +453,8 @@ class RayExecutor:
     def __init__(self, address: str | None = None, workers: int | None = None, node_ip: str | None = None):
         try:
             import ray
-        except ImportError:
-            raise BadOption("the ray executor needs Ray: pip install 'probe-render[ray]'") from None
+        except ImportError as error:
+            raise BadOption(f"the ray executor needs Ray (pip install 'probe-render[ray]'): {error}") from None
         self._ray = ray
         address = address or os.environ.get("RAY_ADDRESS")
         if not ray.is_initialized():

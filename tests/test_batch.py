@@ -6,9 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -161,50 +158,31 @@ def test_a_rerun_skips_committed_items(engine, sliced_scene, tmp_path):
 
 
 # ---- Ray -------------------------------------------------------------------------------------------
-# Three nodes on this machine: a head on 127.0.0.2 and two workers on 127.0.0.3 and 127.0.0.4 (each
-# a raylet with 1 CPU and a 200 MB object store), so every connection stays on loopback addresses.
-
-RAY_NODE_OPTIONS = ["--num-cpus", "1", "--object-store-memory", "200000000", "--disable-usage-stats"]
-HEAD_IP = "127.0.0.2"
-
-
-def ray_command(*args: str, timeout: float = 90) -> None:
-    ray = Path(sys.executable).with_name("ray")
-    env = dict(os.environ, EGL_PLATFORM="surfaceless", RAY_USAGE_STATS_ENABLED="0")
-    subprocess.run([str(ray), *args], check=True, capture_output=True, timeout=timeout, env=env)
-
-
-def free_port(host: str) -> int:
-    with socket.socket() as probe:
-        probe.bind((host, 0))
-        return probe.getsockname()[1]
+# Three nodes on this machine (tests/ray_cluster.py): a head on 127.0.0.2 and two workers on 127.0.0.3
+# and 127.0.0.4, each a raylet with 1 CPU and a 200 MB object store; stopped by process id after.
 
 
 @pytest.fixture(scope="module")
 def ray_cluster():
-    ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
-    address = f"{HEAD_IP}:{free_port(HEAD_IP)}"
+    pytest.importorskip("ray", reason="the ray extra is not installed (pip install -e '.[ray]')")
+    from ray_cluster import LoopbackRayCluster
+
+    cluster = LoopbackRayCluster([1, 1, 1]).start()
     try:
-        ray_command("start", "--head", "--node-ip-address", HEAD_IP, "--port", address.rsplit(":", 1)[1],
-                    "--include-dashboard=false", *RAY_NODE_OPTIONS)
-        for worker_ip in ("127.0.0.3", "127.0.0.4"):
-            ray_command("start", "--address", address, "--node-ip-address", worker_ip, *RAY_NODE_OPTIONS)
-        yield address
+        yield cluster
     finally:
-        if ray.is_initialized():
-            ray.shutdown()
-        ray_command("stop", "--force")
+        cluster.stop()
+    assert cluster.processes() == [], "no Ray process of the cluster is left"
 
 
 @pytest.fixture(scope="module")
 def ray_executor(ray_cluster):
-    from renderer.batch import RayExecutor
-
-    executor = RayExecutor(ray_cluster, workers=2, node_ip=HEAD_IP)
     import ray
 
-    assert sorted(node["NodeManagerAddress"] for node in ray.nodes() if node["Alive"]) == \
-        ["127.0.0.2", "127.0.0.3", "127.0.0.4"]
+    from renderer.batch import RayExecutor
+
+    executor = RayExecutor(ray_cluster.address, workers=2, node_ip=ray_cluster.head_ip)
+    assert sorted(node["NodeManagerAddress"] for node in ray.nodes() if node["Alive"]) == ray_cluster.ips
     return executor
 
 
