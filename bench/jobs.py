@@ -1,9 +1,10 @@
 """Batch job throughput: the local executor with 1 and 2 workers and the Ray executor with 1 and 2
 actors, on the same 48-frame job, in one run.
 
-    .venv/bin/python bench/jobs.py [--scene reflections_showcase] [--time 0:47:1] [--width 640 --height 360]
+    .venv/bin/python bench/jobs.py [--scene reflections_showcase] [--time 0:47:1] [--width 640 --height 360] [--repeat 2]
 
-Each configuration renders the whole job into a fresh folder (frame_%04d.exr, half RGBA EXR). Columns:
+Each configuration renders the whole job into a fresh folder (frame_%04d.exr, half RGBA EXR), the four
+interleaved, `--repeat` rounds (each keeps its fastest). Columns:
 `wall fps` = frames / wall time of the job, worker start-up (a RenderEngine per worker, shader
 compilation, the `auto` strategy measurement) included; `steady fps` = frames after each worker's
 first / the time from each worker's first commit to its last, summed over workers as rates;
@@ -63,33 +64,43 @@ def main() -> None:
     parser.add_argument("--time", default="0:47:1")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=360)
+    parser.add_argument("--repeat", type=int, default=2, help="rounds; each configuration keeps its fastest run")
     args = parser.parse_args()
     spec = BatchSpec("frames", str(REPO / "scenes" / f"{args.scene}.usda"), tuple(parse_time_range(args.time)),
                      RenderOptions(width=args.width, height=args.height))
-    rows = []
+    have_ray = importlib.util.find_spec("ray") is not None
+    if not have_ray:
+        print("ray is not installed: local rows only", file=sys.stderr)
+    configurations = [(name, workers) for workers in (1, 2) for name in (("local", "ray") if have_ray else ("local",))]
+    best: dict[tuple[str, int], dict] = {}
+    cluster = None
     with tempfile.TemporaryDirectory(prefix="bench-jobs-") as root:
-        for workers in (1, 2):
-            rows.append(("local", workers, measure(spec, LocalExecutor(workers), Path(root) / f"local{workers}")))
-        if importlib.util.find_spec("ray") is None:
-            print("ray is not installed: local rows only", file=sys.stderr)
-        else:
-            from ray_cluster import LoopbackRayCluster
+        try:
+            if have_ray:
+                from ray_cluster import LoopbackRayCluster
 
-            from renderer.batch import RayExecutor
+                cluster = LoopbackRayCluster([2]).start()
+            for round_index in range(args.repeat):  # configurations interleaved: drift hits all alike
+                for name, workers in configurations:
+                    if name == "local":
+                        executor = LocalExecutor(workers)
+                    else:
+                        from renderer.batch import RayExecutor
 
-            cluster = LoopbackRayCluster([2]).start()
-            try:
-                for workers in (1, 2):
-                    executor = RayExecutor(cluster.address, workers, node_ip=cluster.head_ip)
-                    rows.append(("ray", workers, measure(spec, executor, Path(root) / f"ray{workers}")))
-            finally:
+                        executor = RayExecutor(cluster.address, workers, node_ip=cluster.head_ip)
+                    result = measure(spec, executor, Path(root) / f"{name}{workers}-{round_index}")
+                    if (name, workers) not in best or result["wall_s"] < best[name, workers]["wall_s"]:
+                        best[name, workers] = result
+        finally:
+            if cluster is not None:
                 cluster.stop()
-    local_wall = {workers: result["wall_s"] for name, workers, result in rows if name == "local"}
-    print(f"python bench/jobs.py --scene {args.scene} --time {args.time} --width {args.width} --height {args.height}")
-    print(f"{len(spec.times)} frames at {args.width}x{args.height}, {os.cpu_count()} CPUs")
+    print(f"python bench/jobs.py --scene {args.scene} --time {args.time} --width {args.width} --height {args.height} "
+          f"--repeat {args.repeat}")
+    print(f"{len(spec.times)} frames at {args.width}x{args.height}, {os.cpu_count()} CPUs, fastest of {args.repeat} runs each")
     print(f"{'executor':<9}{'workers':>8}{'wall s':>9}{'wall fps':>10}{'steady fps':>12}{'item ms':>9}{'MB/frame':>10}{'ray / local':>13}")
-    for name, workers, result in rows:
-        ratio = f"{local_wall[workers] / result['wall_s']:.2f}" if name == "ray" else ""
+    for name, workers in configurations:
+        result = best[name, workers]
+        ratio = f"{best['local', workers]['wall_s'] / result['wall_s']:.2f}" if name == "ray" else ""
         print(f"{name:<9}{workers:>8}{result['wall_s']:>9.1f}{result['wall_fps']:>10.2f}{result['steady_fps']:>12.2f}"
               f"{result['item_ms']:>9.0f}{result['mb_per_frame']:>10.2f}{ratio:>13}")
 

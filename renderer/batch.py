@@ -42,6 +42,7 @@ EXECUTORS = ("local", "ray")
 RECORDS_DIR = ".items"
 MAX_ATTEMPTS = 3  # an item whose worker died this many times fails
 RAY_OBJECT_STORE_BYTES = 200_000_000  # a local Ray instance started by the driver: its object store
+ACTOR_START_TIMEOUT_S = 300.0  # placing an actor and creating its RenderEngine
 SPAWN = multiprocessing.get_context("spawn")
 
 
@@ -400,9 +401,10 @@ class RayRunner:
 
         self.actor = actor_class.options(**options).remote()
         try:
-            self.identity = ray.get(self.actor.identity.remote())
-        except ray.exceptions.RayActorError as error:
-            raise WorkerLost(f"a Ray actor failed to start: {error}") from error
+            self.identity = ray.get(self.actor.identity.remote(), timeout=ACTOR_START_TIMEOUT_S)
+        except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError) as error:
+            ray.kill(self.actor, no_restart=True)
+            raise WorkerLost(f"a Ray actor did not start: {type(error).__name__}") from error
         self.name = f"ray node {self.identity['node'][:12]} pid {self.identity['pid']}"
 
     def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int) -> Iterator[ItemOutput]:
@@ -445,7 +447,7 @@ class LocalExecutor:
 class RayExecutor:
     """Ray actors, one RenderEngine each, on the cluster at `address` (None: $RAY_ADDRESS, else a
     local Ray instance with `workers` CPUs and a small object store). `workers` None: one actor per
-    GPU of the cluster, or per CPU where it has none. `node_ip`: this driver's address where it
+    GPU of the cluster, or per CPU where it has none (and never more). `node_ip`: this driver's address where it
     must not be the machine's default one (a test cluster on loopback addresses)."""
 
     name = "ray"
@@ -470,7 +472,8 @@ class RayExecutor:
         gpus = int(resources.get("GPU", 0))
         self.actor_options = {"num_gpus": 1, "num_cpus": 0} if gpus else {"num_cpus": 1}
         self.actor_options["scheduling_strategy"] = "SPREAD"
-        self.workers = workers or max(1, gpus or int(resources.get("CPU", 1)))
+        capacity = max(1, gpus or int(resources.get("CPU", 1)))  # actors the cluster can place now
+        self.workers = min(workers or capacity, capacity)
         self._actor_class = ray.remote(max_restarts=0, max_task_retries=0)(RenderActor)
 
     def runner(self, slot: int) -> RayRunner:

@@ -310,10 +310,12 @@ class JobManager:
             return
         todo = [index for index in range(job.total) if index not in job.done and str(index) not in job.doc["errors"]]
         attempts = {int(index): entry["attempt"] - 1 for index, entry in job.doc["retried"].items()}
+        # the scheduler's threads report through the event loop: job state changes on this thread only
+        on_loop = self.loop.call_soon_threadsafe
         job.scheduler = ChunkScheduler(job.spec, job.store, make_runner, slots,
-                                       on_item=lambda record: job.done.__setitem__(record["index"], record),
-                                       on_retry=lambda indices, attempt, reason: self._retried(job, indices, attempt, reason),
-                                       on_failure=lambda index, error: self._failed_item(job, index, error))
+                                       on_item=lambda record: on_loop(job.done.__setitem__, record["index"], record),
+                                       on_retry=lambda indices, attempt, reason: on_loop(self._retried, job, indices, attempt, reason),
+                                       on_failure=lambda index, error: on_loop(self._failed_item, job, index, error))
         job.run_started, job.done_at_run_start = time.monotonic(), len(job.done)
         if job.stop_reason is not None:  # cancelled or shutting down before the scheduler existed
             job.scheduler.stop()
