@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -24,10 +25,10 @@ class Services:
     uploads: UploadStore
     catalog: SceneCatalog
 
-    async def run(self, kind: str, payload: dict, request_id: str) -> JobResult:
-        """Run one job in a worker and record its timings."""
+    async def run(self, kind: str, payload: dict, request_id: str, client_gone: asyncio.Future | None = None) -> JobResult:
+        """Run one job in a worker and record its timings; abandoned if `client_gone` resolves first."""
         try:
-            result = await self.pool.submit(kind, payload, request_id)
+            result = await self.pool.submit(kind, payload, request_id, client_gone)
         except ApiError as error:
             raise self._without_server_paths(error, payload) from None
         if kind == "render":
@@ -49,6 +50,23 @@ class Services:
         return error
 
 
+async def _client_gone(request: Request):
+    """A future that resolves when the client disconnects, watched while the route runs. Routes take
+    it after their body is read, so whatever the server receives from here on is the disconnect."""
+    gone = asyncio.get_running_loop().create_future()
+
+    async def watch():
+        while (await request.receive())["type"] != "http.disconnect":
+            pass
+        gone.set_result(True)
+
+    watcher = asyncio.create_task(watch())
+    try:
+        yield gone
+    finally:
+        watcher.cancel()
+
+
 def _services(request: Request) -> Services:
     return request.app.state.services
 
@@ -59,3 +77,4 @@ def _request_id(request: Request) -> str:
 
 ServicesDep = Annotated[Services, Depends(_services)]
 RequestId = Annotated[str, Depends(_request_id)]
+ClientGone = Annotated[asyncio.Future, Depends(_client_gone)]

@@ -7,6 +7,9 @@
 - Each worker slot runs an asyncio task: start the process, wait for its warm-up, then take jobs one
   at a time. A dead worker (crash, SIGKILL) is noticed at once through its process sentinel, costs
   only the job it held, and is replaced; a worker that fails to start is retried with backoff.
+- A client that disconnects abandons its job: a queued job is dropped; a running one may finish
+  within a grace period as long as starting a worker takes, after which its worker is killed and
+  replaced, so an abandoned long render holds the worker at most about twice a worker's start time.
 - The server process never touches GL: it only pickles jobs and results through pipes.
 """
 
@@ -30,10 +33,18 @@ log = logging.getLogger("service.pool")
 
 SPAWN = multiprocessing.get_context("spawn")
 MAX_START_BACKOFF_S = 30.0
+DEFAULT_START_S = 2.0  # a worker's start time (spawn, context, shaders, warm-up) until one is measured
 
 
 class WorkerGone(Exception):
     """The worker process exited (or could not be reached) while the server waited on it."""
+
+
+class ClientGone(ApiError):
+    """The client disconnected before its answer was ready (logged as nginx's 499; nobody reads it)."""
+
+    def __init__(self):
+        super().__init__(499, "the client closed the connection", code="client_closed_request")
 
 
 @dataclass(eq=False)
@@ -67,6 +78,7 @@ class WorkerSlot:
     deaths: int = 0
     last_error: str | None = None
     job: Job | None = None
+    start_s: float = DEFAULT_START_S  # how long the last start took
 
     def describe(self) -> dict:
         return {"index": self.index, "state": self.state, "pid": self.pid, "device": self.device,
@@ -178,7 +190,10 @@ class WorkerPool:
 
     # ---- submitting work -------------------------------------------------------------------------
 
-    async def submit(self, kind: str, payload: dict, request_id: str) -> JobResult:
+    async def submit(self, kind: str, payload: dict, request_id: str,
+                     client_gone: asyncio.Future | None = None) -> JobResult:
+        """Run a job in a worker. `client_gone` resolves when the client disconnects: the job is
+        then abandoned (ClientGone)."""
         if self._draining:
             raise ApiError(503, "the server is shutting down", code="unavailable", headers={"Retry-After": "5"})
         if not any(slot.state in ("starting", "ready", "busy") for slot in self.slots):
@@ -195,7 +210,10 @@ class WorkerPool:
             self._queue.append(job)
             self._queue_changed.notify()
         try:
-            value = await asyncio.wait_for(asyncio.shield(job.future), timeout=self.settings.deadline_s)
+            value = await self._outcome(job, client_gone)
+        except ClientGone:
+            self._abandon(job)
+            raise
         except TimeoutError:
             self._expire(job)
             raise ApiError(504, f"the render deadline of {self.settings.deadline_s:g} s passed "
@@ -206,6 +224,33 @@ class WorkerPool:
             raise
         worker_ms = (time.monotonic() - job.started_at) * 1000.0
         return JobResult(value, job.queue_wait_ms, worker_ms)
+
+    async def _outcome(self, job: Job, client_gone: asyncio.Future | None):
+        """The job's result; TimeoutError past the deadline, ClientGone when the client left first."""
+        waiting = {job.future} | ({client_gone} if client_gone is not None else set())
+        await asyncio.wait(waiting, timeout=job.deadline_at - time.monotonic(), return_when=asyncio.FIRST_COMPLETED)
+        if job.future.done():
+            return job.future.result()
+        if client_gone is not None and client_gone.done():
+            raise ClientGone()
+        raise TimeoutError
+
+    def _abandon(self, job: Job) -> None:
+        """Drop a queued job; give a running one its worker's start time to finish, then replace the
+        worker (a GL render cannot be interrupted, and waiting longer costs more than a restart)."""
+        self._fail(job, ClientGone())
+        if job in self._queue:
+            self._queue.remove(job)
+            return
+        slot = job.slot
+        if slot is not None and slot.job is job:
+            asyncio.get_running_loop().call_later(slot.start_s, self._replace_if_still_running, slot, job)
+
+    def _replace_if_still_running(self, slot: WorkerSlot, job: Job) -> None:
+        if slot.job is job and slot.process is not None:
+            log.warning("worker %d still renders abandoned request %s after %.1f s; replacing it", slot.index,
+                        job.request_id, slot.start_s)
+            slot.process.kill()
 
     def _idle_worker_waiting(self) -> bool:
         """A job may pass a full (or zero-size) queue when a worker is idle and about to take it."""
@@ -261,6 +306,7 @@ class WorkerPool:
     async def _start_worker(self, slot: WorkerSlot) -> None:
         slot.state, slot.job = "starting", None
         slot.starts += 1
+        started = time.monotonic()
         loop = asyncio.get_running_loop()
         server_end, worker_end = SPAWN.Pipe(duplex=True)
         config = WorkerConfig(index=slot.index, device=slot.device, log_level=self.settings.log_level,
@@ -285,6 +331,7 @@ class WorkerPool:
             raise WorkerGone(message[1])
         info = message[1]
         slot.gl_renderer, slot.gl_vendor, slot.last_error = info["gl_renderer"], info["gl_vendor"], None
+        slot.start_s = time.monotonic() - started
         slot.state = "ready"
         log.info("worker %d ready: pid %d, %s, warm-up %.0f ms", slot.index, process.pid, slot.gl_renderer,
                  info["warm_up_ms"])

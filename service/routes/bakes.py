@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from renderer.options import BakeOptions, RenderOptions
 
-from ..deps import RequestId, ServicesDep
+from ..deps import ClientGone, RequestId, ServicesDep
 from ..errors import ApiError, error_responses
 from ..schemas import BakeList, BakeManifest, BakeRequest, BakeSummary, FaceName
 from ..storage import BAKE_ID_PATTERN, remove_tree
@@ -41,13 +41,14 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
 
 @router.post("/v1/bakes", status_code=201, response_model=BakeManifest, summary="Bake a probe's cubemap",
              responses=error_responses(400, 401, 404, 413, 422, 429, 503, 504, 507))
-async def create_bake(body: BakeRequest, services: ServicesDep, request_id: RequestId, response: Response):
+async def create_bake(body: BakeRequest, services: ServicesDep, request_id: RequestId, response: Response,
+                      client_gone: ClientGone):
     ref = services.catalog.resolve(body.scene)
     options = bake_options(body, services.settings)
     bake_id, staging = await asyncio.to_thread(services.bakes.new_staging)
     try:
         result = await services.run("bake", {"scene_path": str(ref.path), "asset_root": str(ref.asset_root),
-                                             "options": options, "out_dir": str(staging)}, request_id)
+                                             "options": options, "out_dir": str(staging)}, request_id, client_gone)
     except BaseException:
         await asyncio.to_thread(remove_tree, staging)
         raise

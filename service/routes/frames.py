@@ -11,7 +11,7 @@ from fastapi import APIRouter, Query, Request, Response
 
 from renderer.options import RenderOptions
 
-from ..deps import RequestId, Services, ServicesDep
+from ..deps import ClientGone, RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses
 from ..schemas import FrameFormat, FrameQuery, RenderParameters, RenderRequest
 from ..settings import Settings
@@ -58,11 +58,11 @@ def server_timing(queue_wait_ms: float, stats: dict, worker_ms: float, total_ms:
 
 
 async def render_frame(services: Services, scene_id: str, options: RenderOptions, image_format: str,
-                       request_id: str, extra_headers: dict | None = None) -> Response:
+                       request_id: str, client_gone: asyncio.Future, extra_headers: dict | None = None) -> Response:
     ref = services.catalog.resolve(scene_id)
     started = asyncio.get_running_loop().time()
     result = await services.run("render", {"scene": ref.id, "scene_path": str(ref.path), "asset_root": str(ref.asset_root),
-                                           "options": options, "format": image_format}, request_id)
+                                           "options": options, "format": image_format}, request_id, client_gone)
     total_ms = (asyncio.get_running_loop().time() - started) * 1000.0
     headers = {"Server-Timing": server_timing(result.queue_wait_ms, result.value["stats"], result.worker_ms, total_ms)}
     headers.update(extra_headers or {})
@@ -71,9 +71,9 @@ async def render_frame(services: Services, scene_id: str, options: RenderOptions
 
 @router.post("/v1/render", response_class=Response, responses={**IMAGE_RESPONSE, **FRAME_ERRORS},
              summary="Render one frame")
-async def render(body: RenderRequest, services: ServicesDep, request_id: RequestId) -> Response:
+async def render(body: RenderRequest, services: ServicesDep, request_id: RequestId, client_gone: ClientGone) -> Response:
     options = render_options(body, services.settings)
-    return await render_frame(services, body.scene, options, body.format, request_id)
+    return await render_frame(services, body.scene, options, body.format, request_id, client_gone)
 
 
 def frame_etag(scene_id: str, version: str, image_format: str, options: RenderOptions) -> str:
@@ -94,7 +94,7 @@ def etag_matches(if_none_match: str | None, etag: str) -> bool:
             responses={**IMAGE_RESPONSE, 304: {"description": "If-None-Match matched the ETag"}, **FRAME_ERRORS},
             summary="Render one frame (cacheable)")
 async def frame(scene: str, image_format: FrameFormat, query: Annotated[FrameQuery, Query()],
-                services: ServicesDep, request_id: RequestId, request: Request) -> Response:
+                services: ServicesDep, request_id: RequestId, request: Request, client_gone: ClientGone) -> Response:
     options = render_options(query, services.settings)
     ref = services.catalog.resolve(scene)
     version = await asyncio.to_thread(services.catalog.version, ref)
@@ -103,4 +103,4 @@ async def frame(scene: str, image_format: FrameFormat, query: Annotated[FrameQue
                      "Cache-Control": ("private" if services.settings.api_key else "public") + ", no-cache"}
     if etag_matches(request.headers.get("if-none-match"), etag):
         return Response(status_code=304, headers=cache_headers)
-    return await render_frame(services, scene, options, image_format, request_id, cache_headers)
+    return await render_frame(services, scene, options, image_format, request_id, client_gone, cache_headers)

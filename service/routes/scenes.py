@@ -9,7 +9,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Response, UploadFile
 
-from ..deps import RequestId, Services, ServicesDep
+from ..deps import ClientGone, RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses, strip_folder
 from ..scenes import SceneRef
 from ..schemas import SceneEntry, SceneList, UploadAnswer
@@ -71,7 +71,7 @@ async def get_scene(scene: str, services: ServicesDep, request_id: RequestId):
              responses={200: {"model": UploadAnswer, "description": "this file was uploaded before"},
                         **error_responses(400, 401, 413, 422, 429, 503, 504, 507)})
 async def upload_scene(file: Annotated[UploadFile, File(description="the USD file")], services: ServicesDep,
-                       request_id: RequestId, response: Response):
+                       request_id: RequestId, response: Response, client_gone: ClientGone):
     extension = Path(file.filename or "").suffix.lower()
     if extension not in SCENE_EXTENSIONS:
         raise ApiError(400, f"the file must end in {', '.join(SCENE_EXTENSIONS)} (got {file.filename!r})")
@@ -83,7 +83,8 @@ async def upload_scene(file: Annotated[UploadFile, File(description="the USD fil
         response.status_code = 200
         return UploadAnswer(id=upload_id, source="uploaded", created=False, **existing[1])
     try:
-        result = await services.run("validate", {"scene_path": str(scene_file), "asset_root": str(staging)}, request_id)
+        result = await services.run("validate", {"scene_path": str(scene_file), "asset_root": str(staging)}, request_id,
+                                    client_gone)
     except ApiError as error:
         await asyncio.to_thread(remove_tree, staging)
         if error.code == "worker_died":  # the USD reader crashed on this file: it is not readable USD
