@@ -484,6 +484,9 @@ class RayExecutor:
 
 
 def make_executor(name: str, workers: int | None = None, address: str | None = None):
+    """`workers` None: the executor's default (local 1; ray one per GPU, else per CPU)."""
+    if workers is not None and workers < 1:
+        raise BadOption(f"workers must be at least 1 (got {workers})")
     if name == "local":
         return LocalExecutor(workers or 1)
     if name == "ray":

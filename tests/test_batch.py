@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +157,45 @@ def test_a_rerun_skips_committed_items(engine, sliced_scene, tmp_path):
     assert sorted(second.committed) == [2, 3] and second.duplicates == 0
     assert (tmp_path / ".items" / "000000.json").read_text() == before
     assert second.committed[2]["timings"]["captured_faces"]["/World/Probe"] == FACES, "a resumed run starts a new chunk"
+
+
+# ---- the command line ------------------------------------------------------------------------------
+
+
+def batch_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "renderer", "batch", *args], capture_output=True, text=True,
+                          timeout=240, cwd=REPO, env=dict(os.environ, EGL_PLATFORM="surfaceless"))
+
+
+@pytest.mark.gl
+def test_cli_batch_writes_frames_and_bakes(tmp_path):
+    frames = batch_cli(SHOWCASE, "--time", "0:2:1", "--width", "32", "--height", "18", "--probe-size", "8",
+                       "--out", str(tmp_path / "frames"))
+    assert frames.returncode == 0 and frames.stderr == "", frames.stderr  # no progress bar: stderr is no terminal
+    for k in range(3):
+        assert exr_pixels(tmp_path / "frames" / f"frame_{k:04d}.exr").shape == (18, 32, 4)
+    bakes = batch_cli(SHOWCASE, "--time", "0:1:1", "--probe", *SHOWCASE_PROBES[:2], "--size", "8",
+                      "--out", str(tmp_path / "bakes"))
+    assert bakes.returncode == 0, bakes.stderr
+    for folder in ("MirrorSphere/t0", "MirrorSphere/t1", "BrushedMetalSphere/t0", "BrushedMetalSphere/t1"):
+        assert exr_pixels(tmp_path / "bakes" / folder / "px.exr").shape == (8, 8, 4)
+        assert (tmp_path / "bakes" / folder / "manifest.json").is_file()
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--time", "0:2:0"), ("step must be positive",)),
+    (("--time", "2:0:1"), ("empty",)),
+    (("--time", "0:2"), ("A:B:STEP",)),
+    (("--time", "0:1:1", "--executor", "spark"), ("executor",)),
+    (("--time", "0:1:1", "--workers", "0"), ("workers must be at least 1",)),
+    (("--time", "0:1:1", "--probe", "/World/NoProbe", "--size", "8"), ("2 of 2 items failed", "/World/NoProbe")),
+])
+def test_cli_batch_errors_are_one_line(tmp_path, args, words):
+    result = batch_cli(SHOWCASE, *args, "--out", str(tmp_path / "out"))
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    for word in words:
+        assert word.lower() in lines[0].lower(), lines[0]
 
 
 # ---- Ray -------------------------------------------------------------------------------------------
