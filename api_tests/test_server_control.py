@@ -1,5 +1,6 @@
 """Tests that control a server process of their own: worker crashes, SIGTERM drain, API key, a full
-queue, deadlines, limits, a full disk, and no GL in the server process."""
+queue, deadlines, limits, retention, and no GL in the server process (a full disk and client
+disconnects are in test_faults.py)."""
 
 from __future__ import annotations
 
@@ -224,38 +225,6 @@ def test_configured_limits_answer_413(start_server):
     accepted = httpx.post(server.url + "/v1/scenes", files={"file": ("m.usda", under_limit)}, timeout=120)
     assert accepted.status_code in (200, 201), accepted.text
     assert httpx.get(server.url + "/healthz").status_code == 200
-
-
-@pytest.fixture
-def tiny_disk(tmp_path):
-    mount_point = tmp_path / "tiny-disk"
-    mount_point.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mount_point)],
-                             capture_output=True)
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here: {mounted.stderr.decode().strip()}")
-    yield mount_point
-    subprocess.run(["umount", "-l", str(mount_point)], check=False)
-
-
-def test_a_full_disk_answers_507_and_leaves_nothing(start_server, tiny_disk):
-    server = start_server(data_dir=tiny_disk)
-    filler = tiny_disk / "filler"
-    bake = {"scene": "cubemap_markers", "position": [0, 1, 0], "size": 128, "layout": "cross", "float32": True}
-    descriptor = os.open(filler, os.O_WRONLY | os.O_CREAT)
-    try:  # fill the disk to the last block
-        while True:
-            os.write(descriptor, b"\0" * 4096)
-    except OSError:
-        pass
-    finally:
-        os.close(descriptor)
-    answer = httpx.post(server.url + "/v1/bakes", json=bake, timeout=120)
-    assert answer.status_code == 507 and answer.json()["error"] == "insufficient_storage", answer.text
-    assert httpx.get(server.url + "/v1/bakes").json()["bakes"] == []
-    assert [path.name for path in (tiny_disk / "bakes").iterdir()] == []
-    filler.unlink()
-    assert httpx.post(server.url + "/v1/bakes", json=bake, timeout=120).status_code == 201
 
 
 def test_retention_keeps_the_newest_bakes_and_drops_old_ones(start_server):

@@ -25,6 +25,9 @@ from .logs import log_config
 log = logging.getLogger("service.worker")
 
 NEARLY_FULL_BYTES = 16 * 1024 * 1024
+METADATA_BYTES = 1024 * 1024
+MIPMAPPED_LAYOUTS = ("cube", "latlong", "cross")  # single files that carry the mip chain as EXR MIP levels
+DEFAULT_BAKE_SIZE = 256  # face size of a bake at a position without `size` (the engine's default)
 
 
 @dataclass(frozen=True)
@@ -64,9 +67,24 @@ class JobRunner:
         return {"body": body, "stats": stats}
 
     def bake(self, payload: dict) -> dict:
-        manifest = self.engine.bake(payload["scene_path"], payload["options"], Path(payload["out_dir"]),
+        options = payload["options"]
+        if options.mips and options.layout in MIPMAPPED_LAYOUTS:
+            # refused before writing when it might not fit: OpenEXR's tiled MIP writer hangs on a full disk
+            needed = bake_bytes_bound(options.size or self._probe_resolution(payload, options.probe), options.float32)
+            free = _free_bytes(payload["out_dir"])
+            if free is not None and free < needed:
+                raise OSError(errno.ENOSPC, f"the bake needs up to {needed} bytes and {free} are free")
+        manifest = self.engine.bake(payload["scene_path"], options, Path(payload["out_dir"]),
                                     asset_root=payload["asset_root"])
         return {"manifest": manifest}
+
+    def _probe_resolution(self, payload: dict, probe: str | None) -> int:
+        """The face size a bake without `size` gets: the probe's probe:resolution, 256 for a position."""
+        if probe is not None:
+            for entry in self.engine.info(payload["scene_path"], asset_root=payload["asset_root"])["probes"]:
+                if entry["path"] == probe and entry.get("resolution"):
+                    return int(entry["resolution"])
+        return DEFAULT_BAKE_SIZE
 
     def batch(self, payload: dict) -> dict:
         """A chunk of a batch job: each finished item is committed into the job's folder here."""
@@ -114,14 +132,27 @@ class JobRunner:
             return "error", _unexpected(self.config.index, kind, error)
 
 
-def _nearly_full(folder: str) -> bool:
-    """Image writers report a full disk as a plain write failure (no errno): call a failed write on a
-    device with under NEARLY_FULL_BYTES left a full disk."""
+def bake_bytes_bound(size: int, float32: bool) -> int:
+    """An upper bound of what a bake with mips writes, uncompressed: the six RGBA faces and a layout
+    file of up to twice their texels (the cross's 4×3 cells), mip levels adding a third, plus
+    METADATA_BYTES for headers and the manifest."""
+    faces = 6 * size * size * 4 * (4 if float32 else 2)
+    return faces * 3 * 4 // 3 + METADATA_BYTES
+
+
+def _free_bytes(folder: str) -> int | None:
     try:
         usage = os.statvfs(folder)
     except OSError:
-        return False
-    return usage.f_bavail * usage.f_frsize < NEARLY_FULL_BYTES
+        return None
+    return usage.f_bavail * usage.f_frsize
+
+
+def _nearly_full(folder: str) -> bool:
+    """Image writers report a full disk as a plain write failure (no errno): call a failed write on a
+    device with under NEARLY_FULL_BYTES left a full disk."""
+    free = _free_bytes(folder)
+    return free is not None and free < NEARLY_FULL_BYTES
 
 
 def _unexpected(worker_index: int, kind: str, error: Exception) -> dict:
