@@ -164,6 +164,7 @@ def test_idempotency_key_returns_the_same_job(api):
     ({"scene": SHOWCASE, "kind": "frames", "start": 0, "end": 4, "step": 0}, 400, "bad_option", "step must be positive"),
     ({"scene": SHOWCASE, "kind": "frames", "start": 4, "end": 0}, 400, "bad_option", "empty"),
     ({"scene": SHOWCASE, "kind": "frames", "start": 0, "end": 100000}, 413, "too_large", "100001"),
+    ({"scene": SHOWCASE, "kind": "frames", "start": -1e308, "end": 1e308, "step": 1e-300}, 413, "too_large", "too many"),
     ({"scene": SHOWCASE, "kind": "frames"}, 400, "bad_option", "start and end"),
     ({"scene": SHOWCASE, "kind": "frames", "times": [0], "start": 0}, 400, "bad_option", "either times"),
     ({"scene": SHOWCASE, "kind": "frames", "time": 3, "start": 0, "end": 1}, 400, "bad_option", "not time"),

@@ -57,7 +57,10 @@ def time_codes(start: float, end: float, step: float, max_count: int | None = No
         raise BadOption(f"{name} step must be positive (got {step:g})")
     if end < start:
         raise BadOption(f"{name} is empty: end {end:g} < start {start:g}")
-    count = int(math.floor((end - start) / step + 1e-9)) + 1
+    steps = (end - start) / step + 1e-9  # infinite when the span overflows a double
+    if not math.isfinite(steps):
+        raise TooLarge(f"{name} {start:g}:{end:g}:{step:g} has too many time codes")
+    count = int(math.floor(steps)) + 1
     if max_count is not None and count > max_count:
         raise TooLarge(f"{name} has {count} time codes, more than the limit of {max_count}")
     return [start + k * step for k in range(count)]

@@ -42,6 +42,8 @@ def test_time_codes_include_the_end_and_refuse_empty_or_huge_ranges():
         time_codes(10, 0, 1)
     with pytest.raises(TooLarge, match="100001 time codes"):
         time_codes(0, 100_000, 1, max_count=100_000)
+    with pytest.raises(TooLarge, match="too many"):
+        time_codes(-1e308, 1e308, 1e-300)
 
 
 def test_chunks_are_contiguous_near_equal_and_one_per_worker_at_least():
