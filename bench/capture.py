@@ -3,7 +3,8 @@
     .venv/bin/python bench/capture.py [--sizes 128,256,512] [--repeat 5] [--probes 1,6,12]
 
 Part 1, per scene and face size: the median capture time (ms, ctx.finish() included) of one probe
-with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of the original
+with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of six plain
+passes without culling, of the original
 single-pass scheme (a geometry shader sending every triangle to all six faces, no culling), and of
 the floor (one pass of the whole scene into one face + a trivial layered fill of all six faces),
 each as a ratio to multipass. Runs are interleaved (every variant once per round, --repeat rounds)
@@ -45,9 +46,10 @@ CAPTURE_SCENES = {
     "reflections_showcase": (12.0, "/World/Spheres/MirrorOrbit/MirrorSphere"),
     "stress": (12.0, "/World/StressProbe"),
 }
-VARIANTS = ("gs", "instanced", "multipass", "original", "floor")
+VARIANTS = ("gs", "instanced", "multipass", "plain", "original", "floor")
 VARIANT_TITLES = {"gs": "gs", "instanced": "instanced", "multipass": "multipass",
-                  "original": "original GS (no culling)", "floor": "floor"}
+                  "plain": "six plain passes (no culling)", "original": "original GS (no culling)", "floor": "floor"}
+STRATEGY_VARIANTS = ("gs", "instanced", "multipass")
 
 
 class CaptureBench:
@@ -81,6 +83,8 @@ class CaptureBench:
     def run(self, variant: str, target: CubeTarget) -> None:
         if variant == "original":
             self.capture(target, "gs", culling=False)
+        elif variant == "plain":
+            self.capture(target, "multipass", culling=False)
         elif variant == "floor":
             self.capture(target, "multipass", faces=(0,), culling=False)  # every triangle once, into one face
             target.use(target.layered)
@@ -168,6 +172,7 @@ def main() -> None:
     print("Capture of one probe, median ms of %d interleaved runs (ratio to multipass)\n" % args.repeat)
     print("| scene | triangles | face size | " + " | ".join(VARIANT_TITLES[v] for v in VARIANTS) + " |")
     print("|---|---|---|" + "---|" * len(VARIANTS))
+    targets: list[str] = []
     for scene in args.scenes.split(","):
         time_code, probe_path = CAPTURE_SCENES[scene]
         bench = CaptureBench(engine, scene, time_code, probe_path)
@@ -175,8 +180,13 @@ def main() -> None:
             ms = bench.medians(size, args.repeat)
             cells = " | ".join(cell(ms[v], ms["multipass"]) for v in VARIANTS)
             print(f"| {scene} | {bench.triangles} | {size} | {cells} |", flush=True)
+            fastest = min(STRATEGY_VARIANTS, key=ms.get)
+            targets.append(f"{scene} {size}: gs is {ms['original'] / ms['gs']:.2f}x faster than the original scheme; "
+                           f"the fastest ({fastest}) is {ms['plain'] / ms[fastest]:.2f}x faster than six plain passes "
+                           f"and {ms[fastest] / ms['floor']:.2f}x the floor")
         bench.release()
         engine.evict(str(REPO / "scenes" / f"{scene}.usda"))
+    print("\n" + "\n".join(targets))
 
     if not args.probes:
         return
