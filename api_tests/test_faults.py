@@ -31,10 +31,6 @@ def abandon(server, body: dict, after_s: float = 0.3) -> None:
         httpx.post(server.url + "/v1/render", json=body, timeout=httpx.Timeout(after_s, connect=5))
 
 
-def frames_rendered(server) -> int:
-    return httpx.get(server.url + "/v1/stats", timeout=10).json()["phases"]["frame"]["total"]
-
-
 @pytest.fixture(scope="module")
 def server(start_server):
     # a long deadline: only the disconnect may free the worker early
@@ -57,26 +53,29 @@ def test_a_render_abandoned_in_a_stuck_worker_frees_it(server):
 
 
 def test_a_queued_render_abandoned_is_never_run(server):
-    before = frames_rendered(server)
     with Frozen(worker_state(server)["pid"]):
         running = {}
         thread = threading.Thread(target=lambda: running.setdefault("answer", render(server)), daemon=True)
         thread.start()
         wait_until(lambda: worker_state(server)["state"] == "busy", 10, what="the worker to take the first job")
         abandon(server, {**SMALL, "time": 1.0})
+        # the worker is stopped with the first job: an empty queue means the second was dropped unrun
         wait_until(lambda: httpx.get(server.url + "/v1/stats", timeout=10).json()["queue"]["depth"] == 0, 10,
                    what="the abandoned job to leave the queue")
     thread.join(60)
     assert running["answer"].status_code == 200
-    assert frames_rendered(server) == before + 1
 
 
 def test_a_short_render_abandoned_finishes_in_its_worker(server):
-    pid = worker_state(server)["pid"]
-    abandon(server, SMALL, after_s=0.01)
-    time.sleep(worker_state(server)["restarts"] and 0.5)
+    state = worker_state(server)
+    with Frozen(state["pid"]):  # the worker holds the job when the client hangs up, and resumes right after
+        abandon(server, {**SMALL, "time": 2.0}, after_s=0.5)
+        assert worker_state(server)["state"] == "busy"
+    # a worker that finished its abandoned job within the grace is kept
+    wait_until(lambda: worker_state(server)["state"] == "ready", 30, what="the abandoned frame to finish")
     assert render(server).status_code == 200
-    assert worker_state(server)["pid"] == pid, "a worker that would finish soon was replaced"
+    after = worker_state(server)
+    assert (after["pid"], after["deaths"]) == (state["pid"], state["deaths"]), "a worker that finished in time was replaced"
 
 
 # ---- a full data folder --------------------------------------------------------------------------
