@@ -44,6 +44,7 @@ class CubeTarget:
         self.layered = self._framebuffer(layer=None, level=0)
         self.faces = [self._framebuffer(layer=f, level=0) for f in range(6)]
         self._level_fbos: dict[int, moderngl.Framebuffer] = {}
+        self._face_level_fbos: dict[tuple[int, int], moderngl.Framebuffer] = {}  # (face, level) → colour-only
 
     def _framebuffer(self, layer: int | None, level: int, depth: bool = True) -> moderngl.Framebuffer:
         raw = self._raw
@@ -89,7 +90,10 @@ class CubeTarget:
         side = self.level_size(level)
         faces = []
         for face in range(6):
-            fbo = self._framebuffer(layer=face, level=level, depth=False)
+            # made once and kept (a new one per read accumulated until release: 18 per mip bake)
+            fbo = self._face_level_fbos.get((face, level))
+            if fbo is None:
+                fbo = self._face_level_fbos[(face, level)] = self._framebuffer(layer=face, level=level, depth=False)
             data = fbo.read(viewport=(0, 0, side, side), components=4, dtype="f4")
             faces.append(np.frombuffer(data, np.float32).reshape(side, side, 4))
         return np.stack(faces)
@@ -110,7 +114,7 @@ class CubeTarget:
         return color + texels * 4
 
     def release(self) -> None:
-        leave_framebuffers(self.ctx, [self.layered, *self.faces, *self._level_fbos.values()])
+        leave_framebuffers(self.ctx, [self.layered, *self.faces, *self._level_fbos.values(), *self._face_level_fbos.values()])
         for fbo in self._fbo_ids:
             self._raw.delete_framebuffer(fbo)
         self._fbo_ids.clear()
