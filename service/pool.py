@@ -79,11 +79,12 @@ class WorkerSlot:
     last_error: str | None = None
     job: Job | None = None
     start_s: float = DEFAULT_START_S  # how long the last start took
+    resources: dict | None = None  # what the worker reported holding after its last job
 
     def describe(self) -> dict:
         return {"index": self.index, "state": self.state, "pid": self.pid, "device": self.device,
                 "gl_renderer": self.gl_renderer, "restarts": max(self.starts - 1, 0), "deaths": self.deaths,
-                "last_error": self.last_error}
+                "last_error": self.last_error, **(self.resources or {})}
 
 
 @dataclass
@@ -317,7 +318,7 @@ class WorkerPool:
                                 daemon=True)
         await loop.run_in_executor(self._executor, process.start)
         worker_end.close()  # only the child holds it now, so its death reads as EOF here
-        slot.process, slot.conn, slot.pid = process, server_end, process.pid
+        slot.process, slot.conn, slot.pid, slot.resources = process, server_end, process.pid, None
         slot.exited = loop.create_future()
         loop.add_reader(process.sentinel, self._on_exit, slot, process)
         timeout = self.settings.worker_start_timeout_s
@@ -398,7 +399,7 @@ class WorkerPool:
         self._running_jobs += 1
         try:
             slot.conn.send((job.kind, job.payload))
-            status, value = await loop.run_in_executor(self._executor, _receive, slot.conn, None)
+            status, value, slot.resources = await loop.run_in_executor(self._executor, _receive, slot.conn, None)
         except (WorkerGone, OSError):
             how = self._reap(slot)
             slot.state, slot.last_error = "starting", f"worker died during request {job.request_id} ({how})"

@@ -170,6 +170,9 @@ class WorkerState(BaseModel):
     restarts: int
     deaths: int
     last_error: str | None
+    gl_objects: int | None = Field(None, description="live GL objects in the worker after its last job")
+    scene_cache_bytes: int | None = Field(None, description="GPU bytes of the scenes the worker keeps loaded")
+    scenes_cached: int | None = Field(None, description="scenes the worker keeps loaded")
 
 
 class StatsAnswer(BaseModel):

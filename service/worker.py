@@ -5,7 +5,8 @@ Protocol (pickled tuples over a multiprocessing Pipe):
   worker → server once:  ("ready", {pid, gl_renderer, gl_vendor, warm_up_ms}) or ("failed", message)
   server → worker:       (kind, payload) with kind render | bake | batch | info | validate, or ("evict", path),
                          or ("stop", None)
-  worker → server:       ("ok", result) or ("error", {category, message, problems}) for each job
+  worker → server:       ("ok", result, resources) or ("error", {category, message, problems}, resources)
+                         for each job; resources: {gl_objects, scene_cache_bytes, scenes_cached} after it
 """
 
 from __future__ import annotations
@@ -148,6 +149,13 @@ def _free_bytes(folder: str) -> int | None:
     return usage.f_bavail * usage.f_frsize
 
 
+def resources(engine) -> dict:
+    """What the worker holds after a job: live GL objects (a glIs* scan, about 1 ms on llvmpipe) and
+    the scene cache's GPU bytes and scene count, for /v1/stats and /readyz (leak checks)."""
+    return {"gl_objects": engine.live_gl_objects(), "scene_cache_bytes": sum(s.nbytes for s in engine.scenes.values()),
+            "scenes_cached": len(engine.scenes)}
+
+
 def _nearly_full(folder: str) -> bool:
     """Image writers report a full disk as a plain write failure (no errno): call a failed write on a
     device with under NEARLY_FULL_BYTES left a full disk."""
@@ -195,7 +203,7 @@ def worker_main(conn, config: WorkerConfig) -> None:
             if kind == "evict":
                 engine.evict(payload)
                 continue
-            conn.send(runner.run(kind, payload))
+            conn.send((*runner.run(kind, payload), resources(engine)))
     except (BrokenPipeError, ConnectionResetError):
         pass
     finally:
