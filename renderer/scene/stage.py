@@ -3,6 +3,7 @@ confined to the scene folder, and evaluate it at any time code into a SceneFrame
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import threading
@@ -109,6 +110,20 @@ class StageScene:
 
     def _load(self, max_texture_size: int) -> None:
         self._stage = self._open()
+        with self._unreadable_values():
+            self._scan(max_texture_size)
+
+    @contextlib.contextmanager
+    def _unreadable_values(self):
+        """A crate file reads its values when they are first asked for: a corrupt one raises then,
+        in the walk or at some time code. That is an unreadable scene (InvalidScene), not a failure."""
+        try:
+            yield
+        except Tf.ErrorException as error:
+            lines = _tf_error_lines(error)
+            raise InvalidScene(f"unreadable USD {self.path}: {lines[0]}", problems=lines) from None
+
+    def _scan(self, max_texture_size: int) -> None:
         self._check_confined()
         self.up_axis = self._read_up_axis()
         self.stage_to_world = stage_to_world_matrix(self.up_axis)
@@ -206,7 +221,8 @@ class StageScene:
             self.problems,
             self.max_triangles,
         )
-        return builder.build(self._top, time_held)
+        with self._unreadable_values():
+            return builder.build(self._top, time_held)
 
     def info(self) -> dict:
         """SPEC §5 `info`, positions and boxes in stage coordinates, at the start time."""
