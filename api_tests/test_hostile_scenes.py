@@ -7,17 +7,21 @@ only its request."""
 from __future__ import annotations
 
 import io
+import lzma
 import os
 import random
 import struct
 import zipfile
 import zlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import httpx
 import pytest
 
 from .support import SCENES_DIR, decode
+
+HOSTILE_DIR = Path(__file__).resolve().parent / "hostile"
 
 pytestmark = pytest.mark.server_control
 
@@ -37,7 +41,7 @@ class Case:
     filename: str
     data: bytes
     upload_statuses: frozenset = frozenset({200, 201, 400, 413, 422})
-    mentions: str | None = None  # expected in the refusal's detail or problems
+    mentions: str | None = None  # expected in the detail or problems of any refusal, upload or render
 
 
 def usda(body: str, metadata: str = "") -> bytes:
@@ -117,6 +121,17 @@ def xformed(op: str) -> str:
     return f'def Xform "Odd"\n{{\n    {op}\n    def Sphere "Ball"\n    {{\n    }}\n}}\n' + GOOD_MESH
 
 
+def fuzzed_crate() -> bytes:
+    """The input bench/fuzz_loader.py found: the crate file with two bytes swapped and a stretch of
+    its value data replaced (kept as that stretch, xz-compressed). USD reads the values only when
+    asked, and raised from the middle of a frame."""
+    data = bytearray((SCENES_DIR / "assets" / "stress_assets.usdc").read_bytes())
+    data[19026], data[19027] = data[19027], data[19026]
+    stretch = lzma.decompress((HOSTILE_DIR / "crate_values_510280.xz").read_bytes())
+    data[510280:510280 + len(stretch)] = stretch
+    return bytes(data)
+
+
 def crafted_cases() -> list[Case]:
     refused = frozenset({422})
     cases = [
@@ -193,6 +208,7 @@ def crafted_cases() -> list[Case]:
             '    asset custom:file = @./\xe9t\xe9.png@\n}\n', '    doc = "r\xe9sum\xe9"').decode().encode("latin-1")),
         Case("binary garbage", "garbage.usdc", bytes(random.Random(7).getrandbits(8) for _ in range(4096))),
         Case("crate magic, no body", "magic.usdc", b"PXR-USDC" + bytes(80)),
+        Case("crate with corrupt values (fuzzer find)", "fuzzed.usdc", fuzzed_crate(), mentions="unpacking a value"),
     ]
     return cases
 
@@ -263,7 +279,7 @@ def test_hostile_scene_is_refused_or_rendered(server, case):
     scene_id = upload.json()["id"]
     for time_code in (None, 1e12, -1e300):
         body = {"scene": scene_id, **FRAME, **({"time": time_code} if time_code is not None else {})}
-        check_answer(server, httpx.post(server.url + "/v1/render", json=body, timeout=REQUEST_TIMEOUT_S))
+        check_answer(server, httpx.post(server.url + "/v1/render", json=body, timeout=REQUEST_TIMEOUT_S), case.mentions)
     check_answer(server, httpx.get(f"{server.url}/v1/scenes/{scene_id}/frame.png",
                                    params={**FRAME, "reflections": "probes"}, timeout=REQUEST_TIMEOUT_S))
     bake = httpx.post(server.url + "/v1/bakes", json={"scene": scene_id, "position": [0, 1, 0], "size": 8},
