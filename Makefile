@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 export EGL_PLATFORM ?= surfaceless
 
-.PHONY: setup system-deps venv serve test test-unit test-api test-container scenes bench clean
+.PHONY: setup system-deps venv serve test test-unit test-api test-container scenes bench fuzz soak clean
 
 setup: system-deps venv
 
@@ -43,6 +43,18 @@ test-api: setup
 
 test-container: setup
 	bash docker/container_tests.sh
+
+# Longer than the test run: API fuzzing with more cases, more mutations of the hostile scenes, and
+# the scene loader under atheris for FUZZ_SECONDS.
+FUZZ_SECONDS ?= 300
+fuzz: setup
+	FUZZ_MAX_EXAMPLES=300 FUZZ_TIMEOUT_S=1800 HOSTILE_MUTATIONS=40 \
+	  $(PY) -m pytest -q -p no:cacheprovider api_tests/test_fuzz.py api_tests/test_hostile_scenes.py
+	$(PY) bench/fuzz_loader.py --seconds $(FUZZ_SECONDS)
+
+# 2000 mixed requests against one server and 200 engines created and destroyed, with growth figures.
+soak: setup
+	$(PY) bench/soak.py --requests 2000 --engines 200
 
 clean:
 	rm -rf $(VENV) test-artifacts .pytest_cache
