@@ -20,7 +20,7 @@ float V_SmithGGX(float NoV, float NoL, float alpha) {
 // Schlick: F = F0 + (F90 - F0)(1 - v.h)^5; F90 = saturate(50 F0) so that F0 = 0 (ior 1) reflects nothing.
 vec3 F_Schlick(vec3 F0, float VoH) {
     vec3 F90 = vec3(saturate(50.0 * dot(F0, vec3(0.33))));
-    float f = pow(1.0 - VoH, 5.0);
+    float x = 1.0 - VoH; float x2 = x * x; float f = x2 * x2 * x;
     return F0 + (F90 - F0) * f;
 }
 
