@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pxr import Usd, UsdGeom, UsdShade
 
@@ -48,10 +50,18 @@ def _value(shader: UsdShade.Shader, name: str, time, default):
 
 
 def _as_field(field: str, value):
+    """The Material field's value from an input's, or None when the input holds the wrong type (an
+    unknown type name reads as an unregistered value), the wrong length, or a non-finite number."""
     if field in ("diffuse", "emissive", "specular_color"):
-        return tuple(float(c) for c in value)
+        try:
+            colour = tuple(float(c) for c in value)
+        except (TypeError, ValueError):
+            return None
+        return colour if len(colour) == 3 and all(math.isfinite(c) for c in colour) else None
     if field == "use_specular_workflow":
-        return bool(value)
+        return bool(value) if isinstance(value, (bool, int)) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
     return float(value)
 
 
@@ -96,10 +106,12 @@ class MaterialReader:
             self.problems.append(f"{path}: no UsdPreviewSurface surface shader; default material used")
             return Material(path=path)
         defaults = Material()
-        fields = {
-            field: _as_field(field, _value(shader, name, time, getattr(defaults, field)))
-            for name, field in PREVIEW_INPUTS.items()
-        }
+        fields = {}
+        for name, field in PREVIEW_INPUTS.items():
+            fields[field] = _as_field(field, _value(shader, name, time, getattr(defaults, field)))
+            if fields[field] is None:
+                self.problems.append(f"{path}: inputs:{name} is not a valid value; default used")
+                fields[field] = getattr(defaults, field)
         textures = {}
         for name in TEXTURABLE_INPUTS:
             inp = shader.GetInput(name)
