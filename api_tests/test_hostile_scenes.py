@@ -203,6 +203,13 @@ def crafted_cases() -> list[Case]:
         Case("absurd camera", "camera.usda", usda(
             'def Camera "Cam"\n{\n    float focalLength = 0\n    float horizontalAperture = 0\n'
             '    float2 clippingRange = (100, 0.001)\n}\n' + GOOD_MESH)),
+        Case("material inputs of unknown and wrong types (fuzzer find)", "inputs.usda", usda(
+            'def Sphere "Ball" (prepend apiSchemas = ["MaterialBindingAPI"])\n{\n    rel material:binding = </Look>\n}\n'
+            'def Material "Look"\n{\n    token outputs:surface.connect = </Look/Surface.outputs:surface>\n'
+            '    def Shader "Surface"\n    {\n        uniform token info:id = "UsdPreviewSurface"\n'
+            '        color6f inputs:diffuseColor = (1, 0, 0)\n        string inputs:metallic = "shiny"\n'
+            '        float inputs:roughness = nan\n        float3 inputs:emissiveColor = (inf, 0, 0)\n'
+            '        token outputs:surface\n    }\n}\n')),
         Case("text that is not UTF-8", "latin1.usda", usda(
             'def Xform "Tagged" (doc = "caf\xe9")\n{\n    string note = "na\xefve"\n    token kind = "\xff\xfe"\n'
             '    asset custom:file = @./\xe9t\xe9.png@\n}\n', '    doc = "r\xe9sum\xe9"').decode().encode("latin-1")),
