@@ -51,6 +51,8 @@ def test_schemathesis_finds_nothing_in_any_operation(server, tmp_path):
     [report_path] = report_dir.glob("*.json")
     report = json.loads(report_path.read_text())
     summary = run.stdout[-6000:]
+    print(f"schemathesis: {report['test_cases']['generated']} cases over {report['operations']['tested']} operations, "
+          f"{report['test_cases']['unique_failures']} failures, {report['running_time']:.0f} s")
     assert run.returncode == 0 and report["exit_code"] == 0, summary
     assert report["failures"] == [] and report["errors"] == [], summary
     assert report["operations"]["tested"] == report["operations"]["total"] >= 17, report["operations"]
