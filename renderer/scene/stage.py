@@ -31,6 +31,8 @@ _INTERNAL_NAMESPACE = re.compile(r"pxrInternal_v\w+?__pxrReserved__::")
 _STAGE_CONTEXT = re.compile(r"\s*\(instantiating stage on stage @[^)]*\)\s*$")
 _ANONYMOUS_LAYER = re.compile(r"anon:0x[0-9a-f]+:")
 _ASSET_TYPES = (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray)
+MAX_ERROR_LINES = 20
+MAX_ERROR_CHARS = 500
 
 
 class ProblemList(list):
@@ -56,14 +58,20 @@ def _text(read) -> str:
 
 
 def _tf_error_text(error: Exception) -> str:
-    """A Tf.ErrorException's text, one error per line."""
-    return "\n".join(_text(lambda: str(part)) for part in error.args)
+    """The text of a Tf.ErrorException's first MAX_ERROR_LINES errors, one per line."""
+    return "\n".join(_text(lambda: str(part)) for part in error.args[:MAX_ERROR_LINES])
 
 
 def _tf_error_lines(error: Exception) -> list[str]:
+    """The first MAX_ERROR_LINES errors, each cut to MAX_ERROR_CHARS: a mangled file can make USD
+    raise thousands of errors quoting the file (a 350 kB one took 11 s to split here)."""
     text = _tf_error_text(error)
-    lines = [_INTERNAL_NAMESPACE.sub("", " ".join(m.group(1).split())) for m in _TF_ERROR.finditer(text)]
-    return lines or [" ".join(text.split())]
+    lines = []
+    for match in _TF_ERROR.finditer(text):
+        lines.append(_INTERNAL_NAMESPACE.sub("", " ".join(match.group(1)[:MAX_ERROR_CHARS].split())))
+        if len(lines) == MAX_ERROR_LINES:
+            break
+    return lines or [_INTERNAL_NAMESPACE.sub("", " ".join(text[:MAX_ERROR_CHARS].split()))]
 
 
 def _diagnostic_lines(delegate: UsdUtils.CoalescingDiagnosticDelegate) -> list[str]:
