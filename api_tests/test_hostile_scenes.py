@@ -11,6 +11,7 @@ import lzma
 import os
 import random
 import struct
+import time
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -299,3 +300,15 @@ def test_the_server_still_renders_after_the_corpus(server):
     healthy_render(server)
     workers = httpx.get(server.url + "/readyz", timeout=10).json()["workers"]
     assert all(worker["state"] == "ready" for worker in workers)
+
+
+def test_thousands_of_usd_errors_answer_promptly_with_a_bounded_list(server):
+    """USD raises one error per bad element, each quoting the rest of the line (found by the loader
+    fuzzer: a mangled file took 17 s, 11 of them splitting 6450 errors); the answer keeps the first."""
+    body = 'def Mesh "M"\n{\n    int[] faceVertexIndices = [' + ", ".join(["(1, 2)"] * 4000) + "]\n}\n"
+    started = time.monotonic()
+    upload = httpx.post(server.url + "/v1/scenes", files={"file": ("nested.usda", usda(body))}, timeout=REQUEST_TIMEOUT_S)
+    elapsed = time.monotonic() - started
+    problems = assert_refusal(upload, "Tuple nesting too deep")["problems"]
+    assert upload.status_code == 422 and len(problems) <= 20 and max(map(len, problems)) <= 500, len(problems)
+    assert elapsed < 15, f"{elapsed:.1f} s"
