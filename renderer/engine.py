@@ -3,6 +3,7 @@ probes of USD scenes. Not thread-safe: call it from the thread that created it."
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 import time
@@ -138,6 +139,19 @@ class FrameTarget:
             obj.release()
 
 
+def on_own_context(method):
+    """Make the engine's context current before an engine method runs: a process may hold several
+    engines, and GL calls go to whichever context was made current last. The context stays
+    current afterwards (glcontext's exit does not restore an enclosing enter, so none is used)."""
+
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        self.ctx.__enter__()
+        return method(self, *args, **kwargs)
+
+    return run
+
+
 class RenderEngine:
     def __init__(self, device_index: int | None = None, scene_cache_bytes: int = DEFAULT_SCENE_CACHE_BYTES,
                  max_texture_size: int = 8192, max_triangles: int | None = None):
@@ -162,6 +176,7 @@ class RenderEngine:
 
     # -- scenes ---------------------------------------------------------------------------------
 
+    @on_own_context
     def load(self, scene_path: str, asset_root: str | None = None) -> LoadedScene:
         """The cached scene, (re)loaded when new or changed on disk; least recently used first out."""
         path = str(Path(scene_path).resolve())
@@ -189,9 +204,11 @@ class RenderEngine:
         check_gl(self.ctx, f"load {Path(path).name}")
         return loaded
 
+    @on_own_context
     def info(self, scene_path: str, asset_root: str | None = None) -> dict:
         return self.load(scene_path, asset_root).stage.info()
 
+    @on_own_context
     def evict(self, scene_path: str) -> None:
         path = str(Path(scene_path).resolve())
         loaded = self.scenes.pop(path, None)
@@ -218,6 +235,7 @@ class RenderEngine:
         load_ms = (time.perf_counter() - load_start) * 1e3
         for index, time_code in enumerate(times):
             loaded.frame_index = index
+            self.ctx.__enter__()  # the consumer may have used another engine between frames
             yield self._render_frame(loaded, time_code, options, load_ms if index == 0 else 0.0)
 
     def _render_frame(self, loaded: LoadedScene, time_code, options: RenderOptions, load_ms: float) -> FrameResult:
@@ -391,6 +409,7 @@ class RenderEngine:
 
     # -- bakes ----------------------------------------------------------------------------------
 
+    @on_own_context
     def bake(self, scene_path: str, options: BakeOptions, out_dir: Path, asset_root: str | None = None) -> dict:
         """Capture one probe (by prim path, or an ad-hoc probe at a stage position) as a frame
         would, sky-composite it (rgb + sky (1 - a), coverage kept in A) and write SPEC §4's files
@@ -488,17 +507,21 @@ class RenderEngine:
 
     # -- lifetime -------------------------------------------------------------------------------
 
+    @on_own_context
     def live_gl_objects(self) -> int:
         """GL objects alive on this context, as the driver reports them (glIs* per name)."""
         collect_garbage(self.ctx)
         return sum(count_live_gl_objects().values())
 
     def close(self) -> None:
+        """Release every GL object, then the context itself."""
+        self.ctx.__enter__()
         for path in list(self.scenes):
             self.evict(path)
         if self._frame_target is not None:
             self._frame_target.release()
-        for owner in (self.point_shadows, self.capture, self.boxes, self.shadow, self.prefilter, self.sky_programs, self.forward, self.dummy):
+        for owner in (self.point_shadows, self.capture, self.boxes, self.shadow, self.prefilter,
+                      self.sky_programs, self.forward, self.dummy):
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()
