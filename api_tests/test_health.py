@@ -65,7 +65,7 @@ def test_openapi_documents_every_route_with_the_error_shape(api):
 
 
 def test_unrouted_paths_answer_404_json(api):
-    for path in ("/v1/nothing", "/v1/jobs", "/v2/render"):
+    for path in ("/v1/nothing", "/v1/bakes/all/of/them", "/v2/render"):
         answer = api.get(path)
         assert answer.status_code == 404
         assert answer.json()["error"] == "not_found"

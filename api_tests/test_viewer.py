@@ -210,12 +210,16 @@ def test_time_slider_and_playback_change_the_frame_one_request_at_a_time(api, pa
     started = time.monotonic()
     page.click("#play")
     assert page.get_attribute("#play", "aria-pressed") == "true"
-    page.wait_for_timeout(1500)
+    page.wait_for_timeout(1000)
     page.click("#play")
     elapsed = time.monotonic() - started
     assert page.get_attribute("#play", "aria-pressed") == "false"
-    advanced = int(page.input_value("#time")) - 6
-    assert 0.5 * elapsed * fps <= advanced <= elapsed * fps + 1, f"{advanced} time codes in {elapsed:.2f} s"
+    start, end = api.get("/v1/scenes/reflections_showcase").json()["time_range"]
+    frame_count = int(end - start) + 1  # playback wraps from the last time code to the first
+    advanced = (int(page.input_value("#time")) - 6) % frame_count
+    expected = elapsed * fps
+    assert expected < frame_count, "the check below assumes less than one loop"
+    assert 0.5 * expected <= advanced <= expected + 1, f"{advanced} time codes in {elapsed:.2f} s"
     assert page.traffic.sent - sent_before <= advanced + 1
     assert page.traffic.most_open == 1
 
