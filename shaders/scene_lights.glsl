@@ -33,18 +33,32 @@ uniform samplerCubeShadow u_pointShadow2;
 uniform samplerCubeShadow u_pointShadow3;
 uniform vec3 u_pointShadowRange[MAX_POINT_SHADOWS];    // near, far, one texel at unit distance
 
-float pointShadow(int slot, vec3 P, vec3 N, vec3 lightPos) {
-    vec3 range = u_pointShadowRange[slot];
-    vec3 d = P - lightPos;
-    d += N * (range.z * length(d));                  // normal offset: one texel at this distance
-    float z = max(abs(d.x), max(abs(d.y), abs(d.z)));
-    float n = range.x, f = range.y;
-    float depth = ((f + n) / (f - n) - 2.0 * f * n / ((f - n) * z)) * 0.5 + 0.5;
-    vec4 coord = vec4(d, depth - 2e-4);
+float pointShadowTap(int slot, vec4 coord) {
     if (slot == 0) return texture(u_pointShadow0, coord);
     if (slot == 1) return texture(u_pointShadow1, coord);
     if (slot == 2) return texture(u_pointShadow2, coord);
     return texture(u_pointShadow3, coord);
+}
+
+// Four bilinear comparison taps 1.5 texels apart across the direction to the light (a soft
+// 4 x 4 texel footprint), each against the depth its own direction stores.
+float pointShadow(int slot, vec3 P, vec3 N, vec3 lightPos) {
+    vec3 range = u_pointShadowRange[slot];
+    vec3 d = P - lightPos;
+    float texel = range.z * length(d);               // one texel at this distance
+    d += N * texel;                                  // normal offset against acne
+    vec3 up = abs(d.y) < 0.99 * length(d) ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
+    vec3 t = normalize(cross(up, d)) * (0.75 * texel);
+    vec3 b = normalize(cross(d, t)) * (0.75 * texel);
+    float n = range.x, f = range.y;
+    float lit = 0.0;
+    for (int k = 0; k < 4; ++k) {
+        vec3 tap = d + ((k & 1) == 0 ? -t : t) + ((k & 2) == 0 ? -b : b);
+        float z = max(abs(tap.x), max(abs(tap.y), abs(tap.z)));
+        float depth = ((f + n) / (f - n) - 2.0 * f * n / ((f - n) * z)) * 0.5 + 0.5;
+        lit += pointShadowTap(slot, vec4(tap, depth - 2e-4));
+    }
+    return 0.25 * lit;
 }
 
 float distantShadow(vec3 P, vec3 N, vec3 L) {
