@@ -32,7 +32,7 @@ sys.path.insert(0, str(REPO))
 import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
-from renderer.cubemap.capture import STRATEGY_TARGET, CaptureDraw, opaque_first  # noqa: E402
+from renderer.cubemap.capture import STRATEGY_TARGET, CaptureDraw, draw_order  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
@@ -61,8 +61,8 @@ class CaptureBench:
         frame = loaded.stage.evaluate(time_code)
         loaded.gpu.sync(frame)
         self.probe = next(p for p in frame.probes if p.path == probe_path)
-        self.draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], [])
-                                   for item in frame.items if not hidden_from(self.probe, item)])
+        self.draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], [])
+                                 for item in frame.items if not hidden_from(self.probe, item)], self.probe.position)
         self.triangles = sum(frame.geometries[d.item.geometry_key].triangle_count for d in self.draws)
         self.environment = Environment(lights=frame.lights, sky_cube=loaded.sky.cube, sky_levels=loaded.sky.levels,
                                        sky_sh=loaded.sky.sh, shadow=None, eye=self.probe.position, dummy=engine.dummy)

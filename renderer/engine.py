@@ -16,7 +16,7 @@ import moderngl
 import numpy as np
 
 from .camera import ViewSetup, camera_view, default_camera
-from .cubemap.capture import STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, measure_strategies, opaque_first, set_draw_state
+from .cubemap.capture import STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, measure_strategies, draw_order, is_transparent, set_draw_state
 from .cubemap.prefilter import Prefilter
 from .errors import BadOption, NotFound
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
@@ -320,7 +320,7 @@ class RenderEngine:
         position = frame.probes[0].position if frame.probes else 0.5 * (frame.bounds_min + frame.bounds_max)
         target = CubeTarget(self.ctx, AUTO_MEASURE_FACE_SIZE, "auto-strategy")
         env = self._environment(loaded, frame, position, None)
-        draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items])
+        draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
         for strategy in STRATEGIES:
             self.forward.get(STRATEGY_TARGET[strategy], "sky", lighting)
 
@@ -388,10 +388,10 @@ class RenderEngine:
         bind_environment(program, self._environment(loaded, frame, view.eye, shadows))
         program["u_viewProj"].value = gl_matrix(view.view_projection)
         use_probes = options.reflections in PROBE_MODES
-        draws = opaque_first([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
-                                          loaded.probes.bindings_for(item) if use_probes else [])
-                              for item in frame.items])
-        opaque = [d for d in draws if not _transparent(d.item)]
+        draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
+                                        loaded.probes.bindings_for(item) if use_probes else [])
+                            for item in frame.items], view.eye)
+        opaque = [d for d in draws if not is_transparent(d.item)]
         for draw in opaque:
             set_draw_state(ctx, draw.item)
             bind_item(program, draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
@@ -530,7 +530,3 @@ class RenderEngine:
 def shader_debug_view(options: RenderOptions) -> str | None:
     """The debug view the forward shader draws (weights, coverage); boxes are drawn as lines."""
     return options.debug if options.debug in SHADER_DEBUG_VIEWS else None
-
-
-def _transparent(item) -> bool:
-    return item.material.opacity < 1.0 or "opacity" in item.material.textures

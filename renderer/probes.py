@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from .cubemap.capture import ALL_FACES, CaptureDraw, CubeCapture, opaque_first
+from .cubemap.capture import ALL_FACES, CaptureDraw, CubeCapture, draw_order
 from .cubemap.faces import Face, face_directions
 from .cubemap.layouts import sample_cubemap
 from .cubemap.prefilter import Prefilter
@@ -153,7 +153,7 @@ class ProbeSystem:
                 draws = [CaptureDraw(item, geometries[item.geometry_key],
                                      self.bindings_for(item, read) if round_index > 0 else [])
                          for item in items if not hidden_from(d, item)]
-                self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far, opaque_first(draws),
+                self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far, draw_order(draws, d.position),
                                      environment_for(d.position), textures, round_mode, lighting, faces)
                 captured[path] = [Face(f).name.lower() for f in faces]
             self.current = write

@@ -259,16 +259,30 @@ def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
         ctx.enable(moderngl.CULL_FACE)
         ctx.cull_face = "back"
     ctx.front_face = "cw" if np.linalg.det(np.asarray(item.world, np.float64)[:3, :3]) < 0.0 else "ccw"
-    if item.material.opacity < 1.0 or "opacity" in item.material.textures:
+    if is_transparent(item):
         ctx.enable(moderngl.BLEND)
         ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
     else:
         ctx.disable(moderngl.BLEND)
 
 
-def opaque_first(draws: list) -> list:
-    """Opaque objects before transparent ones (stable, so strategies keep one order)."""
-    return sorted(draws, key=lambda d: d.item.material.opacity < 1.0 or "opacity" in d.item.material.textures)
+def draw_order(draws: list[CaptureDraw], eye) -> list[CaptureDraw]:
+    """Opaque objects near to far from `eye` (the early depth test then skips shading hidden
+    fragments), then transparent ones far to near, by the nearest point of each world bounding
+    sphere. Deterministic, so every capture strategy draws one order."""
+    if not draws:
+        return []
+    centres, radii = world_spheres(draws)
+    distance = np.linalg.norm(centres - np.asarray(eye, np.float64), axis=1) - radii
+    transparent = [is_transparent(d.item) for d in draws]
+    opaque = sorted((k for k in range(len(draws)) if not transparent[k]), key=lambda k: (distance[k], k))
+    blended = sorted((k for k in range(len(draws)) if transparent[k]), key=lambda k: (-distance[k], k))
+    return [draws[k] for k in opaque + blended]
+
+
+def is_transparent(item: DrawItem) -> bool:
+    """Blended (premultiplied) rather than opaque: opacity below 1 or an opacity texture."""
+    return item.material.opacity < 1.0 or "opacity" in item.material.textures
 
 
 def measure_strategies(run: Callable[[str], None], repeats: int = 3) -> dict[str, float]:
