@@ -16,25 +16,25 @@ import moderngl
 import numpy as np
 
 from .camera import ViewSetup, camera_view, default_camera
-from .cubemap.capture import STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, measure_strategies, draw_order, is_transparent, set_draw_state
+from .cubemap.capture import (STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, draw_order, is_transparent,
+                              measure_strategies, set_draw_state)
 from .cubemap.prefilter import Prefilter
-from .errors import BadOption, NotFound
+from .cubemap.sh import radiance_sh9
+from .encode import write_bake
+from .errors import NotFound
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
 from .gl.framebuffer import CubeTarget, leave_framebuffers
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
-from .cubemap.sh import project_sh9
-from .encode import write_bake
-from .gl.framebuffer import downsample_faces
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions, RenderOptions
-from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPrograms, ShadowInfo,
-                             bind_environment, bind_item, gl_matrix)
 from .passes.debug import ProbeBoxesPass
+from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPrograms,
+                             ShadowInfo, bind_environment, bind_item, gl_matrix)
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
-from .probes import SH_FACE_SIZE, ProbeSystem, composite_sky
+from .probes import ProbeSystem, composite_sky
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
 
@@ -441,7 +441,7 @@ class RenderEngine:
         gpu = loaded.probes.probes[probe.path]
         with timer.phase("readback"):
             levels = self._read_probe_levels(loaded, gpu, options.mips)
-        sh9 = project_sh9(downsample_faces(levels[0], SH_FACE_SIZE))
+        sh9 = radiance_sh9(levels[0])
         out_dir = Path(out_dir)
         stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))
         position_stage = (stage_from_world @ np.append(np.asarray(probe.position, np.float64), 1.0))[:3]

@@ -16,12 +16,11 @@ from .cubemap.capture import ALL_FACES, CaptureDraw, CubeCapture, draw_order
 from .cubemap.faces import Face, face_directions
 from .cubemap.layouts import sample_cubemap
 from .cubemap.prefilter import Prefilter
-from .cubemap.sh import project_sh9
-from .gl.framebuffer import CubeTarget, downsample_faces
-from .passes.forward import MAX_DRAW_PROBES, Environment, ProbeBinding, debug_color
+from .cubemap.sh import radiance_sh9
+from .gl.framebuffer import CubeTarget
+from .passes.forward import MAX_DRAW_PROBES, ProbeBinding, debug_color
 from .scene.types import DrawItem, ProbeDef
 
-SH_FACE_SIZE = 32
 
 
 def schedule_faces(probe: ProbeDef, frame_index: int) -> tuple[int, ...]:
@@ -172,8 +171,7 @@ class ProbeSystem:
             gpu.sh[index] = self.sky_composited_sh(gpu, index)
 
     def sky_composited_sh(self, gpu: ProbeGpu, index: int) -> np.ndarray:
-        faces = downsample_faces(gpu.targets[index].read_faces(), SH_FACE_SIZE)
-        return project_sh9(composite_sky(faces, self.sky_faces))
+        return radiance_sh9(composite_sky(gpu.targets[index].read_faces(), self.sky_faces))
 
     def forget(self, path: str) -> None:
         """Release one probe's targets (an ad-hoc bake probe)."""

@@ -97,3 +97,12 @@ def test_bad_shapes_are_refused():
         sh_irradiance(np.zeros((4, 3)), [0, 0, 1])
     with pytest.raises(BadOption, match="RGB faces"):
         project_sh9(np.zeros((6, 2, 2, 1)))
+
+
+def test_radiance_sh9_box_filters_large_faces_without_changing_low_order_sh():
+    """A smooth radiance (linear in the direction) keeps its SH9 through the 32 x 32 box filter."""
+    from renderer.cubemap.sh import radiance_sh9
+
+    dirs = face_directions(128)
+    radiance = np.concatenate([1.0 + 0.5 * dirs, np.ones(dirs.shape[:-1] + (1,))], axis=-1).astype(np.float32)
+    np.testing.assert_allclose(radiance_sh9(radiance), project_sh9(radiance), atol=2e-3)

@@ -32,6 +32,7 @@ from .layouts import check_faces
 SH_CONSTANTS = np.array([0.282095, 0.488603, 0.488603, 0.488603, 1.092548, 1.092548, 0.315392, 1.092548, 0.546274])
 SH_BAND = np.array([0, 1, 1, 1, 2, 2, 2, 2, 2])
 COSINE_LOBE = np.array([np.pi, 2.0 * np.pi / 3.0, np.pi / 4.0])  # A_l, per band
+SH_FACE_SIZE = 32  # radiance_sh9 box-filters faces to 32 x 32 first: nine coefficients need no more
 
 
 def sh_polynomials(dirs) -> np.ndarray:
@@ -114,3 +115,14 @@ def sh9_shader_uniform(coeffs) -> list[tuple[float, float, float]]:
     c = check_sh9(coeffs)
     packed = c * (COSINE_LOBE[SH_BAND] * SH_CONSTANTS)[:, None]
     return [tuple(float(v) for v in row) for row in packed]
+
+
+def radiance_sh9(faces) -> np.ndarray:
+    """SH9 of (6, n, n, C) faces read back from the GPU, box-filtered to SH_FACE_SIZE first when n is
+    a multiple of it (a read-back of 256 x 256 faces then costs 64x less to project)."""
+    faces = np.asarray(faces, np.float32)
+    n = faces.shape[1]
+    if n > SH_FACE_SIZE and n % SH_FACE_SIZE == 0:
+        k = n // SH_FACE_SIZE
+        faces = faces.reshape(6, SH_FACE_SIZE, k, SH_FACE_SIZE, k, faces.shape[3]).mean(axis=(2, 4))
+    return project_sh9(faces)

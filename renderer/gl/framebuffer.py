@@ -138,15 +138,6 @@ def leave_framebuffers(ctx: moderngl.Context, framebuffers) -> None:
     idle.use()
 
 
-def downsample_faces(faces: np.ndarray, size: int) -> np.ndarray:
-    """Box-filter (6, n, n, C) faces to (6, size, size, C); n a multiple of size (else unchanged)."""
-    n = faces.shape[1]
-    if n <= size or n % size:
-        return faces
-    k = n // size
-    return faces.reshape(6, size, k, size, k, faces.shape[3]).mean(axis=(2, 4))
-
-
 def _label(obj, text: str) -> None:
     try:
         obj.label = text

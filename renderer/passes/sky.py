@@ -8,14 +8,13 @@ import moderngl
 import numpy as np
 
 from ..cubemap.prefilter import Prefilter
-from ..cubemap.sh import project_sh9
-from ..gl.framebuffer import CubeTarget, downsample_faces
+from ..cubemap.sh import radiance_sh9
+from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
 from ..gpu_scene import load_texture_pixels
 from ..scene.types import Sky
 from .forward import LAYER_EXTENSION, gl_matrix
 
-SH_FACE_SIZE = 32  # SH9 is projected from a 32 x 32 per face read-back
 MIN_CUBE_SIZE, MAX_CUBE_SIZE = 32, 1024
 
 
@@ -54,7 +53,7 @@ class SkyEnvironment:
         if latlong is not None:
             latlong.release()
         # the dome's diffuse lighting, scaled by its inputs:diffuse
-        self.sh = project_sh9(downsample_faces(self.base.read_faces(), SH_FACE_SIZE)) * (sky.diffuse if sky else 1.0)
+        self.sh = radiance_sh9(self.base.read_faces()) * (sky.diffuse if sky else 1.0)
         self.filtered: CubeTarget | None = None
 
     @property
