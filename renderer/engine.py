@@ -249,9 +249,7 @@ class RenderEngine:
         view = camera_view(camera, options.width, options.height)
         strategy = self._strategy(loaded, frame, options)
         self._prepare_programs(options, strategy)
-        rough = any(item.material.roughness > 0.0 or "roughness" in item.material.textures for item in frame.items)
-        if rough and options.reflections != "none":
-            loaded.sky.ensure_prefiltered(self.prefilter)
+        self._prefilter_sky_if_needed(loaded, frame, options.reflections)
         captured: dict[str, list[str]] = {}
         with timer.phase("capture"):
             shadows = self._shadows(frame, loaded, strategy)
@@ -285,6 +283,12 @@ class RenderEngine:
                           "probes": {path: gpu.nbytes for path, gpu in loaded.probes.probes.items()}},
         }
         return FrameResult(image=image, stats=stats, frame=frame)
+
+    def _prefilter_sky_if_needed(self, loaded: LoadedScene, frame: SceneFrame, reflections: str, force: bool = False) -> None:
+        """The sky's GGX mip chain, built once per scene, when a rough surface reflects the sky (or
+        a bake with mips needs it)."""
+        if force or (reflections != "none" and any(is_rough(item.material) for item in frame.items)):
+            loaded.sky.ensure_prefiltered(self.prefilter)
 
     def _camera(self, frame: SceneFrame, name: str | None):
         if name:
@@ -360,8 +364,7 @@ class RenderEngine:
         probes = loaded.probes
         definitions = list(frame.probes) + list(extra_probes)
         probes.sync(definitions, options.probe_size, sets=2 if options.bounces > 1 else 1)
-        rough_reflective = force_mips or any(
-            item.reflective and (item.material.roughness > 0.0 or "roughness" in item.material.textures) for item in frame.items)
+        rough_reflective = force_mips or any(item.reflective and is_rough(item.material) for item in frame.items)
         return probes.run(strategy, frame.items, loaded.gpu.geometries,
                           lambda position: self._environment(loaded, frame, position, shadows),
                           loaded.gpu.texture, options.reflections, options.lighting, options.bounces,
@@ -428,9 +431,7 @@ class RenderEngine:
         size = options.size or (probe.resolution if options.probe is not None else 256)
         render.probe_size = options.size or render.probe_size
         loaded.frame_index = 0
-        rough = any(item.material.roughness > 0.0 for item in frame.items)
-        if rough or options.mips:
-            loaded.sky.ensure_prefiltered(self.prefilter)
+        self._prefilter_sky_if_needed(loaded, frame, render.reflections, force=options.mips)
         with timer.phase("capture"):
             shadows = self._shadows(frame, loaded, strategy)
             others = [p for p in frame.probes if p.path != probe.path]
@@ -525,6 +526,11 @@ class RenderEngine:
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()
+
+
+def is_rough(material) -> bool:
+    """Roughness above 0 anywhere on the surface (a constant, or a roughness texture)."""
+    return material.roughness > 0.0 or "roughness" in material.textures
 
 
 def shader_debug_view(options: RenderOptions) -> str | None:
