@@ -92,9 +92,11 @@ class ProbeSystem:
         self.prefilter = prefilter
         self.probes: dict[str, ProbeGpu] = {}
         self.current = 0  # index of the target set holding the latest round
+        self.sets = 1  # target sets per probe: 2 (ping-pong) when bounces > 1
 
     def sync(self, definitions: list[ProbeDef], size_override: int | None, sets: int) -> None:
         """Create, resize or release probe targets to match the frame's probes."""
+        self.sets = sets
         wanted = {d.path: d for d in definitions}
         for path in list(self.probes):
             gpu = self.probes[path]
@@ -141,7 +143,7 @@ class ProbeSystem:
         captured: dict[str, list[str]] = {}
         schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
         for round_index in range(bounces):
-            write = round_index % len(next(iter(self.probes.values())).targets) if self.probes else 0
+            write = round_index % self.sets
             read = self.current
             round_mode = "sky" if round_index == 0 else reflections
             for path, gpu in self.probes.items():
