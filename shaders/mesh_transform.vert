@@ -3,7 +3,9 @@
 // the same clip coordinates and therefore the same pixels.
 //   CAPTURE_TARGET 0: frame or six-pass capture (u_viewProj of the frame or the current face)
 //   CAPTURE_TARGET 1: geometry-shader capture (the GS projects and picks gl_Layer)
-//   CAPTURE_TARGET 2: instanced capture (instance k draws into face u_faceList[k], gl_Layer from here)
+//   CAPTURE_TARGET 2: instanced capture (instance k draws into the k-th face of the run's mask,
+//                     gl_Layer from here)
+// In layered captures each indirect command's baseInstance is its run's face mask (bit f: face f).
 in vec3 in_position;
 in vec3 in_normal;
 in vec2 in_uv;
@@ -21,9 +23,15 @@ out Surface {
 
 #if CAPTURE_TARGET == 0
 uniform mat4 u_viewProj;
-#elif CAPTURE_TARGET == 2
+#elif CAPTURE_TARGET == 1
+flat out int faceMask;
+#else
 uniform mat4 u_faceViewProj[6];
-uniform int u_faceList[6];
+
+int nthFace(int mask, int n) {  // the face of the n-th set bit (from 0) of mask
+    for (int k = 0; k < n; ++k) mask &= mask - 1;
+    return findLSB(mask);
+}
 #endif
 
 void main() {
@@ -36,8 +44,9 @@ void main() {
     gl_Position = u_viewProj * world;
 #elif CAPTURE_TARGET == 1
     gl_Position = world;
+    faceMask = gl_BaseInstanceARB;
 #else
-    int face = u_faceList[gl_InstanceID];
+    int face = nthFace(gl_BaseInstanceARB, gl_InstanceID);
     gl_Position = u_faceViewProj[face] * world;
     gl_Layer = face;
 #endif

@@ -1,13 +1,14 @@
 // Single-pass cubemap capture: each triangle is projected with the six face view-projections and
-// emitted, with gl_Layer = face, only to the faces in u_faceMask (per-object CPU culling) whose
-// frustum it touches (all three vertices outside one clip plane => skipped), or to every face of
-// the mask with u_keepAllTriangles (the original scheme, for benchmarks).
+// emitted, with gl_Layer = face, only to the faces of its run's mask (CPU culling per object and
+// cluster, passed on by the vertex shader) whose frustum it touches (all three vertices outside
+// one clip plane => skipped), or to every face of the mask with u_keepAllTriangles (the original
+// scheme, for benchmarks).
 layout(triangles) in;
 layout(triangle_strip, max_vertices = 18) out;
 
 uniform mat4 u_faceViewProj[6];
-uniform int u_faceMask;
 uniform bool u_keepAllTriangles;
+flat in int faceMask[];
 
 in Surface {
     vec3 worldPos;
@@ -31,7 +32,7 @@ bool outsideFrustum(vec4 a, vec4 b, vec4 c) {
 
 void main() {
     for (int face = 0; face < 6; ++face) {
-        if ((u_faceMask & (1 << face)) == 0) continue;
+        if ((faceMask[0] & (1 << face)) == 0) continue;
         vec4 clip[3];
         for (int k = 0; k < 3; ++k) clip[k] = u_faceViewProj[face] * gl_in[k].gl_Position;
         if (!u_keepAllTriangles && outsideFrustum(clip[0], clip[1], clip[2])) continue;

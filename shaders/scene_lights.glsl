@@ -4,41 +4,34 @@
 //            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
 //   rect:    a one-sided Lambertian emitter approximated at its centre:
 //            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
-// The first distant light casts a shadow through u_shadowMap (bilinear 2 x 2 PCF); the first four
-// sphere lights through shadow cubes.
+// Lights arrive grouped by type (renderer/passes/forward.py pack_lights): distant lights in
+// [0, u_distantEnd), sphere lights in [u_distantEnd, u_sphereEnd), rect lights in
+// [u_sphereEnd, u_lightCount), shadowed lights first in their group, and each group has its own
+// loop, so a type the scene lacks costs nothing (a rasteriser that runs both sides of a branch
+// under a mask, as llvmpipe does, would otherwise shade every type for every light).
+// The first u_distantShadows (0 or 1) distant lights cast a shadow through u_shadowMap (bilinear
+// 2 x 2 PCF); the first u_pointShadows sphere lights through the shadow cubes u_pointShadow[k].
 #define MAX_LIGHTS 16
-#define LIGHT_DISTANT 0
-#define LIGHT_SPHERE 1
-#define LIGHT_RECT 2
 
 uniform int u_lightCount;
-uniform int u_lightType[MAX_LIGHTS];
+uniform int u_distantEnd;
+uniform int u_sphereEnd;
 uniform vec3 u_lightPos[MAX_LIGHTS];
 uniform vec3 u_lightDir[MAX_LIGHTS];       // the way light travels
 uniform vec3 u_lightRadiance[MAX_LIGHTS];
 uniform vec3 u_lightSize[MAX_LIGHTS];      // sphere: (r, -, -), rect: (w, h, -)
 uniform vec2 u_lightResponse[MAX_LIGHTS];  // UsdLux inputs:diffuse, inputs:specular multipliers
-uniform int u_shadowLight;                 // index of the shadowed distant light, -1 for none
+uniform int u_distantShadows;              // 1: light 0 is shadowed through u_shadowMap
 uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
 uniform float u_shadowTexelWorld;          // one shadow texel in world units
 
-// SphereLight shadow cubes (renderer/passes/point_shadow.py): slot per light, -1 for none
+// SphereLight shadow cubes (renderer/passes/point_shadow.py), slot k for sphere light k
+// (units set with glProgramUniform1iv: renderer/gl/context.py set_sampler_units)
 #define MAX_POINT_SHADOWS 4
-uniform int u_lightShadowSlot[MAX_LIGHTS];
-// separate samplers (set with glProgramUniform1i: renderer/gl/context.py set_sampler_unit)
-uniform samplerCubeShadow u_pointShadow0;
-uniform samplerCubeShadow u_pointShadow1;
-uniform samplerCubeShadow u_pointShadow2;
-uniform samplerCubeShadow u_pointShadow3;
+uniform int u_pointShadows;
+uniform samplerCubeShadow u_pointShadow[MAX_POINT_SHADOWS];
 uniform vec3 u_pointShadowRange[MAX_POINT_SHADOWS];    // near, far, one texel at unit distance
-
-float pointShadowTap(int slot, vec4 coord) {
-    if (slot == 0) return texture(u_pointShadow0, coord);
-    if (slot == 1) return texture(u_pointShadow1, coord);
-    if (slot == 2) return texture(u_pointShadow2, coord);
-    return texture(u_pointShadow3, coord);
-}
 
 // Four bilinear comparison taps 1.5 texels apart across the direction to the light (a soft
 // 4 x 4 texel footprint), each against the depth its own direction stores.
@@ -56,7 +49,7 @@ float pointShadow(int slot, vec3 P, vec3 N, vec3 lightPos) {
         vec3 tap = d + ((k & 1) == 0 ? -t : t) + ((k & 2) == 0 ? -b : b);
         float z = max(abs(tap.x), max(abs(tap.y), abs(tap.z)));
         float depth = ((f + n) / (f - n) - 2.0 * f * n / ((f - n) * z)) * 0.5 + 0.5;
-        lit += pointShadowTap(slot, vec4(tap, depth - 2e-4));
+        lit += texture(u_pointShadow[slot], vec4(tap, depth - 2e-4));
     }
     return 0.25 * lit;
 }
@@ -84,34 +77,36 @@ vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha, vec2 respo
 vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
     vec3 total = vec3(0.0);
     float alpha = max(m.roughness * m.roughness, 0.002);
-    for (int i = 0; i < u_lightCount; ++i) {
-        vec3 L;
-        vec3 E;
-        float lobeAlpha = alpha;
-        if (u_lightType[i] == LIGHT_DISTANT) {
-            L = -u_lightDir[i];
-            if (dot(N, L) <= 0.0) continue;
-            E = u_lightRadiance[i];
-            if (i == u_shadowLight) E *= distantShadow(P, N, L);
-        } else {
-            vec3 toLight = u_lightPos[i] - P;
-            float d2 = max(dot(toLight, toLight), 1e-8);
-            float d = sqrt(d2);
-            L = toLight / d;
-            if (u_lightType[i] == LIGHT_SPHERE) {
-                if (dot(N, L) <= 0.0) continue;
-                float r = u_lightSize[i].x;
-                E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
-                if (u_lightShadowSlot[i] >= 0) E *= pointShadow(u_lightShadowSlot[i], P, N, u_lightPos[i]);
-                lobeAlpha = saturate(alpha + r / (2.0 * d));
-            } else {
-                float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);
-                E = u_lightRadiance[i] * (u_lightSize[i].x * u_lightSize[i].y * cosEmitter / d2);
-            }
-        }
+    for (int i = 0; i < u_distantEnd; ++i) {
+        vec3 L = -u_lightDir[i];
         float NoL = dot(N, L);
         if (NoL <= 0.0) continue;
-        total += brdfTerm(m, N, V, L, lobeAlpha, u_lightResponse[i]) * E * NoL;
+        vec3 E = u_lightRadiance[i];
+        if (i < u_distantShadows) E *= distantShadow(P, N, L);
+        total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+    }
+    for (int i = u_distantEnd; i < u_sphereEnd; ++i) {
+        vec3 toLight = u_lightPos[i] - P;
+        float d2 = max(dot(toLight, toLight), 1e-8);
+        float d = sqrt(d2);
+        vec3 L = toLight / d;
+        float NoL = dot(N, L);
+        if (NoL <= 0.0) continue;
+        float r = u_lightSize[i].x;
+        vec3 E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
+        int slot = i - u_distantEnd;
+        if (slot < u_pointShadows) E *= pointShadow(slot, P, N, u_lightPos[i]);
+        total += brdfTerm(m, N, V, L, saturate(alpha + r / (2.0 * d)), u_lightResponse[i]) * E * NoL;
+    }
+    for (int i = u_sphereEnd; i < u_lightCount; ++i) {
+        vec3 toLight = u_lightPos[i] - P;
+        float d2 = max(dot(toLight, toLight), 1e-8);
+        vec3 L = toLight / sqrt(d2);
+        float NoL = dot(N, L);
+        if (NoL <= 0.0) continue;
+        float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);
+        vec3 E = u_lightRadiance[i] * (u_lightSize[i].x * u_lightSize[i].y * cosEmitter / d2);
+        total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
     }
     return total;
 }

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from renderer.cubemap.clusters import MIN_CLUSTERED_TRIANGLES, backfacing, build_clusters
+from renderer.cubemap.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
+from renderer.cubemap.culling import backfacing, world_spheres
 from renderer.scene.shapes import sphere
 
 
@@ -31,7 +32,9 @@ def test_backfacing_clusters_hold_only_triangles_that_face_away():
     model = np.diag([2.0, 2.0, 2.0, 1.0])
     model[:3, 3] = (0.5, -1.0, 0.25)
     eye = np.array([6.0, 1.0, -2.0])
-    culled = backfacing(clusters, model, eye)
+    models = np.repeat(model[None], clusters.first.size, axis=0)
+    centres, radii = world_spheres(models, clusters.centre, clusters.radius)
+    culled = backfacing(models, centres, radii, clusters.cone_axis, clusters.cone_angle, eye)
     world = positions @ model[:3, :3].T + model[:3, 3]
     corners = world[reordered.astype(np.int64)]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])

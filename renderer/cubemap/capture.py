@@ -1,19 +1,18 @@
 """Cubemap capture: render the scene around a point into the six faces of a CubeTarget.
 
 Three strategies that produce the same pixels (same clip coordinates, same fragment shader,
-same per-face draw order):
+same per-face triangle order):
   gs         one draw per object into the layered target; a geometry shader projects each
              triangle with the six view-projections and emits it, gl_Layer = face, only to the
-             faces its object's bounding sphere may touch and whose frustum the triangle touches;
-  instanced  one instanced draw per object, instance k writing face faceList[k] (gl_Layer from
-             the vertex shader);
+             faces of its run's mask whose frustum the triangle touches;
+  instanced  one instanced draw per object, instance k writing the k-th face of its run's mask
+             (gl_Layer from the vertex shader);
   multipass  six passes, one per face.
-Every strategy culls per face on the CPU first: an object is drawn into a face only when its
-world bounding sphere meets that face's frustum (cubemap/faces.py's planes), and large meshes are
-culled finer, per cluster of triangles (clusters.py: frustum and back-facing cones), drawing the
-surviving triangles as runs of consecutive clusters that share a face mask. `culling=False` runs
-the original single-pass scheme instead (every object to every face and, in `gs`, every triangle
-to all six faces), for benchmarks.
+Every strategy culls per face on the CPU first (culling.py): per object and per cluster of
+triangles (clusters.py: bounding spheres against each face frustum, and back-facing normal
+cones), and submits the surviving runs of triangles as one indirect multi-draw per object (per
+object and face in six passes). `culling=False` runs the original single-pass scheme instead
+(every object to every face and, in `gs`, every triangle to all six faces), for benchmarks.
 
 The viewport is always a power of two (raster_fit): llvmpipe applies the viewport transform with
 fused multiply-adds in its JIT vertex path but unfused in its C path after a geometry shader, and
@@ -31,11 +30,11 @@ import numpy as np
 
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..passes.forward import (LAYER_EXTENSION, TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures,
-                              Environment, ForwardPrograms, ProbeBinding, bind_environment, bind_item, gl_matrix)
+from ..passes.forward import (TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures, Environment, ForwardPrograms,
+                              ProbeBinding, bind_environment, bind_item, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
-from .clusters import backfacing
-from .faces import capture_projection, capture_views, face_frustum_planes, spheres_visible
+from .culling import cluster_masks, plan_capture, world_spheres
+from .faces import capture_projection, capture_views
 
 STRATEGIES = ("gs", "instanced", "multipass")
 STRATEGY_TARGET = {"gs": TARGET_GS, "instanced": TARGET_INSTANCED, "multipass": TARGET_FRAME}
@@ -51,29 +50,6 @@ class CaptureDraw:
     probes: list[ProbeBinding]
 
 
-def world_spheres(draws: list[CaptureDraw]) -> tuple[np.ndarray, np.ndarray]:
-    """World bounding spheres: centre = M c, radius = r * largest axis scale of M."""
-    centres = np.empty((len(draws), 3))
-    radii = np.empty(len(draws))
-    for k, draw in enumerate(draws):
-        model = np.asarray(draw.item.world, np.float64)
-        centres[k] = model[:3, :3] @ draw.geometry.centre + model[:3, 3]
-        radii[k] = draw.geometry.radius * float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
-    return centres, radii
-
-
-def face_masks(draws: list[CaptureDraw], position, near: float, far: float, faces: Iterable[int]) -> list[int]:
-    """Bit f set when draw k may be seen by face f (and face f is being captured)."""
-    if not draws:
-        return []
-    planes = face_frustum_planes(position, near, far)
-    centres, radii = world_spheres(draws)
-    visible = spheres_visible(planes, centres, radii)  # (6, K)
-    wanted = sum(1 << f for f in faces)
-    weights = (1 << np.arange(6))[:, None]
-    return [int(m) & wanted for m in (visible * weights).sum(axis=0)]
-
-
 def raster_fit(size: int) -> tuple[int, np.ndarray]:
     """(P, F): the viewport side P, the power of two >= size, and the clip-space matrix F that maps
     the face's NDC [-1, 1] onto the first `size` of P pixels: x' = s x + (s - 1) w, s = size / P
@@ -86,55 +62,9 @@ def raster_fit(size: int) -> tuple[int, np.ndarray]:
     return side, fit
 
 
-@dataclass
-class Run:
-    """Consecutive triangles of one draw that go to the same faces."""
-
-    first: int  # first triangle
-    count: int
-    mask: int  # bit f: face f
-
-
-def draw_runs(draw: CaptureDraw, object_mask: int, planes: np.ndarray, position, cluster_culling: bool) -> list[Run]:
-    """The draw's triangles split into runs by face mask. Clustered geometry (clusters.py) is culled
-    per cluster: against each face frustum, and wholly back-facing clusters of single-sided,
-    unmirrored geometry are dropped (the rasteriser would cull them anyway)."""
-    geometry = draw.geometry
-    clusters = geometry.clusters
-    if not object_mask:
-        return []
-    if clusters is None or not cluster_culling:
-        return [Run(0, geometry.triangle_count, object_mask)]
-    model = np.asarray(draw.item.world, np.float64)
-    centres = clusters.centre @ model[:3, :3].T + model[:3, 3]
-    radii = clusters.radius * float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
-    visible = spheres_visible(planes, centres, radii)  # (6, K)
-    masks = (visible * (1 << np.arange(6))[:, None]).sum(axis=0) & object_mask
-    if not draw.item.double_sided and np.linalg.det(model[:3, :3]) > 0.0:
-        masks[backfacing(clusters, model, position)] = 0
-    runs: list[Run] = []
-    for first, count, mask in zip(clusters.first, clusters.count, masks):
-        mask = int(mask)
-        if not mask:
-            continue
-        if runs and runs[-1].mask == mask and runs[-1].first + runs[-1].count == first:
-            runs[-1].count += int(count)
-        else:
-            runs.append(Run(int(first), int(count), mask))
-    return runs
-
-
-def face_runs(runs: list[Run], face: int) -> list[Run]:
-    """The runs that reach `face`, adjacent ones merged (for one pass per face)."""
-    merged: list[Run] = []
-    for run in runs:
-        if not run.mask & (1 << face):
-            continue
-        if merged and merged[-1].first + merged[-1].count == run.first:
-            merged[-1].count += run.count
-        else:
-            merged.append(Run(run.first, run.count, 1 << face))
-    return merged
+def draw_models(draws: list[CaptureDraw]) -> np.ndarray:
+    """(D, 4, 4) float64 object-to-world matrices."""
+    return np.array([np.asarray(d.item.world, np.float64) for d in draws]).reshape(-1, 4, 4)
 
 
 class CubeCapture:
@@ -146,6 +76,7 @@ class CubeCapture:
         self.programs = programs
         self.dummy = dummy
         self._depth_programs: dict[str, moderngl.Program] = {}
+        self._commands: moderngl.Buffer | None = None
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
@@ -169,8 +100,7 @@ class CubeCapture:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
             program["u_model"].value = gl_matrix(draw.item.world)
 
-        return self._render(strategy, program, bind, target, position, near, far, draws, faces, True,
-                            cluster_culling=False)
+        return self._render(strategy, program, bind, target, position, near, far, draws, faces, True, backface=False)
 
     def _depth_program(self, strategy: str) -> moderngl.Program:
         if strategy not in self._depth_programs:
@@ -178,12 +108,12 @@ class CubeCapture:
             self._depth_programs[strategy] = load_program(
                 self.ctx, "mesh_transform.vert", "shadow_depth.frag",
                 geometry="probe_capture.geom" if target == TARGET_GS else None,
-                defines={"CAPTURE_TARGET": target}, extensions=LAYER_EXTENSION if target == TARGET_INSTANCED else ())
+                defines={"CAPTURE_TARGET": target}, extensions=capture_extensions(target))
         return self._depth_programs[strategy]
 
     def _render(self, strategy: str, program: moderngl.Program, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
-                cluster_culling: bool = True) -> int:
+                backface: bool = True) -> int:
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
@@ -194,60 +124,53 @@ class CubeCapture:
         raster_side, fit = raster_fit(target.size)
         view_projections = fit @ capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
         view_projections = view_projections.astype(np.float32)
-        wanted = sum(1 << f for f in faces)
-        planes = face_frustum_planes(position, near, far)
-        masks = face_masks(draws, position, near, far, faces) if culling else [wanted] * len(draws)
-        runs = [draw_runs(draw, mask, planes, position, culling and cluster_culling) for draw, mask in zip(draws, masks)]
+        single_sided = np.array([not d.item.double_sided for d in draws])
+        clustered = cluster_masks(draw_models(draws), [d.geometry for d in draws], single_sided, position, near, far,
+                                  sum(1 << f for f in faces), culling, backface)
+        plan = plan_capture(clustered, faces, layered=strategy != "multipass", instanced=strategy == "instanced")
+        if not plan.calls:
+            return 0
+        commands = self._command_buffer(plan.commands)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
-        face_draws = 0
-
-        def use(fbo: moderngl.Framebuffer) -> None:
-            # drawing is limited to the size x size attachments (GL 4.3 section 9.2.2)
-            target.use(fbo)
-            ctx.viewport = (0, 0, raster_side, raster_side)
-
-        if strategy == "multipass":
-            for f in faces:
-                use(target.faces[f])
-                program["u_viewProj"].value = gl_matrix(view_projections[f])
-                for draw, draw_run_list in zip(draws, runs):
-                    per_face = face_runs(draw_run_list, f)
-                    if per_face:
-                        bind(draw)
-                        for run in per_face:
-                            _render_run(ctx, program, draw, run, instances=1)
-                        face_draws += 1
-        else:
-            use(target.layered)
+        if strategy != "multipass":
+            target.use(target.layered)
+            ctx.viewport = (0, 0, raster_side, raster_side)  # drawing stops at the attachments' size
             program["u_faceViewProj"].value = [gl_matrix(m) for m in view_projections]
             if strategy == "gs":
                 program["u_keepAllTriangles"].value = not culling
-            for draw, draw_run_list, mask in zip(draws, runs, masks):
-                if not draw_run_list:
-                    continue
-                bind(draw)
-                for run in draw_run_list:
-                    face_list = [f for f in ALL_FACES if run.mask & (1 << f)]
-                    if strategy == "gs":
-                        program["u_faceMask"].value = run.mask
-                        _render_run(ctx, program, draw, run, instances=1)
-                    else:
-                        program["u_faceList"].value = face_list + [0] * (6 - len(face_list))
-                        _render_run(ctx, program, draw, run, instances=len(face_list))
-                face_draws += bin(mask).count("1")
+        face = None
+        for call in plan.calls:
+            if call.face is not None and call.face != face:
+                face = call.face
+                target.use(target.faces[face])
+                ctx.viewport = (0, 0, raster_side, raster_side)
+                program["u_viewProj"].value = gl_matrix(view_projections[face])
+            draw = draws[call.draw]
+            bind(draw)
+            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        return face_draws
+        return plan.face_draws
+
+    def _command_buffer(self, commands: np.ndarray) -> moderngl.Buffer:
+        """The capture's indirect commands in a reused buffer (grown by doubling, orphaned on write)."""
+        data = np.ascontiguousarray(commands, np.uint32).tobytes()
+        if self._commands is None or self._commands.size < len(data):
+            if self._commands is not None:
+                self._commands.release()
+            self._commands = self.ctx.buffer(reserve=max(1 << (len(data) - 1).bit_length(), 4096))
+        else:
+            self._commands.orphan()
+        self._commands.write(data)
+        return self._commands
 
     def release(self) -> None:
         for program in self._depth_programs.values():
             program.release()
         self._depth_programs.clear()
-
-
-def _render_run(ctx: moderngl.Context, program: moderngl.Program, draw: CaptureDraw, run: Run, instances: int) -> None:
-    draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES, vertices=3 * run.count, first=3 * run.first,
-                                           instances=instances)
+        if self._commands is not None:
+            self._commands.release()
+            self._commands = None
 
 
 def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
@@ -272,7 +195,9 @@ def draw_order(draws: list[CaptureDraw], eye) -> list[CaptureDraw]:
     sphere. Deterministic, so every capture strategy draws one order."""
     if not draws:
         return []
-    centres, radii = world_spheres(draws)
+    models = draw_models(draws)
+    centres, radii = world_spheres(models, np.array([d.geometry.centre for d in draws], np.float64),
+                                   np.array([d.geometry.radius for d in draws], np.float64))
     distance = np.linalg.norm(centres - np.asarray(eye, np.float64), axis=1) - radii
     transparent = [is_transparent(d.item) for d in draws]
     opaque = sorted((k for k in range(len(draws)) if not transparent[k]), key=lambda k: (distance[k], k))

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-CLUSTER_SIZE = 512  # triangles per cluster
+CLUSTER_SIZE = 256  # triangles per cluster
 NORMAL_BINS = 8  # octahedral normal bins per axis (64 in all)
-MIN_CLUSTERED_TRIANGLES = 4 * CLUSTER_SIZE  # smaller meshes are culled per object only
+MIN_CLUSTERED_TRIANGLES = 2 * CLUSTER_SIZE  # smaller meshes are one cluster
 
 
 @dataclass
@@ -63,31 +63,34 @@ def _normal_bins(unit: np.ndarray) -> np.ndarray:
     return cells[:, 0] * NORMAL_BINS + cells[:, 1]
 
 
-def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, Clusters | None]:
-    """(reordered indices, clusters); meshes below MIN_CLUSTERED_TRIANGLES keep their order."""
+def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, Clusters]:
+    """(reordered indices, clusters); a mesh below MIN_CLUSTERED_TRIANGLES keeps its order as one
+    cluster."""
     triangles = np.asarray(indices, np.int64).reshape(-1, 3)
-    if triangles.shape[0] < MIN_CLUSTERED_TRIANGLES:
-        return indices, None
     corners = np.asarray(positions, np.float64)[triangles]  # (T, 3 corners, 3)
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
     unit = normals / np.maximum(lengths, 1e-20)[:, None]
-    bins = _normal_bins(unit)
-    order = np.lexsort((_morton_keys(corners.mean(axis=1)), bins))
-    triangles, corners, unit, lengths, bins = triangles[order], corners[order], unit[order], lengths[order], bins[order]
-
-    # clusters never straddle two normal bins: each bin's run is cut into CLUSTER_SIZE pieces
-    bin_starts = np.flatnonzero(np.diff(bins, prepend=-1))
-    bin_ends = np.append(bin_starts[1:], triangles.shape[0])
-    first = np.concatenate([np.arange(a, b, CLUSTER_SIZE) for a, b in zip(bin_starts, bin_ends)])
-    ends = np.concatenate([np.minimum(np.arange(a, b, CLUSTER_SIZE) + CLUSTER_SIZE, b) for a, b in zip(bin_starts, bin_ends)])
-    count = ends - first
+    if triangles.shape[0] < MIN_CLUSTERED_TRIANGLES:
+        first, count = np.zeros(1, np.int64), np.full(1, triangles.shape[0], np.int64)
+    else:
+        bins = _normal_bins(unit)
+        order = np.lexsort((_morton_keys(corners.mean(axis=1)), bins))
+        triangles, corners, unit, lengths, bins = triangles[order], corners[order], unit[order], lengths[order], bins[order]
+        # clusters never straddle two normal bins: each bin's run is cut into CLUSTER_SIZE pieces
+        bin_starts = np.flatnonzero(np.diff(bins, prepend=-1))
+        bin_ends = np.append(bin_starts[1:], triangles.shape[0])
+        first = np.concatenate([np.arange(a, b, CLUSTER_SIZE) for a, b in zip(bin_starts, bin_ends)])
+        ends = np.concatenate([np.minimum(np.arange(a, b, CLUSTER_SIZE) + CLUSTER_SIZE, b) for a, b in zip(bin_starts, bin_ends)])
+        count = ends - first
     k = first.size
-    centre = np.empty((k, 3))
-    radius = np.empty(k)
-    axis = np.empty((k, 3))
-    angle = np.empty(k)
+    centre = np.zeros((k, 3))
+    radius = np.zeros(k)
+    axis = np.tile((0.0, 1.0, 0.0), (k, 1))
+    angle = np.full(k, np.pi)
     for c, (start, n) in enumerate(zip(first, count)):
+        if n == 0:
+            continue
         points = corners[start:start + n].reshape(-1, 3)
         lo, hi = points.min(axis=0), points.max(axis=0)
         centre[c] = 0.5 * (lo + hi)
@@ -96,28 +99,8 @@ def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarr
         mean = n_unit.sum(axis=0)
         norm = np.linalg.norm(mean)
         if n_unit.shape[0] == 0 or norm < 1e-9:
-            axis[c], angle[c] = (0.0, 1.0, 0.0), np.pi
-            continue
+            continue  # no cone: never back-face culled
         axis[c] = mean / norm
         angle[c] = float(np.arccos(np.clip(np.min(n_unit @ axis[c]), -1.0, 1.0)))
     clusters = Clusters(first.astype(np.int64), count.astype(np.int64), centre, radius, axis, angle)
     return triangles.astype(np.uint32), clusters
-
-
-def backfacing(clusters: Clusters, model: np.ndarray, position: np.ndarray, margin: float = 1e-3) -> np.ndarray:
-    """(K,) True where a cluster is wholly back-facing from `position` (world). `model` maps object
-    to world; its normal matrix carries the cone axes (cone angles grow by `margin` radians and by
-    any anisotropic scale, conservatively)."""
-    m3 = np.asarray(model, np.float64)[:3, :3]
-    centres = clusters.centre @ m3.T + np.asarray(model, np.float64)[:3, 3]
-    scales = np.linalg.norm(m3, axis=0)
-    radii = clusters.radius * scales.max()
-    axes = clusters.cone_axis @ np.linalg.inv(m3)  # normal matrix (M^-1)^T applied as rows
-    axes /= np.maximum(np.linalg.norm(axes, axis=1), 1e-20)[:, None]
-    anisotropy = np.arccos(np.clip(scales.min() / scales.max(), -1.0, 1.0))
-    v = centres - np.asarray(position, np.float64)
-    d = np.linalg.norm(v, axis=1)
-    inside = d <= radii
-    spread = clusters.cone_angle + anisotropy + margin + np.arcsin(np.clip(radii / np.maximum(d, 1e-20), 0.0, 1.0))
-    facing = np.einsum("ij,ij->i", axes, v) / np.maximum(d, 1e-20)
-    return ~inside & (spread < 0.5 * np.pi) & (facing > np.sin(np.minimum(spread, 0.5 * np.pi)))

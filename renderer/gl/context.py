@@ -84,7 +84,8 @@ class RawGL:
         self.glEnable = bind("glEnable", None, u)
         self.glGetError = bind("glGetError", u)
         self.glGetIntegerv = bind("glGetIntegerv", None, u, ctypes.POINTER(ctypes.c_int))
-        self.glProgramUniform1i = bind("glProgramUniform1i", None, u, ctypes.c_int, ctypes.c_int)
+        self.glProgramUniform1iv = bind("glProgramUniform1iv", None, u, ctypes.c_int, ctypes.c_int,
+                                        ctypes.POINTER(ctypes.c_int))
         self.object_queries = {kind: bind(f"glIs{kind}", ctypes.c_ubyte, u) for kind in GL_OBJECT_KINDS}
 
     def gen_framebuffer(self) -> int:
@@ -97,12 +98,14 @@ class RawGL:
         self.glDeleteFramebuffers(1, ctypes.byref(handle))
 
 
-def set_sampler_unit(program: moderngl.Program, name: str, unit: int) -> None:
-    """Point a sampler uniform at a texture unit with glProgramUniform1i: moderngl 5 leaves
+def set_sampler_units(program: moderngl.Program, name: str, units: list[int]) -> None:
+    """Point a sampler array uniform at texture units with glProgramUniform1iv: moderngl 5 leaves
     samplerCubeShadow uniforms unset when written through `.value`."""
     uniform = program.get(name, None)
     if uniform is not None:
-        RawGL.get().glProgramUniform1i(program.glo, uniform.location, unit)
+        count = min(len(units), uniform.array_length)
+        values = (ctypes.c_int * count)(*units[:count])
+        RawGL.get().glProgramUniform1iv(program.glo, uniform.location, count, values)
 
 
 def check_gl(ctx: moderngl.Context, pass_name: str) -> None:

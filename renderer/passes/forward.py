@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from ..gl.context import set_sampler_unit
+from ..gl.context import set_sampler_units
 from ..gl.shaders import load_program
 from .brdf_lut import environment_brdf_texture
 from ..scene.types import DrawItem, Light, Material
@@ -21,7 +21,15 @@ from ..options import REFLECTION_MODES
 TARGET_FRAME = 0  # also six-pass capture: u_viewProj
 TARGET_GS = 1
 TARGET_INSTANCED = 2
-LAYER_EXTENSION = ("GL_ARB_shader_viewport_layer_array",)
+LAYER_EXTENSION = ("GL_ARB_shader_viewport_layer_array",)  # gl_Layer in a vertex shader
+DRAW_PARAMETERS_EXTENSION = ("GL_ARB_shader_draw_parameters",)  # gl_BaseInstanceARB: a capture run's face mask
+
+
+def capture_extensions(target: int) -> tuple[str, ...]:
+    """The GLSL extensions a mesh program for `target` needs."""
+    return {TARGET_GS: DRAW_PARAMETERS_EXTENSION,
+            TARGET_INSTANCED: DRAW_PARAMETERS_EXTENSION + LAYER_EXTENSION}.get(target, ())
+
 
 MAX_LIGHTS = 16
 MAX_DRAW_PROBES = 4
@@ -30,7 +38,6 @@ SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughne
 CHANNELS = {"rgb": 0, "r": 1, "g": 2, "b": 3, "a": 4}
 UNIT_SKY, UNIT_SHADOW, UNIT_PROBE0, UNIT_POINT_SHADOW0, UNIT_BRDF_LUT = 5, 6, 7, 11, 15
 MAX_POINT_SHADOWS = 4
-LIGHT_TYPES = {"distant": 0, "sphere": 1, "rect": 2}
 SHADER_DEBUG_VIEWS = {"weights": 1, "coverage": 2}  # "boxes" draws lines over the normal frame
 
 
@@ -122,7 +129,7 @@ class ForwardPrograms:
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "mesh_forward.frag",
                 geometry="probe_capture.geom" if target == TARGET_GS else None,
-                defines=defines, extensions=LAYER_EXTENSION if target == TARGET_INSTANCED else ())
+                defines=defines, extensions=capture_extensions(target))
             self._init_samplers(self._programs[key])
         return self._programs[key]
 
@@ -135,8 +142,7 @@ class ForwardPrograms:
         _set(program, "u_brdfLut", UNIT_BRDF_LUT)
         if program.get("u_probeCube", None) is not None:
             program["u_probeCube"].value = [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)]
-        for k in range(MAX_POINT_SHADOWS):
-            set_sampler_unit(program, f"u_pointShadow{k}", UNIT_POINT_SHADOW0 + k)
+        set_sampler_units(program, "u_pointShadow", [UNIT_POINT_SHADOW0 + k for k in range(MAX_POINT_SHADOWS)])
 
     def release(self) -> None:
         for program in self._programs.values():
@@ -176,11 +182,40 @@ def _set_array(program: moderngl.Program, name: str, values: list, length: int, 
         _write(program, name, uniform, padded[:active] if active > 1 else padded[0])
 
 
+@dataclass
+class PackedLights:
+    """The first MAX_LIGHTS lights in the order scene_lights.glsl reads them: grouped distant,
+    sphere, rect, with the shadowed distant light first and the shadowed sphere lights first in
+    shadow-slot order."""
+
+    lights: list[Light]
+    distant_end: int
+    sphere_end: int
+    shadow: ShadowInfo | None  # of lights[0]
+    point_shadows: list  # point_shadow.PointShadow of lights[distant_end + k]
+
+
+def pack_lights(env: Environment) -> PackedLights:
+    indices = range(min(len(env.lights), MAX_LIGHTS))
+    shadow = env.shadow if env.shadow is not None and env.shadow.light_index in indices else None
+    point_shadows = [s for s in env.point_shadows if s.light_index in indices][:MAX_POINT_SHADOWS]
+    first = ([shadow.light_index] if shadow else []) + [s.light_index for s in point_shadows]
+
+    def group(kind: str) -> list[int]:
+        return [k for k in first if env.lights[k].type == kind] + [k for k in indices if env.lights[k].type == kind and k not in first]
+
+    distant, sphere, rect = group("distant"), group("sphere"), group("rect")
+    return PackedLights([env.lights[k] for k in distant + sphere + rect], len(distant), len(distant) + len(sphere),
+                        shadow, point_shadows)
+
+
 def bind_environment(program: moderngl.Program, env: Environment) -> None:
     """Lights, sky, shadow and eye: the uniforms that stay fixed for a whole pass."""
-    lights = env.lights[:MAX_LIGHTS]
+    packed = pack_lights(env)
+    lights = packed.lights
     _set(program, "u_lightCount", len(lights))
-    _set_array(program, "u_lightType", [LIGHT_TYPES[l.type] for l in lights], MAX_LIGHTS, 0)
+    _set(program, "u_distantEnd", packed.distant_end)
+    _set(program, "u_sphereEnd", packed.sphere_end)
     _set_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
     _set_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
     _set_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
@@ -191,20 +226,18 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
     env.sky_cube.use(UNIT_SKY)
     _set(program, "u_skyLevels", float(env.sky_levels))
     _set_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], 9, (0.0, 0.0, 0.0))
-    if env.shadow is not None:
-        env.shadow.texture.use(UNIT_SHADOW)
-        _set(program, "u_shadowLight", env.shadow.light_index)
-        _set(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
-        _set(program, "u_shadowTexelWorld", env.shadow.texel_world)
+    _set(program, "u_distantShadows", int(packed.shadow is not None))
+    if packed.shadow is not None:
+        packed.shadow.texture.use(UNIT_SHADOW)
+        _set(program, "u_shadowViewProj", gl_matrix(packed.shadow.view_projection))
+        _set(program, "u_shadowTexelWorld", packed.shadow.texel_world)
     else:
         env.dummy.shadow.use(UNIT_SHADOW)
-        _set(program, "u_shadowLight", -1)
-    slots = {shadow.light_index: slot for slot, shadow in enumerate(env.point_shadows)}
-    _set_array(program, "u_lightShadowSlot", [slots.get(k, -1) for k in range(len(lights))], MAX_LIGHTS, -1)
+    _set(program, "u_pointShadows", len(packed.point_shadows))
     for slot in range(MAX_POINT_SHADOWS):
-        cube = env.point_shadows[slot].cube if slot < len(env.point_shadows) else env.dummy.shadow_cube
+        cube = packed.point_shadows[slot].cube if slot < len(packed.point_shadows) else env.dummy.shadow_cube
         cube.use(UNIT_POINT_SHADOW0 + slot)
-    _set_array(program, "u_pointShadowRange", [(s.near, s.far, s.texel_world) for s in env.point_shadows],
+    _set_array(program, "u_pointShadowRange", [(s.near, s.far, s.texel_world) for s in packed.point_shadows],
                MAX_POINT_SHADOWS, (0.05, 1.0, 0.0))
     _set(program, "u_eye", tuple(float(v) for v in env.eye))
 

@@ -1,0 +1,152 @@
+"""Per-face culling of one capture, vectorised over every cluster of every draw, and the indirect
+draw commands it leaves.
+
+Every mesh is split into clusters (clusters.py; a small mesh is one cluster). For a capture at p,
+cluster k of draw d gets a face mask: bit f set when its world bounding sphere meets face f's
+frustum (faces.py's planes), when draw d's own sphere does too, when face f is being captured, and
+when the cluster is not wholly back-facing (single-sided, unmirrored draws of shaded captures).
+Masks of consecutive clusters are merged into runs, and each run becomes one
+glMultiDrawElementsIndirect command (count, instanceCount, firstIndex, baseVertex, baseInstance),
+so a draw costs one GL call however finely it is culled:
+  per face (six passes)  runs of the clusters whose mask has bit f, one call per (face, draw);
+  layered (gs, instanced) runs of clusters with equal masks, baseInstance = the mask (read by the
+                          shaders as gl_BaseInstanceARB), instanceCount = 1 (gs) or the number of
+                          faces in the mask (instanced), one call per draw.
+Commands keep the triangles' order, so every face sees its triangles in one order whichever way
+they are submitted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+
+from .faces import face_frustum_planes, spheres_visible
+
+COMMAND_WORDS = 5  # uint32 per DrawElementsIndirectCommand
+CONE_MARGIN = 1e-3  # radians added to every normal cone (rounding)
+FACE_BITS = 1 << np.arange(6)
+
+
+@dataclass
+class Call:
+    """One glMultiDrawElementsIndirect: `count` commands from command `first` for draw `draw`."""
+
+    draw: int
+    first: int
+    count: int
+    face: int | None = None  # the face of a per-face pass, None for layered calls
+
+
+@dataclass
+class CapturePlan:
+    """The commands of one capture and the calls that submit them, in drawing order."""
+
+    commands: np.ndarray  # (N, 5) uint32
+    calls: list[Call]
+    face_draws: int  # (draw, face) pairs with at least one triangle
+
+
+def world_spheres(models: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World bounding spheres of object-space spheres under models (K, 4, 4): centre = M c,
+    radius = r * largest axis scale of M."""
+    world = np.einsum("kij,kj->ki", models[:, :3, :3], centres) + models[:, :3, 3]
+    return world, radii * np.linalg.norm(models[:, :3, :3], axis=1).max(axis=1)
+
+
+def cluster_masks(models: np.ndarray, geometries: list, single_sided: np.ndarray, position,
+                  near: float, far: float, wanted: int, culling: bool, backface: bool):
+    """(draw, first, count, mask) per cluster, in draw order then triangle order. `models` (D, 4, 4)
+    and `geometries` (GpuGeometry, with .clusters, .centre, .radius) are the draws'; `single_sided`
+    (D,) marks draws whose back faces the rasteriser culls. Without `culling` every cluster gets
+    `wanted`."""
+    clusters = [g.clusters for g in geometries]
+    sizes = np.array([c.first.size for c in clusters], np.int64)
+    draw = np.repeat(np.arange(len(clusters)), sizes)
+    first = np.concatenate([c.first for c in clusters])
+    count = np.concatenate([c.count for c in clusters])
+    if not culling:
+        return draw, first, count, np.full(draw.size, wanted, np.int64)
+    planes = face_frustum_planes(position, near, far)
+    object_centres, object_radii = world_spheres(models, np.array([g.centre for g in geometries], np.float64),
+                                                 np.array([g.radius for g in geometries], np.float64))
+    object_masks = FACE_BITS @ spheres_visible(planes, object_centres, object_radii) & wanted  # (D,)
+    cluster_models = models[draw]
+    centres, radii = world_spheres(cluster_models, np.concatenate([c.centre for c in clusters]),
+                                   np.concatenate([c.radius for c in clusters]))
+    masks = FACE_BITS @ spheres_visible(planes, centres, radii) & object_masks[draw]
+    if backface:
+        eligible = single_sided & (np.linalg.det(models[:, :3, :3]) > 0.0)
+        culled = eligible[draw] & backfacing(cluster_models, centres, radii, np.concatenate([c.cone_axis for c in clusters]),
+                                             np.concatenate([c.cone_angle for c in clusters]), position)
+        masks[culled] = 0
+    return draw, first, count, masks
+
+
+def backfacing(models: np.ndarray, centres: np.ndarray, radii: np.ndarray, cone_axes: np.ndarray,
+               cone_angles: np.ndarray, position) -> np.ndarray:
+    """(K,) True where a cluster (world sphere centre x, radius r; object-space normal cone of
+    axis a and half-angle alpha under models (K, 4, 4)) is wholly back-facing from `position`.
+    With v = x - p, d = |v|, it is when angle(a, v) + alpha + asin(r / d) < 90 deg, i.e.
+        a . v / d > sin(alpha + asin(r / d)),
+    with a carried by the normal matrix (M^-1)^T and alpha widened by CONE_MARGIN and by any
+    anisotropic scale of M, conservatively."""
+    m3 = models[:, :3, :3]
+    axes = np.einsum("kj,kji->ki", cone_axes, np.linalg.inv(m3))  # (M^-1)^T a, as rows
+    axes /= np.maximum(np.linalg.norm(axes, axis=1), 1e-20)[:, None]
+    scales = np.linalg.norm(m3, axis=1)
+    anisotropy = np.arccos(np.clip(scales.min(axis=1) / scales.max(axis=1), -1.0, 1.0))
+    v = centres - np.asarray(position, np.float64).reshape(3)
+    d = np.linalg.norm(v, axis=1)
+    spread = cone_angles + anisotropy + CONE_MARGIN + np.arcsin(np.clip(radii / np.maximum(d, 1e-20), 0.0, 1.0))
+    facing = np.einsum("ij,ij->i", axes, v) / np.maximum(d, 1e-20)
+    return (d > radii) & (spread < 0.5 * np.pi) & (facing > np.sin(np.minimum(spread, 0.5 * np.pi)))
+
+
+def merge_runs(draw: np.ndarray, first: np.ndarray, count: np.ndarray, key: np.ndarray):
+    """Consecutive clusters of one draw with contiguous triangles and equal keys as one run."""
+    if draw.size == 0:
+        return draw, first, count, key
+    new = np.ones(draw.size, bool)
+    new[1:] = (draw[1:] != draw[:-1]) | (key[1:] != key[:-1]) | (first[1:] != first[:-1] + count[:-1])
+    starts = np.flatnonzero(new)
+    return draw[starts], first[starts], np.add.reduceat(count, starts), key[starts]
+
+
+def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool) -> CapturePlan:
+    """Commands and calls for cluster_masks' output `clustered`, for six passes (`layered` False,
+    face by face in `faces` order) or one layered pass."""
+    draw, first, count, masks = clustered
+    blocks: list[np.ndarray] = []
+    calls: list[Call] = []
+    total = 0
+
+    def add(block_draw, block_first, block_count, instances, base_instance, face) -> None:
+        nonlocal total
+        block = np.empty((block_draw.size, COMMAND_WORDS), np.uint32)
+        block[:, 0] = 3 * block_count
+        block[:, 1] = instances
+        block[:, 2] = 3 * block_first
+        block[:, 3] = 0
+        block[:, 4] = base_instance
+        starts = np.flatnonzero(np.diff(block_draw, prepend=-1))
+        ends = np.append(starts[1:], block_draw.size)
+        calls.extend(Call(int(block_draw[s]), total + int(s), int(e - s), face) for s, e in zip(starts, ends))
+        blocks.append(block)
+        total += block_draw.size
+
+    if layered:
+        keep = masks != 0
+        run_draw, run_first, run_count, run_mask = merge_runs(draw[keep], first[keep], count[keep], masks[keep])
+        faces_in_mask = ((run_mask[:, None] & FACE_BITS) != 0).sum(axis=1)
+        add(run_draw, run_first, run_count, faces_in_mask if instanced else 1, run_mask, None)
+    else:
+        for face in faces:
+            keep = (masks & (1 << face)) != 0
+            run_draw, run_first, run_count, _ = merge_runs(draw[keep], first[keep], count[keep], np.zeros(int(keep.sum()), np.int64))
+            add(run_draw, run_first, run_count, 1, 0, face)
+    face_draws = sum(np.unique(draw[(masks & (1 << f)) != 0]).size for f in range(6))
+    commands = np.concatenate(blocks) if blocks else np.empty((0, COMMAND_WORDS), np.uint32)
+    return CapturePlan(commands, calls, face_draws)
