@@ -29,8 +29,8 @@ from .gpu_scene import GpuScene
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions, RenderOptions
 from .passes.debug import ProbeBoxesPass
-from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPrograms,
-                             ShadowInfo, bind_environment, bind_item, gl_matrix)
+from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPass,
+                             ForwardPrograms, ShadowInfo, gl_matrix, material_texture_mask)
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
@@ -248,7 +248,7 @@ class RenderEngine:
         camera = self._camera(frame, options.camera)
         view = camera_view(camera, options.width, options.height)
         strategy = self._strategy(loaded, frame, options)
-        self._prepare_programs(options, strategy)
+        self._prepare_programs(loaded, frame, options, strategy)
         self._prefilter_sky_if_needed(loaded, frame, options.reflections)
         captured: dict[str, list[str]] = {}
         with timer.phase("capture"):
@@ -299,12 +299,18 @@ class RenderEngine:
             return next(iter(frame.cameras.values()))
         return default_camera(frame.bounds_min, frame.bounds_max)
 
-    def _prepare_programs(self, options: RenderOptions, strategy: str) -> None:
-        """Compile what this frame needs before its clock starts (frame_ms excludes compilation)."""
-        self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options))
-        if options.reflections in PROBE_MODES:
-            for mode in {"sky", options.reflections}:
-                self.forward.get(STRATEGY_TARGET[strategy], mode, options.lighting)
+    def _prepare_programs(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str) -> None:
+        """Compile what this frame needs before its clock starts (frame_ms excludes compilation):
+        a variant per set of material textures the frame's items bind."""
+        for textures in self._texture_sets(loaded, frame):
+            self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures)
+            if options.reflections in PROBE_MODES:
+                for mode in {"sky", options.reflections}:
+                    self.forward.get(STRATEGY_TARGET[strategy], mode, options.lighting, textures=textures)
+
+    @staticmethod
+    def _texture_sets(loaded: LoadedScene, frame: SceneFrame) -> set[int]:
+        return {material_texture_mask(item.material, loaded.gpu.texture) for item in frame.items}
 
     def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
         if options.strategy != "auto":
@@ -326,7 +332,8 @@ class RenderEngine:
         env = self._environment(loaded, frame, position, None)
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
         for strategy in STRATEGIES:
-            self.forward.get(STRATEGY_TARGET[strategy], "sky", lighting)
+            for textures in self._texture_sets(loaded, frame):
+                self.forward.get(STRATEGY_TARGET[strategy], "sky", lighting, textures=textures)
 
         def run(strategy: str) -> None:
             self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)
@@ -387,9 +394,9 @@ class RenderEngine:
         target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
-        program = self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options))
-        bind_environment(program, self._environment(loaded, frame, view.eye, shadows))
-        program["u_viewProj"].value = gl_matrix(view.view_projection)
+        shading = ForwardPass(self.forward, self._environment(loaded, frame, view.eye, shadows), TARGET_FRAME,
+                              options.reflections, options.lighting, shader_debug_view(options))
+        shading.set("u_viewProj", gl_matrix(view.view_projection))
         use_probes = options.reflections in PROBE_MODES
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
                                         loaded.probes.bindings_for(item) if use_probes else [])
@@ -397,13 +404,13 @@ class RenderEngine:
         opaque = [d for d in draws if not is_transparent(d.item)]
         for draw in opaque:
             set_draw_state(ctx, draw.item)
-            bind_item(program, draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
+            program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         loaded.sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
         for draw in draws[len(opaque):]:
             set_draw_state(ctx, draw.item)
-            bind_item(program, draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
+            program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
         if options.debug == "boxes":
             self.boxes.draw(frame.probes, view.view_projection)
@@ -427,7 +434,7 @@ class RenderEngine:
             loaded.gpu.sync(frame)
         probe = self._bake_probe(frame, options)
         strategy = self._strategy(loaded, frame, render)
-        self._prepare_programs(render, strategy)
+        self._prepare_programs(loaded, frame, render, strategy)
         size = options.size or (probe.resolution if options.probe is not None else 256)
         render.probe_size = options.size or render.probe_size
         loaded.frame_index = 0

@@ -76,11 +76,7 @@ vec3 boxProjectedDirection(int i, vec3 P, vec3 R) {
 
 vec4 sampleProbe(int i, vec3 dir, float roughness) {
     float lod = roughness * (u_probeLevels[i] - 1.0);
-    // sampler arrays need a dynamically uniform index: unrolled over the fixed slot count
-    if (i == 0) return textureLod(u_probeCube[0], dir, lod);
-    if (i == 1) return textureLod(u_probeCube[1], dir, lod);
-    if (i == 2) return textureLod(u_probeCube[2], dir, lod);
-    return textureLod(u_probeCube[3], dir, lod);
+    return textureLod(u_probeCube[i], dir, lod);  // i: a loop index, dynamically uniform
 }
 
 vec3 evaluateReflection(vec3 P, vec3 R, float roughness) {

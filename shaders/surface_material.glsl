@@ -19,9 +19,10 @@ uniform vec3 u_specularColor;
 uniform bool u_useSpecularWorkflow;
 uniform bool u_useVertexColor;      // displayColor when no material is bound
 
-// Texture slots: bit k of u_textureMask set when slot k is bound.
+// Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
+// variant per set of bound slots, renderer/passes/forward.py ForwardPass), so an unbound slot
+// costs no texture fetch even where both sides of a branch run under a mask.
 // 0 diffuseColor, 1 emissiveColor, 2 metallic, 3 roughness, 4 opacity
-uniform int u_textureMask;
 uniform sampler2D u_texDiffuse;
 uniform sampler2D u_texEmissive;
 uniform sampler2D u_texMetallic;
@@ -40,7 +41,7 @@ vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
     return vec4(scalar);
 }
 
-bool hasTexture(int slot) { return (u_textureMask & (1 << slot)) != 0; }
+bool hasTexture(int slot) { return (MATERIAL_TEXTURES & (1 << slot)) != 0; }
 
 SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
     SurfaceMaterial m;

@@ -30,8 +30,8 @@ import numpy as np
 
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..passes.forward import (TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures, Environment, ForwardPrograms,
-                              ProbeBinding, bind_environment, bind_item, capture_extensions, gl_matrix)
+from ..passes.forward import (TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures, Environment, ForwardPass,
+                              ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
 from .culling import cluster_masks, plan_capture, world_spheres
 from .faces import capture_projection, capture_views
@@ -82,25 +82,29 @@ class CubeCapture:
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
                 lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> int:
         """Clear and render `faces` of `target` shaded; returns the number of (object, face) draws."""
-        program = self.programs.get(STRATEGY_TARGET[strategy], reflections, lighting)
-        bind_environment(program, env)
+        shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
 
-        def bind(draw: CaptureDraw) -> None:
+        def bind(draw: CaptureDraw) -> moderngl.Program:
             set_draw_state(self.ctx, draw.item)
-            bind_item(program, draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes)
+            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes)
 
-        return self._render(strategy, program, bind, target, position, near, far, draws, faces, culling)
+        return self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                       draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> int:
         """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
         program = self._depth_program(strategy)
 
-        def bind(draw: CaptureDraw) -> None:
+        def set_uniform(name: str, value) -> None:
+            program[name].value = value
+
+        def bind(draw: CaptureDraw) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
             program["u_model"].value = gl_matrix(draw.item.world)
+            return program
 
-        return self._render(strategy, program, bind, target, position, near, far, draws, faces, True, backface=False)
+        return self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True,
+                            backface=False)
 
     def _depth_program(self, strategy: str) -> moderngl.Program:
         if strategy not in self._depth_programs:
@@ -111,9 +115,11 @@ class CubeCapture:
                 defines={"CAPTURE_TARGET": target}, extensions=capture_extensions(target))
         return self._depth_programs[strategy]
 
-    def _render(self, strategy: str, program: moderngl.Program, bind: Callable, target: CubeTarget, position,
+    def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
                 backface: bool = True) -> int:
+        """set_uniform(name, value) sets a uniform of the pass; bind(draw) readies a draw and
+        returns its program."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
@@ -136,18 +142,18 @@ class CubeCapture:
         if strategy != "multipass":
             target.use(target.layered)
             ctx.viewport = (0, 0, raster_side, raster_side)  # drawing stops at the attachments' size
-            program["u_faceViewProj"].value = [gl_matrix(m) for m in view_projections]
+            set_uniform("u_faceViewProj", [gl_matrix(m) for m in view_projections])
             if strategy == "gs":
-                program["u_keepAllTriangles"].value = not culling
+                set_uniform("u_keepAllTriangles", not culling)
         face = None
         for call in plan.calls:
             if call.face is not None and call.face != face:
                 face = call.face
                 target.use(target.faces[face])
                 ctx.viewport = (0, 0, raster_side, raster_side)
-                program["u_viewProj"].value = gl_matrix(view_projections[face])
+                set_uniform("u_viewProj", gl_matrix(view_projections[face]))
             draw = draws[call.draw]
-            bind(draw)
+            program = bind(draw)
             draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         return plan.face_draws

@@ -116,15 +116,18 @@ class ForwardPrograms:
         self.ctx = ctx
         self._programs: dict[tuple, moderngl.Program] = {}
 
-    def get(self, target: int, reflections: str, lighting: str, debug: str | None = None) -> moderngl.Program:
-        """debug "weights" or "coverage" replaces the shaded colour with that view (frames only)."""
-        key = (target, reflections, lighting, debug)
+    def get(self, target: int, reflections: str, lighting: str, debug: str | None = None,
+            textures: int = 0) -> moderngl.Program:
+        """debug "weights" or "coverage" replaces the shaded colour with that view (frames only);
+        `textures` is the set of material texture slots compiled in (material_texture_mask)."""
+        key = (target, reflections, lighting, debug, textures)
         if key not in self._programs:
             defines = {
                 "CAPTURE_TARGET": target,
                 "REFLECTION_MODE": REFLECTION_MODES.index(reflections),
                 "LIGHTING_PROBES": lighting == "lights+probes",
                 "DEBUG_VIEW": SHADER_DEBUG_VIEWS.get(debug, 0),
+                "MATERIAL_TEXTURES": textures,
             }
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "mesh_forward.frag",
@@ -148,6 +151,48 @@ class ForwardPrograms:
         for program in self._programs.values():
             program.release()
         self._programs.clear()
+
+
+class ForwardPass:
+    """The forward programs of one pass (target, reflection mode, lighting, debug view): one
+    variant per set of bound material textures, each given the pass's environment and uniforms
+    (set) when first used."""
+
+    def __init__(self, programs: ForwardPrograms, env: Environment, target: int, reflections: str, lighting: str,
+                 debug: str | None = None):
+        self._programs = programs
+        self._env = env
+        self._key = (target, reflections, lighting, debug)
+        self._uniforms: dict[str, object] = {}
+        self._variants: dict[int, moderngl.Program] = {}
+
+    def set(self, name: str, value) -> None:
+        """A uniform for every variant of the pass (a view-projection, a face's matrices)."""
+        self._uniforms[name] = value
+        for program in self._variants.values():
+            _set(program, name, value)
+
+    def program(self, textures: int) -> moderngl.Program:
+        if textures not in self._variants:
+            program = self._programs.get(*self._key, textures=textures)
+            bind_environment(program, self._env)
+            for name, value in self._uniforms.items():
+                _set(program, name, value)
+            self._variants[textures] = program
+        return self._variants[textures]
+
+    def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: "DummyTextures",
+             probes: list[ProbeBinding]) -> moderngl.Program:
+        """The item's program, with its model matrix, material and probes set."""
+        program = self.program(material_texture_mask(item.material, textures))
+        bind_item(program, item, has_vertex_colors, textures, dummy, probes)
+        return program
+
+
+def material_texture_mask(material: Material, textures) -> int:
+    """Bit k set when texture slot k (TEXTURE_SLOTS) is bound and its image could be read."""
+    return sum(1 << slot for slot, name in enumerate(TEXTURE_SLOTS)
+               if name in material.textures and textures(material.textures[name]) is not None)
 
 
 def _write(program: moderngl.Program, name: str, uniform: moderngl.Uniform, value) -> None:
@@ -265,18 +310,14 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     _set(program, "u_ior", float(material.ior))
     _set(program, "u_specularColor", tuple(material.specular_color))
     _set(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
-    mask = 0
     scales, biases, channels = [], [], []
     for slot, name in enumerate(TEXTURE_SLOTS):
         ref = material.textures.get(name)
         texture = textures(ref) if ref is not None else None
         (texture or dummy.white).use(slot)
-        if texture is not None:
-            mask |= 1 << slot
         scales.append(tuple(ref.scale) if ref else (1.0, 1.0, 1.0, 1.0))
         biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
         channels.append(CHANNELS.get(ref.channel, 0) if ref else 0)
-    _set(program, "u_textureMask", mask)
     _set_array(program, "u_texScale", scales, 5, (1.0, 1.0, 1.0, 1.0))
     _set_array(program, "u_texBias", biases, 5, (0.0, 0.0, 0.0, 0.0))
     _set_array(program, "u_texChannel", channels, 5, 0)
