@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from renderer.cubemap.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
-from renderer.cubemap.culling import backfacing, world_spheres
+from renderer.cubemap.culling import backfacing, normal_transforms, world_spheres
 from renderer.scene.shapes import sphere
 
 
@@ -34,7 +34,8 @@ def test_backfacing_clusters_hold_only_triangles_that_face_away():
     eye = np.array([6.0, 1.0, -2.0])
     models = np.repeat(model[None], clusters.first.size, axis=0)
     centres, radii = world_spheres(models, clusters.centre, clusters.radius)
-    culled = backfacing(models, centres, radii, clusters.cone_axis, clusters.cone_angle, eye)
+    normal_axes, widening = normal_transforms(model[None])
+    culled = backfacing(centres, radii, clusters.cone_axis @ normal_axes[0], clusters.cone_angle + widening[0], eye)
     world = positions @ model[:3, :3].T + model[:3, 3]
     corners = world[reordered.astype(np.int64)]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])

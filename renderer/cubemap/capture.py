@@ -187,7 +187,7 @@ def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
     else:
         ctx.enable(moderngl.CULL_FACE)
         ctx.cull_face = "back"
-    ctx.front_face = "cw" if np.linalg.det(np.asarray(item.world, np.float64)[:3, :3]) < 0.0 else "ccw"
+    ctx.front_face = "cw" if item.mirrored else "ccw"
     if is_transparent(item):
         ctx.enable(moderngl.BLEND)
         ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)

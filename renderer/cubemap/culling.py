@@ -73,35 +73,38 @@ def cluster_masks(models: np.ndarray, geometries: list, single_sided: np.ndarray
     object_centres, object_radii = world_spheres(models, np.array([g.centre for g in geometries], np.float64),
                                                  np.array([g.radius for g in geometries], np.float64))
     object_masks = FACE_BITS @ spheres_visible(planes, object_centres, object_radii) & wanted  # (D,)
-    cluster_models = models[draw]
-    centres, radii = world_spheres(cluster_models, np.concatenate([c.centre for c in clusters]),
+    centres, radii = world_spheres(models[draw], np.concatenate([c.centre for c in clusters]),
                                    np.concatenate([c.radius for c in clusters]))
     masks = FACE_BITS @ spheres_visible(planes, centres, radii) & object_masks[draw]
     if backface:
         eligible = single_sided & (np.linalg.det(models[:, :3, :3]) > 0.0)
-        culled = eligible[draw] & backfacing(cluster_models, centres, radii, np.concatenate([c.cone_axis for c in clusters]),
-                                             np.concatenate([c.cone_angle for c in clusters]), position)
+        normal_axes, widening = normal_transforms(models)
+        axes = np.einsum("kj,kji->ki", np.concatenate([c.cone_axis for c in clusters]), normal_axes[draw])
+        culled = eligible[draw] & backfacing(centres, radii, axes, np.concatenate([c.cone_angle for c in clusters]) + widening[draw],
+                                             position)
         masks[culled] = 0
     return draw, first, count, masks
 
 
-def backfacing(models: np.ndarray, centres: np.ndarray, radii: np.ndarray, cone_axes: np.ndarray,
-               cone_angles: np.ndarray, position) -> np.ndarray:
-    """(K,) True where a cluster (world sphere centre x, radius r; object-space normal cone of
-    axis a and half-angle alpha under models (K, 4, 4)) is wholly back-facing from `position`.
-    With v = x - p, d = |v|, it is when angle(a, v) + alpha + asin(r / d) < 90 deg, i.e.
-        a . v / d > sin(alpha + asin(r / d)),
-    with a carried by the normal matrix (M^-1)^T and alpha widened by CONE_MARGIN and by any
-    anisotropic scale of M, conservatively."""
+def normal_transforms(models: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per model (D, 4, 4): the matrix that carries object-space normals as rows to world space,
+    (M^-1)^T applied as n M^-1 (D, 3, 3), and the angle (radians) by which it may turn a normal
+    cone beyond its axis, arccos(smallest / largest axis scale) (0 for a similarity)."""
     m3 = models[:, :3, :3]
-    axes = np.einsum("kj,kji->ki", cone_axes, np.linalg.inv(m3))  # (M^-1)^T a, as rows
-    axes /= np.maximum(np.linalg.norm(axes, axis=1), 1e-20)[:, None]
     scales = np.linalg.norm(m3, axis=1)
-    anisotropy = np.arccos(np.clip(scales.min(axis=1) / scales.max(axis=1), -1.0, 1.0))
+    return np.linalg.inv(m3), np.arccos(np.clip(scales.min(axis=1) / scales.max(axis=1), -1.0, 1.0))
+
+
+def backfacing(centres: np.ndarray, radii: np.ndarray, axes: np.ndarray, cone_angles: np.ndarray, position) -> np.ndarray:
+    """(K,) True where a cluster (world bounding sphere centre x, radius r; world normal cone of
+    axis a, any length, and half-angle alpha) is wholly back-facing from `position` p.
+    With v = x - p, d = |v|, it is when angle(a, v) + alpha + asin(r / d) < 90 deg, i.e.
+        a . v / (|a| d) > sin(alpha + asin(r / d)),
+    alpha widened by CONE_MARGIN (rounding)."""
     v = centres - np.asarray(position, np.float64).reshape(3)
     d = np.linalg.norm(v, axis=1)
-    spread = cone_angles + anisotropy + CONE_MARGIN + np.arcsin(np.clip(radii / np.maximum(d, 1e-20), 0.0, 1.0))
-    facing = np.einsum("ij,ij->i", axes, v) / np.maximum(d, 1e-20)
+    spread = cone_angles + CONE_MARGIN + np.arcsin(np.clip(radii / np.maximum(d, 1e-20), 0.0, 1.0))
+    facing = np.einsum("ij,ij->i", axes, v) / np.maximum(np.linalg.norm(axes, axis=1) * d, 1e-20)
     return (d > radii) & (spread < 0.5 * np.pi) & (facing > np.sin(np.minimum(spread, 0.5 * np.pi)))
 
 

@@ -290,10 +290,8 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
 def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool, textures,
               dummy: DummyTextures, probes: list[ProbeBinding]) -> None:
     """Model matrix, material and the probes that may shade this item."""
-    model = np.asarray(item.world, np.float64)
-    normal_matrix = np.linalg.inv(model[:3, :3]).T
-    _set(program, "u_model", gl_matrix(model))
-    _set(program, "u_normalMatrix", gl_matrix(normal_matrix))
+    _set(program, "u_model", gl_matrix(item.world))
+    _set(program, "u_normalMatrix", gl_matrix(item.normal_matrix))
     bind_material(program, item.material, textures, dummy)
     _set(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
     _set(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))

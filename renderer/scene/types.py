@@ -9,6 +9,7 @@ Conventions used throughout:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -92,6 +93,16 @@ class DrawItem:
     @property
     def world_center(self) -> np.ndarray:
         return 0.5 * (self.world_bounds_min + self.world_bounds_max)
+
+    @cached_property
+    def normal_matrix(self) -> np.ndarray:
+        """(3, 3) float64 (M^-1)^T of the upper 3 x 3 of `world`: carries normals to world."""
+        return np.linalg.inv(np.asarray(self.world, np.float64)[:3, :3]).T
+
+    @cached_property
+    def mirrored(self) -> bool:
+        """det M < 0: the transform turns counter-clockwise front faces clockwise."""
+        return bool(np.linalg.det(np.asarray(self.world, np.float64)[:3, :3]) < 0.0)
 
 
 @dataclass
