@@ -32,7 +32,7 @@ sys.path.insert(0, str(REPO))
 import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
-from renderer.cubemap.capture import STRATEGY_TARGET, CaptureDraw, draw_order  # noqa: E402
+from renderer.cubemap.capture import CaptureDraw, draw_order  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
@@ -72,8 +72,6 @@ class CaptureBench:
         self.fill["u_hasTexture"].value = False
         self.fill["u_worldToDome"].value = (1, 0, 0, 0, 1, 0, 0, 0, 1)
         self.fill_vao = engine.ctx.vertex_array(self.fill, [])
-        for strategy in STRATEGY_TARGET:
-            engine.forward.get(STRATEGY_TARGET[strategy], "sky", "lights")
 
     def capture(self, target: CubeTarget, strategy: str, faces=(0, 1, 2, 3, 4, 5), culling: bool = True) -> None:
         p = self.probe

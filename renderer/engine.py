@@ -16,7 +16,7 @@ import moderngl
 import numpy as np
 
 from .camera import ViewSetup, camera_view, default_camera
-from .cubemap.capture import (STRATEGIES, STRATEGY_TARGET, CaptureDraw, CubeCapture, draw_order, is_transparent,
+from .cubemap.capture import (STRATEGIES, CaptureDraw, CubeCapture, draw_order, is_transparent, strategy_targets,
                               measure_strategies, set_draw_state)
 from .cubemap.prefilter import Prefilter
 from .cubemap.sh import radiance_sh9
@@ -306,7 +306,8 @@ class RenderEngine:
             self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures)
             if options.reflections in PROBE_MODES:
                 for mode in {"sky", options.reflections}:
-                    self.forward.get(STRATEGY_TARGET[strategy], mode, options.lighting, textures=textures)
+                    for program_target in strategy_targets(strategy):
+                        self.forward.get(program_target, mode, options.lighting, textures=textures)
 
     @staticmethod
     def _texture_sets(loaded: LoadedScene, frame: SceneFrame) -> set[int]:
@@ -333,7 +334,8 @@ class RenderEngine:
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
         for strategy in STRATEGIES:
             for textures in self._texture_sets(loaded, frame):
-                self.forward.get(STRATEGY_TARGET[strategy], "sky", lighting, textures=textures)
+                for program_target in strategy_targets(strategy):
+                    self.forward.get(program_target, "sky", lighting, textures=textures)
 
         def run(strategy: str) -> None:
             self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)

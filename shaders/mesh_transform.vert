@@ -2,7 +2,8 @@
 // view-projection is applied, always as clip = faceViewProj[face] * world, so all three produce
 // the same clip coordinates and therefore the same pixels.
 //   CAPTURE_TARGET 0: frame or six-pass capture (u_viewProj of the frame or the current face)
-//   CAPTURE_TARGET 1: geometry-shader capture (the GS projects and picks gl_Layer)
+//   CAPTURE_TARGET 1: geometry-shader capture (the GS projects and picks gl_Layer); 3 likewise,
+//                     for runs that reach one face
 //   CAPTURE_TARGET 2: instanced capture (instance k draws into the k-th face of the run's mask,
 //                     gl_Layer from here)
 // In layered captures each indirect command's baseInstance is its run's face mask (bit f: face f).
@@ -23,7 +24,7 @@ out Surface {
 
 #if CAPTURE_TARGET == 0
 uniform mat4 u_viewProj;
-#elif CAPTURE_TARGET == 1
+#elif CAPTURE_TARGET == 1 || CAPTURE_TARGET == 3
 flat out int faceMask;
 #else
 uniform mat4 u_faceViewProj[6];
@@ -42,7 +43,7 @@ void main() {
     vs_out.color = in_color;
 #if CAPTURE_TARGET == 0
     gl_Position = u_viewProj * world;
-#elif CAPTURE_TARGET == 1
+#elif CAPTURE_TARGET == 1 || CAPTURE_TARGET == 3
     gl_Position = world;
     faceMask = gl_BaseInstanceARB;
 #else

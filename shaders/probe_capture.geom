@@ -3,8 +3,14 @@
 // cluster, passed on by the vertex shader) whose frustum it touches (all three vertices outside
 // one clip plane => skipped), or to every face of the mask with u_keepAllTriangles (the original
 // scheme, for benchmarks).
+// CAPTURE_TARGET 3 serves the runs whose mask holds a single face: that face only, with room
+// for 3 output vertices instead of 18 (llvmpipe pays per primitive for the declared output).
 layout(triangles) in;
+#if CAPTURE_TARGET == 3
+layout(triangle_strip, max_vertices = 3) out;
+#else
 layout(triangle_strip, max_vertices = 18) out;
+#endif
 
 uniform mat4 u_faceViewProj[6];
 uniform bool u_keepAllTriangles;
@@ -30,21 +36,28 @@ bool outsideFrustum(vec4 a, vec4 b, vec4 c) {
         || (a.z > a.w && b.z > b.w && c.z > c.w) || (a.z < -a.w && b.z < -b.w && c.z < -c.w);
 }
 
-void main() {
-    for (int face = 0; face < 6; ++face) {
-        if ((faceMask[0] & (1 << face)) == 0) continue;
-        vec4 clip[3];
-        for (int k = 0; k < 3; ++k) clip[k] = u_faceViewProj[face] * gl_in[k].gl_Position;
-        if (!u_keepAllTriangles && outsideFrustum(clip[0], clip[1], clip[2])) continue;
-        for (int k = 0; k < 3; ++k) {
-            gl_Layer = face;
-            gl_Position = clip[k];
-            gs_out.worldPos = gs_in[k].worldPos;
-            gs_out.normal = gs_in[k].normal;
-            gs_out.uv = gs_in[k].uv;
-            gs_out.color = gs_in[k].color;
-            EmitVertex();
-        }
-        EndPrimitive();
+void emitToFace(int face) {
+    vec4 clip[3];
+    for (int k = 0; k < 3; ++k) clip[k] = u_faceViewProj[face] * gl_in[k].gl_Position;
+    if (!u_keepAllTriangles && outsideFrustum(clip[0], clip[1], clip[2])) return;
+    for (int k = 0; k < 3; ++k) {
+        gl_Layer = face;
+        gl_Position = clip[k];
+        gs_out.worldPos = gs_in[k].worldPos;
+        gs_out.normal = gs_in[k].normal;
+        gs_out.uv = gs_in[k].uv;
+        gs_out.color = gs_in[k].color;
+        EmitVertex();
     }
+    EndPrimitive();
+}
+
+void main() {
+#if CAPTURE_TARGET == 3
+    emitToFace(findLSB(faceMask[0]));
+#else
+    for (int face = 0; face < 6; ++face) {
+        if ((faceMask[0] & (1 << face)) != 0) emitToFace(face);
+    }
+#endif
 }

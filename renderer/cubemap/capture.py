@@ -30,8 +30,8 @@ import numpy as np
 
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..passes.forward import (TARGET_FRAME, TARGET_GS, TARGET_INSTANCED, DummyTextures, Environment, ForwardPass,
-                              ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
+from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE_FACE, TARGET_INSTANCED, DummyTextures,
+                              Environment, ForwardPass, ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
 from .culling import cluster_masks, plan_capture, world_spheres
 from .faces import capture_projection, capture_views
@@ -48,6 +48,11 @@ class CaptureDraw:
     item: DrawItem
     geometry: object  # gpu_scene.GpuGeometry
     probes: list[ProbeBinding]
+
+
+def strategy_targets(strategy: str) -> tuple[int, ...]:
+    """The mesh program targets a strategy draws with (gs: the general and the one-face GS)."""
+    return GS_TARGETS if strategy == "gs" else (STRATEGY_TARGET[strategy],)
 
 
 def raster_fit(size: int) -> tuple[int, np.ndarray]:
@@ -75,7 +80,7 @@ class CubeCapture:
         self.ctx = ctx
         self.programs = programs
         self.dummy = dummy
-        self._depth_programs: dict[str, moderngl.Program] = {}
+        self._depth_programs: dict[int, moderngl.Program] = {}
         self._commands: moderngl.Buffer | None = None
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
@@ -84,42 +89,42 @@ class CubeCapture:
         """Clear and render `faces` of `target` shaded; returns the number of (object, face) draws."""
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
 
-        def bind(draw: CaptureDraw) -> moderngl.Program:
+        def bind(draw: CaptureDraw, target: int) -> moderngl.Program:
             set_draw_state(self.ctx, draw.item)
-            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes)
+            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, target)
 
         return self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                       draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> int:
         """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
-        program = self._depth_program(strategy)
+        programs = {target: self._depth_program(target) for target in strategy_targets(strategy)}
 
         def set_uniform(name: str, value) -> None:
-            program[name].value = value
+            for program in programs.values():
+                program[name].value = value
 
-        def bind(draw: CaptureDraw) -> moderngl.Program:
+        def bind(draw: CaptureDraw, target: int) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            program["u_model"].value = gl_matrix(draw.item.world)
-            return program
+            programs[target]["u_model"].value = gl_matrix(draw.item.world)
+            return programs[target]
 
         return self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True,
                             backface=False)
 
-    def _depth_program(self, strategy: str) -> moderngl.Program:
-        if strategy not in self._depth_programs:
-            target = STRATEGY_TARGET[strategy]
-            self._depth_programs[strategy] = load_program(
+    def _depth_program(self, target: int) -> moderngl.Program:
+        if target not in self._depth_programs:
+            self._depth_programs[target] = load_program(
                 self.ctx, "mesh_transform.vert", "shadow_depth.frag",
-                geometry="probe_capture.geom" if target == TARGET_GS else None,
+                geometry="probe_capture.geom" if target in GS_TARGETS else None,
                 defines={"CAPTURE_TARGET": target}, extensions=capture_extensions(target))
-        return self._depth_programs[strategy]
+        return self._depth_programs[target]
 
     def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
                 backface: bool = True) -> int:
-        """set_uniform(name, value) sets a uniform of the pass; bind(draw) readies a draw and
-        returns its program."""
+        """set_uniform(name, value) sets a uniform of the pass; bind(draw, target) readies a draw
+        and returns its program for that capture target."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
@@ -133,7 +138,8 @@ class CubeCapture:
         single_sided = np.array([not d.item.double_sided for d in draws])
         clustered = cluster_masks(draw_models(draws), [d.geometry for d in draws], single_sided, position, near, far,
                                   sum(1 << f for f in faces), culling, backface)
-        plan = plan_capture(clustered, faces, layered=strategy != "multipass", instanced=strategy == "instanced")
+        plan = plan_capture(clustered, faces, layered=strategy != "multipass", instanced=strategy == "instanced",
+                            split_one_face=strategy == "gs")
         if not plan.calls:
             return 0
         commands = self._command_buffer(plan.commands)
@@ -153,7 +159,7 @@ class CubeCapture:
                 ctx.viewport = (0, 0, raster_side, raster_side)
                 set_uniform("u_viewProj", gl_matrix(view_projections[face]))
             draw = draws[call.draw]
-            program = bind(draw)
+            program = bind(draw, TARGET_GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
             draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         return plan.face_draws

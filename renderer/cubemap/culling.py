@@ -11,7 +11,9 @@ so a draw costs one GL call however finely it is culled:
   per face (six passes)  runs of the clusters whose mask has bit f, one call per (face, draw);
   layered (gs, instanced) runs of clusters with equal masks, baseInstance = the mask (read by the
                           shaders as gl_BaseInstanceARB), instanceCount = 1 (gs) or the number of
-                          faces in the mask (instanced), one call per draw.
+                          faces in the mask (instanced), one call per draw; for gs, one call per
+                          stretch of runs that reach one face or several, since one-face runs
+                          have a lighter geometry shader.
 Commands keep the triangles' order, so every face sees its triangles in one order whichever way
 they are submitted.
 """
@@ -38,6 +40,7 @@ class Call:
     first: int
     count: int
     face: int | None = None  # the face of a per-face pass, None for layered calls
+    one_face: bool = False  # every command's mask holds a single face (split out for gs only)
 
 
 @dataclass
@@ -118,15 +121,16 @@ def merge_runs(draw: np.ndarray, first: np.ndarray, count: np.ndarray, key: np.n
     return draw[starts], first[starts], np.add.reduceat(count, starts), key[starts]
 
 
-def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool) -> CapturePlan:
+def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool, split_one_face: bool = False) -> CapturePlan:
     """Commands and calls for cluster_masks' output `clustered`, for six passes (`layered` False,
-    face by face in `faces` order) or one layered pass."""
+    face by face in `faces` order) or one layered pass (calls split where runs change between
+    one face and several with `split_one_face`)."""
     draw, first, count, masks = clustered
     blocks: list[np.ndarray] = []
     calls: list[Call] = []
     total = 0
 
-    def add(block_draw, block_first, block_count, instances, base_instance, face) -> None:
+    def add(block_draw, block_first, block_count, instances, base_instance, face, one_face) -> None:
         nonlocal total
         block = np.empty((block_draw.size, COMMAND_WORDS), np.uint32)
         block[:, 0] = 3 * block_count
@@ -134,9 +138,12 @@ def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool
         block[:, 2] = 3 * block_first
         block[:, 3] = 0
         block[:, 4] = base_instance
-        starts = np.flatnonzero(np.diff(block_draw, prepend=-1))
+        new_call = np.ones(block_draw.size, bool)
+        new_call[1:] = (block_draw[1:] != block_draw[:-1]) | (one_face[1:] != one_face[:-1])
+        starts = np.flatnonzero(new_call)
         ends = np.append(starts[1:], block_draw.size)
-        calls.extend(Call(int(block_draw[s]), total + int(s), int(e - s), face) for s, e in zip(starts, ends))
+        calls.extend(Call(int(block_draw[s]), total + int(s), int(e - s), face, bool(one_face[s]))
+                     for s, e in zip(starts, ends))
         blocks.append(block)
         total += block_draw.size
 
@@ -144,12 +151,13 @@ def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool
         keep = masks != 0
         run_draw, run_first, run_count, run_mask = merge_runs(draw[keep], first[keep], count[keep], masks[keep])
         faces_in_mask = ((run_mask[:, None] & FACE_BITS) != 0).sum(axis=1)
-        add(run_draw, run_first, run_count, faces_in_mask if instanced else 1, run_mask, None)
+        one_face = (faces_in_mask == 1) if split_one_face else np.zeros(run_draw.size, bool)
+        add(run_draw, run_first, run_count, faces_in_mask if instanced else 1, run_mask, None, one_face)
     else:
         for face in faces:
             keep = (masks & (1 << face)) != 0
             run_draw, run_first, run_count, _ = merge_runs(draw[keep], first[keep], count[keep], np.zeros(int(keep.sum()), np.int64))
-            add(run_draw, run_first, run_count, 1, 0, face)
+            add(run_draw, run_first, run_count, 1, 0, face, np.zeros(run_draw.size, bool))
     face_draws = sum(np.unique(draw[(masks & (1 << f)) != 0]).size for f in range(6))
     commands = np.concatenate(blocks) if blocks else np.empty((0, COMMAND_WORDS), np.uint32)
     return CapturePlan(commands, calls, face_draws)

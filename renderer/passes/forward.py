@@ -21,13 +21,15 @@ from ..options import REFLECTION_MODES
 TARGET_FRAME = 0  # also six-pass capture: u_viewProj
 TARGET_GS = 1
 TARGET_INSTANCED = 2
+TARGET_GS_ONE_FACE = 3  # the geometry shader for runs that reach a single face
+GS_TARGETS = (TARGET_GS, TARGET_GS_ONE_FACE)
 LAYER_EXTENSION = ("GL_ARB_shader_viewport_layer_array",)  # gl_Layer in a vertex shader
 DRAW_PARAMETERS_EXTENSION = ("GL_ARB_shader_draw_parameters",)  # gl_BaseInstanceARB: a capture run's face mask
 
 
 def capture_extensions(target: int) -> tuple[str, ...]:
     """The GLSL extensions a mesh program for `target` needs."""
-    return {TARGET_GS: DRAW_PARAMETERS_EXTENSION,
+    return {TARGET_GS: DRAW_PARAMETERS_EXTENSION, TARGET_GS_ONE_FACE: DRAW_PARAMETERS_EXTENSION,
             TARGET_INSTANCED: DRAW_PARAMETERS_EXTENSION + LAYER_EXTENSION}.get(target, ())
 
 
@@ -131,7 +133,7 @@ class ForwardPrograms:
             }
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "mesh_forward.frag",
-                geometry="probe_capture.geom" if target == TARGET_GS else None,
+                geometry="probe_capture.geom" if target in GS_TARGETS else None,
                 defines=defines, extensions=capture_extensions(target))
             self._init_samplers(self._programs[key])
         return self._programs[key]
@@ -155,16 +157,17 @@ class ForwardPrograms:
 
 class ForwardPass:
     """The forward programs of one pass (target, reflection mode, lighting, debug view): one
-    variant per set of bound material textures, each given the pass's environment and uniforms
-    (set) when first used."""
+    variant per set of bound material textures (and, in geometry-shader captures, per GS target),
+    each given the pass's environment and uniforms (set) when first used."""
 
     def __init__(self, programs: ForwardPrograms, env: Environment, target: int, reflections: str, lighting: str,
                  debug: str | None = None):
         self._programs = programs
         self._env = env
-        self._key = (target, reflections, lighting, debug)
+        self._target = target
+        self._mode = (reflections, lighting, debug)
         self._uniforms: dict[str, object] = {}
-        self._variants: dict[int, moderngl.Program] = {}
+        self._variants: dict[tuple[int, int], moderngl.Program] = {}
 
     def set(self, name: str, value) -> None:
         """A uniform for every variant of the pass (a view-projection, a face's matrices)."""
@@ -172,19 +175,20 @@ class ForwardPass:
         for program in self._variants.values():
             _set(program, name, value)
 
-    def program(self, textures: int) -> moderngl.Program:
-        if textures not in self._variants:
-            program = self._programs.get(*self._key, textures=textures)
+    def program(self, textures: int, target: int | None = None) -> moderngl.Program:
+        key = (self._target if target is None else target, textures)
+        if key not in self._variants:
+            program = self._programs.get(key[0], *self._mode, textures=key[1])
             bind_environment(program, self._env)
             for name, value in self._uniforms.items():
                 _set(program, name, value)
-            self._variants[textures] = program
-        return self._variants[textures]
+            self._variants[key] = program
+        return self._variants[key]
 
     def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: "DummyTextures",
-             probes: list[ProbeBinding]) -> moderngl.Program:
+             probes: list[ProbeBinding], target: int | None = None) -> moderngl.Program:
         """The item's program, with its model matrix, material and probes set."""
-        program = self.program(material_texture_mask(item.material, textures))
+        program = self.program(material_texture_mask(item.material, textures), target)
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
         return program
 
