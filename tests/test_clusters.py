@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from renderer.cubemap.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
-from renderer.cubemap.culling import backfacing, normal_transforms, world_spheres
+from renderer.cubemap.culling import backfacing, normal_transforms, plan_capture, world_spheres
 from renderer.scene.shapes import sphere
 
 
@@ -44,3 +44,41 @@ def test_backfacing_clusters_hold_only_triangles_that_face_away():
         assert np.all(away[first:first + count])
     culled_triangles = clusters.count[culled].sum()
     assert culled_triangles > 0.25 * indices.shape[0], "about half the sphere faces away"
+
+
+def covered(commands: np.ndarray, calls, face_bit: int | None = None) -> list[tuple[int, int]]:
+    """(draw, triangle) in submission order for the calls' commands (those whose baseInstance
+    mask has face_bit, when given)."""
+    out = []
+    for call in calls:
+        for first, count, mask in commands[call.first:call.first + call.count][:, [2, 0, 4]]:
+            if face_bit is None or mask & face_bit:
+                out += [(call.draw, t) for t in range(first // 3, (first + count) // 3)]
+    return out
+
+
+def test_plan_submits_each_faces_triangles_once_in_order_for_every_strategy():
+    """Random cluster masks: six passes and the layered pass send face f exactly the triangles
+    of the clusters whose mask has bit f, in draw then triangle order, as few merged runs."""
+    rng = np.random.default_rng(7)
+    counts = rng.integers(1, 40, size=(3, 12))
+    draw = np.repeat(np.arange(3), 12)
+    first = np.concatenate([np.concatenate([[0], np.cumsum(c)[:-1]]) for c in counts])
+    count = counts.ravel()
+    masks = rng.choice([0, 1, 2, 3, 16, 48, 63], size=draw.size)
+    per_face = plan_capture((draw, first, count, masks), range(6), layered=False, instanced=False)
+    layered = plan_capture((draw, first, count, masks), range(6), layered=True, instanced=True, split_one_face=True)
+    for f in range(6):
+        expected = [(int(d), t) for d, a, n, m in zip(draw, first, count, masks) if m & (1 << f) for t in range(a, a + n)]
+        assert covered(per_face.commands, [c for c in per_face.calls if c.face == f]) == expected
+        assert covered(layered.commands, layered.calls, 1 << f) == expected
+    # instanced commands draw one instance per face of their mask; one-face calls hold only such runs
+    faces_in = [bin(int(m)).count("1") for m in layered.commands[:, 4]]
+    assert list(layered.commands[:, 1]) == faces_in
+    for call in layered.calls:
+        assert call.one_face == all(n == 1 for n in faces_in[call.first:call.first + call.count])
+    # adjacent clusters with one mask are one command
+    assert all(layered.commands[k, 4] != layered.commands[k + 1, 4] or layered.commands[k, 2] + layered.commands[k, 0]
+               != layered.commands[k + 1, 2] for k in range(len(layered.commands) - 1)
+               if not any(c.first + c.count == k + 1 for c in layered.calls))
+    assert per_face.face_draws == sum(len({int(d) for d, m in zip(draw, masks) if m & (1 << f)}) for f in range(6))

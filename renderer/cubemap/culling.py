@@ -55,8 +55,15 @@ class CapturePlan:
 def world_spheres(models: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World bounding spheres of object-space spheres under models (K, 4, 4): centre = M c,
     radius = r * largest axis scale of M."""
-    world = np.einsum("kij,kj->ki", models[:, :3, :3], centres) + models[:, :3, 3]
-    return world, radii * np.linalg.norm(models[:, :3, :3], axis=1).max(axis=1)
+    m3 = models[:, :3, :3]
+    world = transform_rows(m3.transpose(0, 2, 1), centres) + models[:, :3, 3]
+    squared_scales = m3[:, 0, :] ** 2 + m3[:, 1, :] ** 2 + m3[:, 2, :] ** 2  # |column j|^2
+    return world, radii * np.sqrt(squared_scales.max(axis=1))
+
+
+def transform_rows(matrices: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """rows[k] @ matrices[k] for (K, 3) rows and (K, 3, 3) matrices (row vectors: x' = x A)."""
+    return rows[:, 0:1] * matrices[:, 0, :] + rows[:, 1:2] * matrices[:, 1, :] + rows[:, 2:3] * matrices[:, 2, :]
 
 
 def cluster_masks(models: np.ndarray, geometries: list, single_sided: np.ndarray, position,
@@ -82,7 +89,7 @@ def cluster_masks(models: np.ndarray, geometries: list, single_sided: np.ndarray
     if backface:
         eligible = single_sided & (np.linalg.det(models[:, :3, :3]) > 0.0)
         normal_axes, widening = normal_transforms(models)
-        axes = np.einsum("kj,kji->ki", np.concatenate([c.cone_axis for c in clusters]), normal_axes[draw])
+        axes = transform_rows(normal_axes[draw], np.concatenate([c.cone_axis for c in clusters]))  # a M^-1
         culled = eligible[draw] & backfacing(centres, radii, axes, np.concatenate([c.cone_angle for c in clusters]) + widening[draw],
                                              position)
         masks[culled] = 0
@@ -105,9 +112,10 @@ def backfacing(centres: np.ndarray, radii: np.ndarray, axes: np.ndarray, cone_an
         a . v / (|a| d) > sin(alpha + asin(r / d)),
     alpha widened by CONE_MARGIN (rounding)."""
     v = centres - np.asarray(position, np.float64).reshape(3)
-    d = np.linalg.norm(v, axis=1)
+    d = np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2 + v[:, 2] ** 2)
     spread = cone_angles + CONE_MARGIN + np.arcsin(np.clip(radii / np.maximum(d, 1e-20), 0.0, 1.0))
-    facing = np.einsum("ij,ij->i", axes, v) / np.maximum(np.linalg.norm(axes, axis=1) * d, 1e-20)
+    axis_lengths = np.sqrt(axes[:, 0] ** 2 + axes[:, 1] ** 2 + axes[:, 2] ** 2)
+    facing = (axes[:, 0] * v[:, 0] + axes[:, 1] * v[:, 1] + axes[:, 2] * v[:, 2]) / np.maximum(axis_lengths * d, 1e-20)
     return (d > radii) & (spread < 0.5 * np.pi) & (facing > np.sin(np.minimum(spread, 0.5 * np.pi)))
 
 

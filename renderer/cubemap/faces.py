@@ -179,8 +179,8 @@ def spheres_visible(planes: np.ndarray, centres, radii) -> np.ndarray:
     wholly outside one plane."""
     c = np.asarray(centres, np.float64).reshape(-1, 3)
     r = np.asarray(radii, np.float64).reshape(-1)
-    distances = np.einsum("fpk,nk->fpn", planes[..., :3], c) + planes[..., 3:4]  # (6 faces, 6 planes, K)
-    return np.all(distances >= -r, axis=1)
+    distances = planes[..., :3].reshape(36, 3) @ c.T + planes[..., 3].reshape(36, 1)  # (6 faces x 6 planes, K)
+    return distances.reshape(6, 6, -1).min(axis=1) >= -r
 
 
 def texel_solid_angles(n: int) -> np.ndarray:
