@@ -1,18 +1,21 @@
 """Triangle clusters for finer per-face culling in captures, built once per mesh.
 
-A mesh's triangles are reordered so that clusters of CLUSTER_SIZE consecutive triangles are compact
-in orientation and in space: sorted by an octahedral bin of the face normal (NORMAL_BINS^2 bins),
-then by the Morton code of the centroid, and cut so that no cluster straddles two bins. Each cluster keeps a bounding sphere and a normal cone (axis a,
-half-angle alpha, all in object space). From a capture position c a cluster with centre x and
+A mesh's triangles are reordered so that clusters of at most CLUSTER_SIZE consecutive triangles
+are compact in orientation and in space: sorted by an octahedral bin of the face normal
+(NORMAL_BINS^2 bins), then by the Morton code of the centroid, and cut so that no cluster straddles
+two bins. A smaller mesh is one cluster in its own order. Each cluster keeps a bounding sphere and
+a normal cone (axis a, half-angle alpha, all in object space). From a capture position c a cluster with centre x and
 radius r is wholly back-facing when, with v = x - c, d = |v|:
     angle(a, v) + alpha + asin(r / d) < 90 deg   <=>   a . v / d > sin(alpha + asin(r / d))
 and then the rasteriser would cull all of it anyway (single-sided geometry only).
 
-What it buys on llvmpipe (bench/capture.py, measured): each run of clusters is one more draw call
-(tens of microseconds of Python and driver work) and sorting by normal costs vertex reuse, so only
-meshes of MIN_CLUSTERED_TRIANGLES or more are clustered: on the showcase (16k-triangle spheres, a
-9k statue) the `gs` capture gets about 10 % faster and the others are unchanged; the stress
-scene's 2k-triangle objects stay culled per object, where clustering them measured 10 % slower.
+What it buys (bench/capture.py, llvmpipe): the clusters of every draw are culled together in numpy
+and their surviving runs are submitted as one indirect multi-draw per object (culling.py), so a
+finer split costs no extra draw calls. Meshes of MIN_CLUSTERED_TRIANGLES or more are clustered;
+for the stress scene's probe a third of its 316k triangles is culled before the vertex shader
+(back-facing cones and clusters outside every face), and nearly every surviving run reaches a
+single face, which the `gs` strategy draws with its lighter one-face geometry shader. Cluster sizes
+of 128, 256 and 512 triangles measured within noise of each other.
 """
 
 from __future__ import annotations
