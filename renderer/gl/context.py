@@ -23,6 +23,9 @@ GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x884F
 GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x8515
 
 REQUIRED_GL_VERSION = 430
+# gl_Layer from the vertex shader (instanced capture, cube fills) and gl_BaseInstanceARB (a capture
+# run's face mask in layered captures)
+REQUIRED_EXTENSIONS = ("GL_ARB_shader_viewport_layer_array", "GL_ARB_shader_draw_parameters")
 GL_OBJECT_KINDS = ("Buffer", "Texture", "Framebuffer", "Renderbuffer", "VertexArray", "Program", "Shader", "Query", "Sampler")
 
 
@@ -46,6 +49,11 @@ def create_gl_context(device_index: int | None = None) -> moderngl.Context:
         ctx = moderngl.create_context(**kwargs)
     except Exception as exc:  # the driver's own message is the useful part
         raise GLFailure(f"cannot create an EGL OpenGL {REQUIRED_GL_VERSION // 100}.{REQUIRED_GL_VERSION % 100 // 10} context: {exc}") from exc
+    missing = [name for name in REQUIRED_EXTENSIONS if name not in ctx.extensions]
+    if missing:
+        renderer = ctx.info.get("GL_RENDERER", "unknown")
+        ctx.release()
+        raise GLFailure(f"the OpenGL driver ({renderer}) lacks {', '.join(missing)}")
     ctx.gc_mode = "context_gc"
     raw = RawGL.get()
     raw.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)
