@@ -29,8 +29,9 @@ from .gpu_scene import GpuScene
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions, RenderOptions
 from .passes.debug import ProbeBoxesPass
-from .passes.forward import (SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures, Environment, ForwardPass,
-                             ForwardPrograms, ShadowInfo, gl_matrix, material_texture_mask)
+from .passes.forward import (MAX_LIGHTS, MAX_POINT_SHADOWS, SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures,
+                             Environment, ForwardPass, ForwardPrograms, ShadowInfo, gl_matrix, material_texture_mask,
+                             pack_lights)
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
@@ -301,13 +302,15 @@ class RenderEngine:
 
     def _prepare_programs(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str) -> None:
         """Compile what this frame needs before its clock starts (frame_ms excludes compilation):
-        a variant per set of material textures the frame's items bind."""
+        a variant per set of material textures the frame's items bind, for its lights and shadows."""
+        lights = pack_lights(frame.lights, *self._shadowed_lights(frame)).layout
         for textures in self._texture_sets(loaded, frame):
-            self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures)
+            self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
+                             lights)
             if options.reflections in PROBE_MODES:
                 for mode in {"sky", options.reflections}:
                     for program_target in strategy_targets(strategy):
-                        self.forward.get(program_target, mode, options.lighting, textures=textures)
+                        self.forward.get(program_target, mode, options.lighting, textures=textures, lights=lights)
 
     @staticmethod
     def _texture_sets(loaded: LoadedScene, frame: SceneFrame) -> set[int]:
@@ -332,10 +335,11 @@ class RenderEngine:
         target = CubeTarget(self.ctx, AUTO_MEASURE_FACE_SIZE, "auto-strategy")
         env = self._environment(loaded, frame, position, None)
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
+        lights = env.packed_lights().layout
         for strategy in STRATEGIES:
             for textures in self._texture_sets(loaded, frame):
                 for program_target in strategy_targets(strategy):
-                    self.forward.get(program_target, "sky", lighting, textures=textures)
+                    self.forward.get(program_target, "sky", lighting, textures=textures, lights=lights)
 
         def run(strategy: str) -> None:
             self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)
@@ -353,19 +357,28 @@ class RenderEngine:
                            sky_sh=loaded.sky.sh, shadow=shadows.distant, eye=np.asarray(eye, np.float32),
                            point_shadows=shadows.points, dummy=self.dummy)
 
-    def _shadows(self, frame: SceneFrame, loaded: LoadedScene, strategy: str) -> FrameShadows:
-        """The first DistantLight's shadow map and the first SphereLights' shadow cubes."""
-        shadows = FrameShadows()
+    @staticmethod
+    def _shadowed_lights(frame: SceneFrame) -> tuple[int | None, list[int]]:
+        """Which lights cast shadows in this frame: the first DistantLight (index or None) and the
+        first MAX_POINT_SHADOWS SphereLights, all among the first MAX_LIGHTS lights."""
         if not frame.items:
-            return shadows
-        index = next((k for k, light in enumerate(frame.lights[:16]) if light.type == "distant"), None)
+            return None, []
+        lights = list(enumerate(frame.lights[:MAX_LIGHTS]))
+        distant = next((k for k, light in lights if light.type == "distant"), None)
+        return distant, [k for k, light in lights if light.type == "sphere"][:MAX_POINT_SHADOWS]
+
+    def _shadows(self, frame: SceneFrame, loaded: LoadedScene, strategy: str) -> FrameShadows:
+        """The shadowed DistantLight's shadow map and the shadowed SphereLights' shadow cubes."""
+        shadows = FrameShadows()
+        index, spheres = self._shadowed_lights(frame)
         if index is not None:
             view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
             self.shadow.render(view_projection, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items])
             shadows.distant = ShadowInfo(index, self.shadow.depth, view_projection, texel)
-        if any(light.type == "sphere" for light in frame.lights[:16]):
+        if spheres:
             draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]
-            shadows.points = self.point_shadows.render(strategy, frame.lights, draws, frame.bounds_min, frame.bounds_max)
+            shadows.points = self.point_shadows.render(strategy, frame.lights, spheres, draws, frame.bounds_min,
+                                                       frame.bounds_max)
         return shadows
 
     def _capture_probes(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,

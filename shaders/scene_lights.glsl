@@ -4,24 +4,23 @@
 //            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
 //   rect:    a one-sided Lambertian emitter approximated at its centre:
 //            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
-// Lights arrive grouped by type (renderer/passes/forward.py pack_lights): distant lights in
-// [0, u_distantEnd), sphere lights in [u_distantEnd, u_sphereEnd), rect lights in
-// [u_sphereEnd, u_lightCount), shadowed lights first in their group, and each group has its own
-// loop, so a type the scene lacks costs nothing (a rasteriser that runs both sides of a branch
-// under a mask, as llvmpipe does, would otherwise shade every type for every light).
-// The first u_distantShadows (0 or 1) distant lights cast a shadow through u_shadowMap (bilinear
-// 2 x 2 PCF); the first u_pointShadows sphere lights through the shadow cubes u_pointShadow[k].
+// Lights arrive grouped by type (renderer/passes/forward.py pack_lights), shadowed lights first
+// in their group: LIGHTS_DISTANT distant lights from index 0, then LIGHTS_SPHERE sphere lights,
+// then LIGHTS_RECT rect lights. The counts are compiled in (one program variant per layout), so
+// every loop unrolls with constant indices and a type the scene lacks costs nothing: llvmpipe runs
+// both sides of a branch under a mask, and a loop with a uniform bound there cost more than the
+// light it shades (measured).
+// The first DISTANT_SHADOWS (0 or 1) distant lights cast a shadow through u_shadowMap (bilinear
+// 2 x 2 PCF); the first POINT_SHADOWS sphere lights through the shadow cubes u_pointShadow[k].
 #define MAX_LIGHTS 16
+#define SPHERE_LIGHTS_BEGIN LIGHTS_DISTANT
+#define RECT_LIGHTS_BEGIN (LIGHTS_DISTANT + LIGHTS_SPHERE)
 
-uniform int u_lightCount;
-uniform int u_distantEnd;
-uniform int u_sphereEnd;
 uniform vec3 u_lightPos[MAX_LIGHTS];
 uniform vec3 u_lightDir[MAX_LIGHTS];       // the way light travels
 uniform vec3 u_lightRadiance[MAX_LIGHTS];
 uniform vec3 u_lightSize[MAX_LIGHTS];      // sphere: (r, -, -), rect: (w, h, -)
 uniform vec2 u_lightResponse[MAX_LIGHTS];  // UsdLux inputs:diffuse, inputs:specular multipliers
-uniform int u_distantShadows;              // 1: light 0 is shadowed through u_shadowMap
 uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
 uniform float u_shadowTexelWorld;          // one shadow texel in world units
@@ -29,7 +28,6 @@ uniform float u_shadowTexelWorld;          // one shadow texel in world units
 // SphereLight shadow cubes (renderer/passes/point_shadow.py), slot k for sphere light k
 // (units set with glProgramUniform1iv: renderer/gl/context.py set_sampler_units)
 #define MAX_POINT_SHADOWS 4
-uniform int u_pointShadows;
 uniform samplerCubeShadow u_pointShadow[MAX_POINT_SHADOWS];
 uniform vec3 u_pointShadowRange[MAX_POINT_SHADOWS];    // near, far, one texel at unit distance
 
@@ -75,38 +73,42 @@ vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha, vec2 respo
 }
 
 vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
+    // no `continue` in these loops: with it the compiler keeps them as loops instead of unrolling
     vec3 total = vec3(0.0);
     float alpha = max(m.roughness * m.roughness, 0.002);
-    for (int i = 0; i < u_distantEnd; ++i) {
+    for (int i = 0; i < LIGHTS_DISTANT; ++i) {
         vec3 L = -u_lightDir[i];
         float NoL = dot(N, L);
-        if (NoL <= 0.0) continue;
-        vec3 E = u_lightRadiance[i];
-        if (i < u_distantShadows) E *= distantShadow(P, N, L);
-        total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+        if (NoL > 0.0) {
+            vec3 E = u_lightRadiance[i];
+            if (i < DISTANT_SHADOWS) E *= distantShadow(P, N, L);
+            total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+        }
     }
-    for (int i = u_distantEnd; i < u_sphereEnd; ++i) {
+    for (int i = SPHERE_LIGHTS_BEGIN; i < RECT_LIGHTS_BEGIN; ++i) {
         vec3 toLight = u_lightPos[i] - P;
         float d2 = max(dot(toLight, toLight), 1e-8);
         float d = sqrt(d2);
         vec3 L = toLight / d;
         float NoL = dot(N, L);
-        if (NoL <= 0.0) continue;
-        float r = u_lightSize[i].x;
-        vec3 E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
-        int slot = i - u_distantEnd;
-        if (slot < u_pointShadows) E *= pointShadow(slot, P, N, u_lightPos[i]);
-        total += brdfTerm(m, N, V, L, saturate(alpha + r / (2.0 * d)), u_lightResponse[i]) * E * NoL;
+        if (NoL > 0.0) {
+            float r = u_lightSize[i].x;
+            vec3 E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
+            int slot = i - SPHERE_LIGHTS_BEGIN;
+            if (slot < POINT_SHADOWS) E *= pointShadow(slot, P, N, u_lightPos[i]);
+            total += brdfTerm(m, N, V, L, saturate(alpha + r / (2.0 * d)), u_lightResponse[i]) * E * NoL;
+        }
     }
-    for (int i = u_sphereEnd; i < u_lightCount; ++i) {
+    for (int i = RECT_LIGHTS_BEGIN; i < RECT_LIGHTS_BEGIN + LIGHTS_RECT; ++i) {
         vec3 toLight = u_lightPos[i] - P;
         float d2 = max(dot(toLight, toLight), 1e-8);
         vec3 L = toLight / sqrt(d2);
         float NoL = dot(N, L);
-        if (NoL <= 0.0) continue;
-        float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);
-        vec3 E = u_lightRadiance[i] * (u_lightSize[i].x * u_lightSize[i].y * cosEmitter / d2);
-        total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+        if (NoL > 0.0) {
+            float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);
+            vec3 E = u_lightRadiance[i] * (u_lightSize[i].x * u_lightSize[i].y * cosEmitter / d2);
+            total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+        }
     }
     return total;
 }

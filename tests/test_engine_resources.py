@@ -25,7 +25,9 @@ def test_evicting_a_scene_releases_every_gl_object_it_made(engine):
     room = str(SCENES / "mirror_room.usda")
     options = RenderOptions(width=64, height=36, probe_size=16)
     engine.evict(showcase)  # other tests may have left it in the cache
-    engine.render(room, options)  # programs, frame targets and shadow cubes exist from here on
+    engine.render(room, options)  # frame targets and shadow cubes exist from here on
+    engine.render(showcase, options)  # and the showcase's shader variants, kept by the engine for any scene
+    engine.evict(showcase)
     before = engine.live_gl_objects()
     engine.render(showcase, options)
     assert engine.live_gl_objects() > before

@@ -92,6 +92,10 @@ class Environment:
     point_shadows: list = field(default_factory=list)  # point_shadow.PointShadow per shadowed SphereLight
     dummy: "DummyTextures" = field(default=None)
 
+    def packed_lights(self) -> "PackedLights":
+        return pack_lights(self.lights, self.shadow.light_index if self.shadow is not None else None,
+                           [s.light_index for s in self.point_shadows])
+
 
 class DummyTextures:
     """Textures every pass binds: the environment BRDF table, and valid stand-ins for unused
@@ -119,10 +123,12 @@ class ForwardPrograms:
         self._programs: dict[tuple, moderngl.Program] = {}
 
     def get(self, target: int, reflections: str, lighting: str, debug: str | None = None,
-            textures: int = 0) -> moderngl.Program:
+            textures: int = 0, lights: "LightLayout | None" = None) -> moderngl.Program:
         """debug "weights" or "coverage" replaces the shaded colour with that view (frames only);
-        `textures` is the set of material texture slots compiled in (material_texture_mask)."""
-        key = (target, reflections, lighting, debug, textures)
+        `textures` is the set of material texture slots compiled in (material_texture_mask) and
+        `lights` the light layout (pack_lights; None: no lights)."""
+        lights = lights or LightLayout()
+        key = (target, reflections, lighting, debug, textures, lights)
         if key not in self._programs:
             defines = {
                 "CAPTURE_TARGET": target,
@@ -130,6 +136,7 @@ class ForwardPrograms:
                 "LIGHTING_PROBES": lighting == "lights+probes",
                 "DEBUG_VIEW": SHADER_DEBUG_VIEWS.get(debug, 0),
                 "MATERIAL_TEXTURES": textures,
+                **lights.defines(),
             }
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "mesh_forward.frag",
@@ -164,6 +171,7 @@ class ForwardPass:
                  debug: str | None = None):
         self._programs = programs
         self._env = env
+        self._lights = env.packed_lights().layout
         self._target = target
         self._mode = (reflections, lighting, debug)
         self._uniforms: dict[str, object] = {}
@@ -178,7 +186,7 @@ class ForwardPass:
     def program(self, textures: int, target: int | None = None) -> moderngl.Program:
         key = (self._target if target is None else target, textures)
         if key not in self._variants:
-            program = self._programs.get(key[0], *self._mode, textures=key[1])
+            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights)
             bind_environment(program, self._env)
             for name, value in self._uniforms.items():
                 _set(program, name, value)
@@ -235,36 +243,48 @@ def _set_array(program: moderngl.Program, name: str, values: list, length: int, 
 class PackedLights:
     """The first MAX_LIGHTS lights in the order scene_lights.glsl reads them: grouped distant,
     sphere, rect, with the shadowed distant light first and the shadowed sphere lights first in
-    shadow-slot order."""
+    shadow-slot order; `layout` is what the shader compiles in."""
 
     lights: list[Light]
-    distant_end: int
-    sphere_end: int
-    shadow: ShadowInfo | None  # of lights[0]
-    point_shadows: list  # point_shadow.PointShadow of lights[distant_end + k]
+    shadow_index: int | None  # the shadowed distant light (lights[0]), an index into the unpacked list
+    point_shadow_indices: list[int]  # the shadowed sphere lights, slot k = lights[layout.distant + k]
+    layout: "LightLayout"
 
 
-def pack_lights(env: Environment) -> PackedLights:
-    indices = range(min(len(env.lights), MAX_LIGHTS))
-    shadow = env.shadow if env.shadow is not None and env.shadow.light_index in indices else None
-    point_shadows = [s for s in env.point_shadows if s.light_index in indices][:MAX_POINT_SHADOWS]
-    first = ([shadow.light_index] if shadow else []) + [s.light_index for s in point_shadows]
+@dataclass(frozen=True)
+class LightLayout:
+    """Light counts per type and shadow counts, compiled into a forward program."""
+
+    distant: int = 0
+    sphere: int = 0
+    rect: int = 0
+    distant_shadows: int = 0  # 0 or 1
+    point_shadows: int = 0
+
+    def defines(self) -> dict[str, int]:
+        return {"LIGHTS_DISTANT": self.distant, "LIGHTS_SPHERE": self.sphere, "LIGHTS_RECT": self.rect,
+                "DISTANT_SHADOWS": self.distant_shadows, "POINT_SHADOWS": self.point_shadows}
+
+
+def pack_lights(lights: list[Light], shadow_index: int | None, point_shadow_indices: list[int]) -> PackedLights:
+    """Pack `lights` given which of them cast shadows (a distant light, sphere lights in slot order)."""
+    indices = range(min(len(lights), MAX_LIGHTS))
+    shadow_index = shadow_index if shadow_index in indices else None
+    point_shadow_indices = [k for k in point_shadow_indices if k in indices][:MAX_POINT_SHADOWS]
+    first = ([shadow_index] if shadow_index is not None else []) + point_shadow_indices
 
     def group(kind: str) -> list[int]:
-        return [k for k in first if env.lights[k].type == kind] + [k for k in indices if env.lights[k].type == kind and k not in first]
+        return [k for k in first if lights[k].type == kind] + [k for k in indices if lights[k].type == kind and k not in first]
 
     distant, sphere, rect = group("distant"), group("sphere"), group("rect")
-    return PackedLights([env.lights[k] for k in distant + sphere + rect], len(distant), len(distant) + len(sphere),
-                        shadow, point_shadows)
+    layout = LightLayout(len(distant), len(sphere), len(rect), int(shadow_index is not None), len(point_shadow_indices))
+    return PackedLights([lights[k] for k in distant + sphere + rect], shadow_index, point_shadow_indices, layout)
 
 
 def bind_environment(program: moderngl.Program, env: Environment) -> None:
     """Lights, sky, shadow and eye: the uniforms that stay fixed for a whole pass."""
-    packed = pack_lights(env)
+    packed = env.packed_lights()
     lights = packed.lights
-    _set(program, "u_lightCount", len(lights))
-    _set(program, "u_distantEnd", packed.distant_end)
-    _set(program, "u_sphereEnd", packed.sphere_end)
     _set_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
     _set_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
     _set_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
@@ -275,18 +295,18 @@ def bind_environment(program: moderngl.Program, env: Environment) -> None:
     env.sky_cube.use(UNIT_SKY)
     _set(program, "u_skyLevels", float(env.sky_levels))
     _set_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], 9, (0.0, 0.0, 0.0))
-    _set(program, "u_distantShadows", int(packed.shadow is not None))
-    if packed.shadow is not None:
-        packed.shadow.texture.use(UNIT_SHADOW)
-        _set(program, "u_shadowViewProj", gl_matrix(packed.shadow.view_projection))
-        _set(program, "u_shadowTexelWorld", packed.shadow.texel_world)
+    if packed.shadow_index is not None:
+        env.shadow.texture.use(UNIT_SHADOW)
+        _set(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
+        _set(program, "u_shadowTexelWorld", env.shadow.texel_world)
     else:
         env.dummy.shadow.use(UNIT_SHADOW)
-    _set(program, "u_pointShadows", len(packed.point_shadows))
+    by_light = {s.light_index: s for s in env.point_shadows}
+    point_shadows = [by_light[k] for k in packed.point_shadow_indices]
     for slot in range(MAX_POINT_SHADOWS):
-        cube = packed.point_shadows[slot].cube if slot < len(packed.point_shadows) else env.dummy.shadow_cube
+        cube = point_shadows[slot].cube if slot < len(point_shadows) else env.dummy.shadow_cube
         cube.use(UNIT_POINT_SHADOW0 + slot)
-    _set_array(program, "u_pointShadowRange", [(s.near, s.far, s.texel_world) for s in packed.point_shadows],
+    _set_array(program, "u_pointShadowRange", [(s.near, s.far, s.texel_world) for s in point_shadows],
                MAX_POINT_SHADOWS, (0.05, 1.0, 0.0))
     _set(program, "u_eye", tuple(float(v) for v in env.eye))
 

@@ -13,8 +13,7 @@ import numpy as np
 from ..cubemap.capture import CaptureDraw, CubeCapture
 from ..gl.framebuffer import CubeTarget
 from ..scene.types import Light
-
-MAX_POINT_SHADOWS = 4
+from .forward import MAX_POINT_SHADOWS
 POINT_SHADOW_SIZE = 512
 POINT_SHADOW_NEAR = 0.05  # scene units
 
@@ -35,9 +34,10 @@ class PointShadowPass:
         self.size = size
         self.targets: list[CubeTarget] = []
 
-    def render(self, strategy: str, lights: list[Light], draws: list[CaptureDraw], bounds_min, bounds_max) -> list[PointShadow]:
-        """A shadow cube for each of the first MAX_POINT_SHADOWS sphere lights (of the first 16 lights)."""
-        spheres = [(k, light) for k, light in enumerate(lights[:16]) if light.type == "sphere"][:MAX_POINT_SHADOWS]
+    def render(self, strategy: str, lights: list[Light], indices: list[int], draws: list[CaptureDraw], bounds_min,
+               bounds_max) -> list[PointShadow]:
+        """A shadow cube for each sphere light lights[k], k in `indices` (at most MAX_POINT_SHADOWS)."""
+        spheres = [(k, lights[k]) for k in indices[:MAX_POINT_SHADOWS]]
         while len(self.targets) < len(spheres):
             target = CubeTarget(self.ctx, self.size, f"point-shadow#{len(self.targets)}", with_color=False)
             target.depth.compare_func = "<="
