@@ -27,7 +27,7 @@ from .gl.framebuffer import CubeTarget, leave_framebuffers
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
-from .options import BakeOptions, RenderOptions
+from .options import PROBE_MODES, BakeOptions, RenderOptions
 from .passes.debug import ProbeBoxesPass
 from .passes.forward import (MAX_LIGHTS, MAX_POINT_SHADOWS, SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures,
                              Environment, ForwardPass, ForwardPrograms, ShadowInfo, gl_matrix, material_texture_mask,
@@ -35,11 +35,10 @@ from .passes.forward import (MAX_LIGHTS, MAX_POINT_SHADOWS, SHADER_DEBUG_VIEWS, 
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
-from .probes import ProbeSystem, composite_sky
+from .probes import ProbeSystem, composite_sky, shading_probes
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
 
-PROBE_MODES = ("probes", "parallax")
 AUTO_MEASURE_FACE_SIZE = 64
 DEFAULT_SCENE_CACHE_BYTES = 2 << 30
 WARM_UP_SCENE = """#usda 1.0
@@ -300,17 +299,24 @@ class RenderEngine:
             return next(iter(frame.cameras.values()))
         return default_camera(frame.bounds_min, frame.bounds_max)
 
-    def _prepare_programs(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str) -> None:
+    def _prepare_programs(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,
+                          probes: list | None = None) -> None:
         """Compile what this frame needs before its clock starts (frame_ms excludes compilation):
-        a variant per set of material textures the frame's items bind, for its lights and shadows."""
+        a variant per set of material textures and number of shading probes among the frame's
+        items (`probes`: the probe definitions, default the frame's), for its lights and shadows."""
         lights = pack_lights(frame.lights, *self._shadowed_lights(frame)).layout
-        for textures in self._texture_sets(loaded, frame):
+        definitions = frame.probes if probes is None else probes
+        variants = {(material_texture_mask(item.material, loaded.gpu.texture),
+                     len(shading_probes(item, definitions)) if options.reflections in PROBE_MODES else 0)
+                    for item in frame.items}
+        for textures, probe_count in variants:
             self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
-                             lights)
+                             lights, probe_count)
             if options.reflections in PROBE_MODES:
                 for mode in {"sky", options.reflections}:
                     for program_target in strategy_targets(strategy):
-                        self.forward.get(program_target, mode, options.lighting, textures=textures, lights=lights)
+                        self.forward.get(program_target, mode, options.lighting, textures=textures, lights=lights,
+                                         probes=probe_count)
 
     @staticmethod
     def _texture_sets(loaded: LoadedScene, frame: SceneFrame) -> set[int]:
@@ -449,15 +455,15 @@ class RenderEngine:
             loaded.gpu.sync(frame)
         probe = self._bake_probe(frame, options)
         strategy = self._strategy(loaded, frame, render)
-        self._prepare_programs(loaded, frame, render, strategy)
         size = options.size or (probe.resolution if options.probe is not None else 256)
+        others = [p for p in frame.probes if p.path != probe.path]
+        extra = [replace(probe, resolution=size)]
+        self._prepare_programs(loaded, frame, render, strategy, others + extra)
         render.probe_size = options.size or render.probe_size
         loaded.frame_index = 0
         self._prefilter_sky_if_needed(loaded, frame, render.reflections, force=options.mips)
         with timer.phase("capture"):
             shadows = self._shadows(frame, loaded, strategy)
-            others = [p for p in frame.probes if p.path != probe.path]
-            extra = [replace(probe, resolution=size)]
             frame_for_capture = replace(frame, probes=others)
             self._capture_probes(loaded, frame_for_capture, render, strategy, shadows, extra_probes=extra,
                                  force_mips=options.mips)

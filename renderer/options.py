@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field
 from .errors import BadOption
 
 REFLECTION_MODES = ("none", "sky", "probes", "parallax")
+PROBE_MODES = ("probes", "parallax")  # the reflection modes that read probes
 LIGHTING_MODES = ("lights", "lights+probes")
 STRATEGIES = ("gs", "instanced", "multipass", "auto")
 TONEMAPS = ("none", "aces", "reinhard")

@@ -114,27 +114,13 @@ class ProbeSystem:
             gpu.world_to_local = np.linalg.inv(np.asarray(definition.world, np.float64)).astype(np.float32)
 
     def bindings_for(self, item: DrawItem, index: int | None = None) -> list[ProbeBinding]:
-        """The probes that may shade `item`: its automatic probe alone, or the authored probes whose
-        influence reaches its bounds, highest priority first (then nearest), at most MAX_DRAW_PROBES."""
+        """The bindings of shading_probes(item, …) from target set `index` (default: the current)."""
         index = self.current if index is None else index
-        for gpu in self.probes.values():
-            if gpu.definition.automatic and gpu.definition.applies_to == item.path:
-                binding = gpu.binding(index)
-                binding.influence = None
-                return [binding]
-        candidates = []
-        for gpu in self.probes.values():
-            d = gpu.definition
-            if d.automatic:
-                continue
-            if d.bounded:
-                lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
-                if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
-                    continue
-            distance = float(np.linalg.norm(item.world_center - d.position))
-            candidates.append((-d.priority, distance, d.path, gpu))
-        candidates.sort(key=lambda c: c[:3])
-        return [gpu.binding(index) for *_, gpu in candidates[:MAX_DRAW_PROBES]]
+        chosen = shading_probes(item, [gpu.definition for gpu in self.probes.values()])
+        bindings = [self.probes[d.path].binding(index) for d in chosen]
+        if chosen and chosen[0].automatic:
+            bindings[0].influence = None
+        return bindings
 
     def run(self, strategy: str, items: list[DrawItem], geometries: dict, environment_for, textures,
             reflections: str, lighting: str, bounces: int, frame_index: int, need_sh: bool,
@@ -194,3 +180,23 @@ def composite_sky(faces: np.ndarray, sky_faces: np.ndarray) -> np.ndarray:
     out = faces.copy()
     out[..., :3] = faces[..., :3] + sky * (1.0 - faces[..., 3:4])
     return out
+
+
+def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef]:
+    """The probes that may shade `item`: its automatic probe alone, or the authored probes whose
+    influence reaches its bounds, highest priority first (then nearest), at most MAX_DRAW_PROBES."""
+    for d in definitions:
+        if d.automatic and d.applies_to == item.path:
+            return [d]
+    candidates = []
+    for d in definitions:
+        if d.automatic:
+            continue
+        if d.bounded:
+            lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
+            if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
+                continue
+        distance = float(np.linalg.norm(item.world_center - d.position))
+        candidates.append((-d.priority, distance, d.path, d))
+    candidates.sort(key=lambda c: c[:3])
+    return [d for *_, d in candidates[:MAX_DRAW_PROBES]]

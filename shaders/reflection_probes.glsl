@@ -12,7 +12,9 @@
 #define REFLECTION_PARALLAX 3
 #define MAX_DRAW_PROBES 4
 
-uniform int u_probeCount;
+// PROBE_COUNT (0 to MAX_DRAW_PROBES), the probes shading this draw, is compiled in (one program
+// variant per count): every probe loop unrolls with constant indices (llvmpipe pays more for a
+// loop with a uniform bound, or a sampler picked at run time, than for the probe it samples).
 uniform bool u_probeSpecular;   // reflective gprims reflect the probes; others only the sky's share
 uniform samplerCube u_probeCube[MAX_DRAW_PROBES];
 uniform float u_probeLevels[MAX_DRAW_PROBES];
@@ -39,24 +41,24 @@ float probeFalloff(int i, vec3 P) {
     return u_probeBlend[i] > 0.0 ? saturate(d / u_probeBlend[i]) : 1.0;
 }
 
-// weights[i] per SPEC §2's priority rule; returns the sky's remainder.
+// weights[i] per SPEC §2's priority rule; returns the sky's remainder. Probes arrive sorted by
+// priority, so a group is a run of equal priorities; each group is scaled when its first probe
+// comes, from what the groups before it left.
 float probeWeights(vec3 P, out float weights[MAX_DRAW_PROBES]) {
-    float remaining = 1.0;
-    int i = 0;
     for (int k = 0; k < MAX_DRAW_PROBES; ++k) weights[k] = 0.0;
-    while (i < u_probeCount) {
-        int group = u_probePriority[i];
-        int end = i;
-        float sum = 0.0;
-        while (end < u_probeCount && u_probePriority[end] == group) {
-            weights[end] = probeFalloff(end, P);
-            sum += weights[end];
-            ++end;
+    for (int i = 0; i < PROBE_COUNT; ++i) weights[i] = probeFalloff(i, P);
+    float remaining = 1.0;
+    float scale = 1.0;
+    for (int i = 0; i < PROBE_COUNT; ++i) {
+        if (i == 0 || u_probePriority[i] != u_probePriority[max(i - 1, 0)]) {
+            float sum = 0.0;
+            for (int k = i; k < PROBE_COUNT; ++k) {
+                if (u_probePriority[k] == u_probePriority[i]) sum += weights[k];
+            }
+            scale = sum > remaining ? remaining / sum : 1.0;
+            remaining -= sum * scale;
         }
-        float scale = sum > remaining ? remaining / sum : 1.0;
-        for (int k = i; k < end; ++k) weights[k] *= scale;
-        remaining -= sum * scale;
-        i = end;
+        weights[i] *= scale;
     }
     return max(remaining, 0.0);
 }
@@ -76,7 +78,7 @@ vec3 boxProjectedDirection(int i, vec3 P, vec3 R) {
 
 vec4 sampleProbe(int i, vec3 dir, float roughness) {
     float lod = roughness * (u_probeLevels[i] - 1.0);
-    return textureLod(u_probeCube[i], dir, lod);  // i: a loop index, dynamically uniform
+    return textureLod(u_probeCube[i], dir, lod);  // i: a constant once the probe loops unroll
 }
 
 vec3 evaluateReflection(vec3 P, vec3 R, float roughness) {
@@ -91,15 +93,14 @@ vec3 evaluateReflection(vec3 P, vec3 R, float roughness) {
     float skyWeight = probeWeights(P, weights);
     vec3 result = sky * skyWeight;
     if (!u_probeSpecular) return result;
-    for (int i = 0; i < u_probeCount; ++i) {
-        if (weights[i] <= 0.0) continue;
+    for (int i = 0; i < PROBE_COUNT; ++i) {
 #if REFLECTION_MODE == REFLECTION_PARALLAX
         vec3 dir = boxProjectedDirection(i, P, R);
 #else
         vec3 dir = R;
 #endif
         vec4 probe = sampleProbe(i, dir, roughness);
-        result += weights[i] * (probe.rgb + sky * (1.0 - probe.a));
+        if (weights[i] > 0.0) result += weights[i] * (probe.rgb + sky * (1.0 - probe.a));
     }
     return result;
 #endif
@@ -113,11 +114,10 @@ vec3 evaluateIrradiance(vec3 P, vec3 N) {
     float weights[MAX_DRAW_PROBES];
     float skyWeight = probeWeights(P, weights);
     vec3 E = skyE * skyWeight;
-    for (int i = 0; i < u_probeCount; ++i) {
-        if (weights[i] <= 0.0) continue;
+    for (int i = 0; i < PROBE_COUNT; ++i) {
         vec3 sh[9];
         for (int k = 0; k < 9; ++k) sh[k] = u_probeSH[i * 9 + k];
-        E += weights[i] * shIrradiance(sh, N);
+        if (weights[i] > 0.0) E += weights[i] * shIrradiance(sh, N);
     }
     return E;
 #else
@@ -130,7 +130,7 @@ vec3 debugProbeWeights(vec3 P) {
     float weights[MAX_DRAW_PROBES];
     float skyWeight = probeWeights(P, weights);
     vec3 color = vec3(0.15) * skyWeight;
-    for (int i = 0; i < u_probeCount; ++i) color += weights[i] * u_probeDebugColor[i];
+    for (int i = 0; i < PROBE_COUNT; ++i) color += weights[i] * u_probeDebugColor[i];
     return color;
 }
 
@@ -140,7 +140,7 @@ vec3 debugProbeCoverage(vec3 P, vec3 R) {
     float weights[MAX_DRAW_PROBES];
     probeWeights(P, weights);
     float coverage = 0.0;
-    for (int i = 0; i < u_probeCount; ++i) {
+    for (int i = 0; i < PROBE_COUNT; ++i) {
 #if REFLECTION_MODE == REFLECTION_PARALLAX
         vec3 dir = boxProjectedDirection(i, P, R);
 #else

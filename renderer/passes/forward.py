@@ -16,7 +16,7 @@ from ..gl.context import set_sampler_units
 from ..gl.shaders import load_program
 from .brdf_lut import environment_brdf_texture
 from ..scene.types import DrawItem, Light, Material
-from ..options import REFLECTION_MODES
+from ..options import PROBE_MODES, REFLECTION_MODES
 
 TARGET_FRAME = 0  # also six-pass capture: u_viewProj
 TARGET_GS = 1
@@ -123,12 +123,14 @@ class ForwardPrograms:
         self._programs: dict[tuple, moderngl.Program] = {}
 
     def get(self, target: int, reflections: str, lighting: str, debug: str | None = None,
-            textures: int = 0, lights: "LightLayout | None" = None) -> moderngl.Program:
+            textures: int = 0, lights: "LightLayout | None" = None, probes: int = 0) -> moderngl.Program:
         """debug "weights" or "coverage" replaces the shaded colour with that view (frames only);
-        `textures` is the set of material texture slots compiled in (material_texture_mask) and
-        `lights` the light layout (pack_lights; None: no lights)."""
+        `textures` is the set of material texture slots compiled in (material_texture_mask),
+        `lights` the light layout (pack_lights; None: no lights) and `probes` the number of probes
+        shading a draw (probe_variant)."""
         lights = lights or LightLayout()
-        key = (target, reflections, lighting, debug, textures, lights)
+        probes = probe_variant(reflections, probes)
+        key = (target, reflections, lighting, debug, textures, lights, probes)
         if key not in self._programs:
             defines = {
                 "CAPTURE_TARGET": target,
@@ -136,6 +138,7 @@ class ForwardPrograms:
                 "LIGHTING_PROBES": lighting == "lights+probes",
                 "DEBUG_VIEW": SHADER_DEBUG_VIEWS.get(debug, 0),
                 "MATERIAL_TEXTURES": textures,
+                "PROBE_COUNT": probes,
                 **lights.defines(),
             }
             self._programs[key] = load_program(
@@ -152,8 +155,7 @@ class ForwardPrograms:
         _set(program, "u_skyCube", UNIT_SKY)
         _set(program, "u_shadowMap", UNIT_SHADOW)
         _set(program, "u_brdfLut", UNIT_BRDF_LUT)
-        if program.get("u_probeCube", None) is not None:
-            program["u_probeCube"].value = [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)]
+        _set_array(program, "u_probeCube", [UNIT_PROBE0 + k for k in range(MAX_DRAW_PROBES)], MAX_DRAW_PROBES, 0)
         set_sampler_units(program, "u_pointShadow", [UNIT_POINT_SHADOW0 + k for k in range(MAX_POINT_SHADOWS)])
 
     def release(self) -> None:
@@ -175,7 +177,7 @@ class ForwardPass:
         self._target = target
         self._mode = (reflections, lighting, debug)
         self._uniforms: dict[str, object] = {}
-        self._variants: dict[tuple[int, int], moderngl.Program] = {}
+        self._variants: dict[tuple[int, int, int], moderngl.Program] = {}
 
     def set(self, name: str, value) -> None:
         """A uniform for every variant of the pass (a view-projection, a face's matrices)."""
@@ -183,10 +185,10 @@ class ForwardPass:
         for program in self._variants.values():
             _set(program, name, value)
 
-    def program(self, textures: int, target: int | None = None) -> moderngl.Program:
-        key = (self._target if target is None else target, textures)
+    def program(self, textures: int, target: int | None = None, probes: int = 0) -> moderngl.Program:
+        key = (self._target if target is None else target, textures, probe_variant(self._mode[0], probes))
         if key not in self._variants:
-            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights)
+            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights, probes=key[2])
             bind_environment(program, self._env)
             for name, value in self._uniforms.items():
                 _set(program, name, value)
@@ -196,9 +198,15 @@ class ForwardPass:
     def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: "DummyTextures",
              probes: list[ProbeBinding], target: int | None = None) -> moderngl.Program:
         """The item's program, with its model matrix, material and probes set."""
-        program = self.program(material_texture_mask(item.material, textures), target)
+        program = self.program(material_texture_mask(item.material, textures), target, len(probes))
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
         return program
+
+
+def probe_variant(reflections: str, probes: int) -> int:
+    """The probe count compiled into a program: the draw's (at most MAX_DRAW_PROBES) in the probe
+    reflection modes, 0 in the others, which read no probe."""
+    return min(probes, MAX_DRAW_PROBES) if reflections in PROBE_MODES else 0
 
 
 def material_texture_mask(material: Material, textures) -> int:
@@ -347,9 +355,8 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
 
 def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:
     probes = probes[:MAX_DRAW_PROBES]
-    if program.get("u_probeCount", None) is None:
+    if not probes:  # its variant (PROBE_COUNT 0) reads no probe uniform
         return
-    _set(program, "u_probeCount", len(probes))
     zero3, eye4 = (0.0, 0.0, 0.0), tuple(np.eye(4, dtype=np.float32).ravel())
     for k in range(MAX_DRAW_PROBES):
         (probes[k].cube if k < len(probes) else dummy.empty_cube).use(UNIT_PROBE0 + k)
