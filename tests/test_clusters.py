@@ -81,4 +81,3 @@ def test_plan_submits_each_faces_triangles_once_in_order_for_every_strategy():
     assert all(layered.commands[k, 4] != layered.commands[k + 1, 4] or layered.commands[k, 2] + layered.commands[k, 0]
                != layered.commands[k + 1, 2] for k in range(len(layered.commands) - 1)
                if not any(c.first + c.count == k + 1 for c in layered.calls))
-    assert per_face.face_draws == sum(len({int(d) for d, m in zip(draw, masks) if m & (1 << f)}) for f in range(6))

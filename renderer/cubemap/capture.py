@@ -85,18 +85,18 @@ class CubeCapture:
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
-                lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> int:
-        """Clear and render `faces` of `target` shaded; returns the number of (object, face) draws."""
+                lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> None:
+        """Clear and render `faces` of `target` shaded."""
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
 
         def bind(draw: CaptureDraw, target: int) -> moderngl.Program:
             set_draw_state(self.ctx, draw.item)
             return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, target)
 
-        return self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
+        self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
-                      draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> int:
+                      draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> None:
         """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
         programs = {target: self._depth_program(target) for target in strategy_targets(strategy)}
 
@@ -109,8 +109,7 @@ class CubeCapture:
             programs[target]["u_model"].value = gl_matrix(draw.item.world)
             return programs[target]
 
-        return self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True,
-                            backface=False)
+        self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
 
     def _depth_program(self, target: int) -> moderngl.Program:
         if target not in self._depth_programs:
@@ -122,7 +121,7 @@ class CubeCapture:
 
     def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
-                backface: bool = True) -> int:
+                backface: bool = True) -> None:
         """set_uniform(name, value) sets a uniform of the pass; bind(draw, target) readies a draw
         and returns its program for that capture target."""
         faces = tuple(sorted(set(faces)))
@@ -131,7 +130,7 @@ class CubeCapture:
             target.use(target.faces[f])
             ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         if not faces or not draws:
-            return 0
+            return
         raster_side, fit = raster_fit(target.size)
         view_projections = fit @ capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
         view_projections = view_projections.astype(np.float32)
@@ -141,7 +140,7 @@ class CubeCapture:
         plan = plan_capture(clustered, faces, layered=strategy != "multipass", instanced=strategy == "instanced",
                             split_one_face=strategy == "gs")
         if not plan.calls:
-            return 0
+            return
         commands = self._command_buffer(plan.commands)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
@@ -162,7 +161,6 @@ class CubeCapture:
             program = bind(draw, TARGET_GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
             draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        return plan.face_draws
 
     def _command_buffer(self, commands: np.ndarray) -> moderngl.Buffer:
         """The capture's indirect commands in a reused buffer (grown by doubling, orphaned on write)."""

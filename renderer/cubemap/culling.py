@@ -49,7 +49,6 @@ class CapturePlan:
 
     commands: np.ndarray  # (N, 5) uint32
     calls: list[Call]
-    face_draws: int  # (draw, face) pairs with at least one triangle
 
 
 def world_spheres(models: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -166,6 +165,5 @@ def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool
             keep = (masks & (1 << face)) != 0
             run_draw, run_first, run_count, _ = merge_runs(draw[keep], first[keep], count[keep], np.zeros(int(keep.sum()), np.int64))
             add(run_draw, run_first, run_count, 1, 0, face, np.zeros(run_draw.size, bool))
-    face_draws = sum(np.unique(draw[(masks & (1 << f)) != 0]).size for f in range(6))
     commands = np.concatenate(blocks) if blocks else np.empty((0, COMMAND_WORDS), np.uint32)
-    return CapturePlan(commands, calls, face_draws)
+    return CapturePlan(commands, calls)
