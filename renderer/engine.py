@@ -282,6 +282,7 @@ class RenderEngine:
             "gpu_bytes": {"scene": loaded.gpu.nbytes + loaded.sky.nbytes,
                           "probes": {path: gpu.nbytes for path, gpu in loaded.probes.probes.items()}},
         }
+        self.forward.trim()  # between frames: no pass holds a program
         return FrameResult(image=image, stats=stats, frame=frame)
 
     def _prefilter_sky_if_needed(self, loaded: LoadedScene, frame: SceneFrame, reflections: str, force: bool = False) -> None:
@@ -497,6 +498,7 @@ class RenderEngine:
         write_manifest(out_dir, manifest)
         if options.probe is None:
             loaded.probes.forget(probe.path)
+        self.forward.trim()
         return manifest
 
     def _bake_probe(self, frame: SceneFrame, options: BakeOptions) -> ProbeDef:

@@ -29,21 +29,26 @@ class GpuGeometry:
     # bounding sphere in object space, for per-face culling
     centre: np.ndarray
     radius: float
-    vaos: dict[int, moderngl.VertexArray]
+    vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray]]  # by program name
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
-        key = program.glo
-        if key not in self.vaos:
-            used = [name for name in VERTEX_ATTRIBUTES if name in program]
-            # attributes a program does not read are skipped as padding ("3f" -> "12x")
-            fmt = " ".join(f if name in used else f"{int(f[:-1]) * 4}x"
-                           for f, name in zip(VERTEX_FORMAT.split(), VERTEX_ATTRIBUTES))
-            self.vaos[key] = ctx.vertex_array(program, [(self.vbo, fmt, *used)], index_buffer=self.ibo,
-                                              index_element_size=4)
-        return self.vaos[key]
+        """This geometry's vertex array for `program`; rebuilt when a released program's GL name
+        has passed to another (ForwardPrograms.trim)."""
+        cached = self.vaos.get(program.glo)
+        if cached is not None and cached[0] is program:
+            return cached[1]
+        if cached is not None:
+            cached[1].release()
+        used = [name for name in VERTEX_ATTRIBUTES if name in program]
+        # attributes a program does not read are skipped as padding ("3f" -> "12x")
+        fmt = " ".join(f if name in used else f"{int(f[:-1]) * 4}x"
+                       for f, name in zip(VERTEX_FORMAT.split(), VERTEX_ATTRIBUTES))
+        vao = ctx.vertex_array(program, [(self.vbo, fmt, *used)], index_buffer=self.ibo, index_element_size=4)
+        self.vaos[program.glo] = (program, vao)
+        return vao
 
     def release(self) -> None:
-        for vao in self.vaos.values():
+        for _, vao in self.vaos.values():
             vao.release()
         self.vbo.release()
         self.ibo.release()

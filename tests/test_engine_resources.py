@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from renderer.options import RenderOptions
@@ -44,3 +45,24 @@ def test_static_geometry_is_uploaded_once_per_scene(engine):
     for t in (1.0, 2.0, 3.0):
         engine.render(showcase, RenderOptions(time=t, width=64, height=36, reflections="none"))
     assert loaded.gpu.uploads == uploads, "the showcase animates transforms only: no geometry re-upload"
+
+
+def test_forward_programs_stay_bounded_and_trimmed_ones_are_rebuilt(engine, monkeypatch):
+    """Variants beyond MAX_PROGRAMS are released between frames; a frame after a full trim
+    recompiles its variants and rebuilds the vertex arrays bound to the released ones, pixel for
+    pixel the same frame."""
+    import renderer.passes.forward as forward
+
+    showcase = str(SCENES / "reflections_showcase.usda")
+    options = RenderOptions(width=64, height=36, probe_size=16)
+    before = engine.render(showcase, options).image
+    engine.forward.trim(keep=0)
+    assert len(engine.forward) == 0
+    np.testing.assert_array_equal(engine.render(showcase, options).image, before)
+    live = {program.glo: program for program in engine.forward.live()}
+    geometries = engine.scenes[str(Path(showcase).resolve())].gpu.geometries.values()
+    for program, _ in (entry for g in geometries for entry in g.vaos.values()):
+        assert live.get(program.glo, program) is program, "a vertex array of a released program was reused"
+    monkeypatch.setattr(forward, "MAX_PROGRAMS", 2)
+    engine.render(showcase, RenderOptions(width=64, height=36, probe_size=16, reflections="sky"))
+    assert len(engine.forward) <= 2

@@ -7,6 +7,7 @@ Texture units are fixed: 0-4 material textures, 5 the sky cube, 6 the shadow map
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import moderngl
@@ -34,6 +35,7 @@ def capture_extensions(target: int) -> tuple[str, ...]:
 
 
 MAX_LIGHTS = 16
+MAX_PROGRAMS = 128  # forward program variants kept per engine (ForwardPrograms.trim)
 MAX_DRAW_PROBES = 4
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")
 SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity")
@@ -116,11 +118,14 @@ class DummyTextures:
 
 
 class ForwardPrograms:
-    """Lazily compiled forward-shading programs."""
+    """Lazily compiled forward-shading programs, one per variant. Variants multiply with the scenes
+    seen (light layouts, texture sets, probe counts), so the least recently used beyond
+    MAX_PROGRAMS are released by trim(), which the engine calls between frames, never while a
+    pass holds programs."""
 
     def __init__(self, ctx: moderngl.Context):
         self.ctx = ctx
-        self._programs: dict[tuple, moderngl.Program] = {}
+        self._programs: OrderedDict[tuple, moderngl.Program] = OrderedDict()
 
     def get(self, target: int, reflections: str, lighting: str, debug: str | None = None,
             textures: int = 0, lights: "LightLayout | None" = None, probes: int = 0) -> moderngl.Program:
@@ -146,7 +151,20 @@ class ForwardPrograms:
                 geometry="probe_capture.geom" if target in GS_TARGETS else None,
                 defines=defines, extensions=capture_extensions(target))
             self._init_samplers(self._programs[key])
+        self._programs.move_to_end(key)
         return self._programs[key]
+
+    def trim(self, keep: int = None) -> None:
+        """Release the least recently used programs beyond `keep` (default MAX_PROGRAMS)."""
+        keep = MAX_PROGRAMS if keep is None else keep
+        while len(self._programs) > keep:
+            self._programs.popitem(last=False)[1].release()
+
+    def __len__(self) -> int:
+        return len(self._programs)
+
+    def live(self) -> list[moderngl.Program]:
+        return list(self._programs.values())
 
     @staticmethod
     def _init_samplers(program: moderngl.Program) -> None:
