@@ -89,25 +89,25 @@ class CubeCapture:
         """Clear and render `faces` of `target` shaded."""
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
 
-        def bind(draw: CaptureDraw, target: int) -> moderngl.Program:
+        def bind(draw: CaptureDraw, program_target: int) -> moderngl.Program:
             set_draw_state(self.ctx, draw.item)
-            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, target)
+            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, program_target)
 
         self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                       draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> None:
         """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
-        programs = {target: self._depth_program(target) for target in strategy_targets(strategy)}
+        programs = {t: self._depth_program(t) for t in strategy_targets(strategy)}
 
         def set_uniform(name: str, value) -> None:
             for program in programs.values():
                 program[name].value = value
 
-        def bind(draw: CaptureDraw, target: int) -> moderngl.Program:
+        def bind(draw: CaptureDraw, program_target: int) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            programs[target]["u_model"].value = gl_matrix(draw.item.world)
-            return programs[target]
+            programs[program_target]["u_model"].value = gl_matrix(draw.item.world)
+            return programs[program_target]
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
 
@@ -122,8 +122,8 @@ class CubeCapture:
     def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
                 backface: bool = True) -> None:
-        """set_uniform(name, value) sets a uniform of the pass; bind(draw, target) readies a draw
-        and returns its program for that capture target."""
+        """set_uniform(name, value) sets a uniform of the pass; bind(draw, program_target) readies
+        a draw and returns its program for that program target (TARGET_*)."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
