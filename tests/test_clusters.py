@@ -1,10 +1,12 @@
 """Triangle clusters: a reordering of the same triangles, with cones that never cull a triangle
-that faces the capture point."""
+that faces the capture point; the indirect command plan; the world-space cluster tables."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from conftest import SCENES
 from renderer.cubemap.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
 from renderer.cubemap.culling import backfacing, normal_transforms, plan_capture, world_spheres
 from renderer.scene.shapes import sphere
@@ -81,3 +83,27 @@ def test_plan_submits_each_faces_triangles_once_in_order_for_every_strategy():
     assert all(layered.commands[k, 4] != layered.commands[k + 1, 4] or layered.commands[k, 2] + layered.commands[k, 0]
                != layered.commands[k + 1, 2] for k in range(len(layered.commands) - 1)
                if not any(c.first + c.count == k + 1 for c in layered.calls))
+
+
+@pytest.mark.gl
+def test_world_cluster_tables_are_shared_until_a_draw_moves(engine):
+    """Captures of the same draws share one world-space table; a moved draw gets a new one whose
+    spheres moved with it."""
+    from dataclasses import replace
+
+    from renderer.cubemap.capture import CaptureDraw
+
+    loaded = engine.load(str(SCENES / "stress.usda"))
+    frame = loaded.stage.evaluate(0.0)
+    loaded.gpu.sync(frame)
+    draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]
+    table = engine.capture._cluster_table(draws)
+    assert engine.capture._cluster_table(list(draws)) is table
+    moved_world = np.array(draws[0].item.world, np.float32)
+    moved_world[:3, 3] += (1.0, 2.0, 3.0)
+    moved = [CaptureDraw(replace(draws[0].item, world=moved_world), draws[0].geometry, [])] + draws[1:]
+    moved_table = engine.capture._cluster_table(moved)
+    assert moved_table is not table
+    first = table.draw == 0
+    np.testing.assert_allclose(moved_table.centres[first] - table.centres[first], [[1.0, 2.0, 3.0]] * first.sum(), atol=1e-5)
+    np.testing.assert_array_equal(moved_table.centres[~first], table.centres[~first])

@@ -22,6 +22,7 @@ only a power-of-two scale (an exact product) makes both round alike, keeping `gs
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -33,12 +34,13 @@ from ..gl.shaders import load_program
 from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE_FACE, TARGET_INSTANCED, DummyTextures,
                               Environment, ForwardPass, ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
-from .culling import cluster_masks, plan_capture, world_spheres
+from .culling import ClusterTable, cluster_masks, cluster_table, plan_capture, world_spheres
 from .faces import capture_projection, capture_views
 
 STRATEGIES = ("gs", "instanced", "multipass")
 STRATEGY_TARGET = {"gs": TARGET_GS, "instanced": TARGET_INSTANCED, "multipass": TARGET_FRAME}
 ALL_FACES = (0, 1, 2, 3, 4, 5)
+TABLES_KEPT = 8  # world-space cluster tables kept (CubeCapture._cluster_table)
 
 
 @dataclass
@@ -82,6 +84,7 @@ class CubeCapture:
         self.dummy = dummy
         self._depth_programs: dict[int, moderngl.Program] = {}
         self._commands: moderngl.Buffer | None = None
+        self._tables: OrderedDict[tuple, tuple[list, ClusterTable]] = OrderedDict()
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
@@ -134,9 +137,8 @@ class CubeCapture:
         raster_side, fit = raster_fit(target.size)
         view_projections = fit @ capture_projection(near, far).astype(np.float64) @ capture_views(position).astype(np.float64)
         view_projections = view_projections.astype(np.float32)
-        single_sided = np.array([not d.item.double_sided for d in draws])
-        clustered = cluster_masks(draw_models(draws), [d.geometry for d in draws], single_sided, position, near, far,
-                                  sum(1 << f for f in faces), culling, backface)
+        clustered = cluster_masks(self._cluster_table(draws), position, near, far, sum(1 << f for f in faces),
+                                  culling, backface)
         plan = plan_capture(clustered, faces, layered=strategy != "multipass", instanced=strategy == "instanced",
                             split_one_face=strategy == "gs")
         if not plan.calls:
@@ -162,6 +164,22 @@ class CubeCapture:
             draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
 
+    def _cluster_table(self, draws: list[CaptureDraw]) -> ClusterTable:
+        """The draws' world-space clusters, kept for the last TABLES_KEPT lists of draws (the probes
+        of a frame, and frames whose objects stand still, share them). An entry holds its
+        geometries' clusters, so the ids in its key stay theirs while it lives."""
+        models = draw_models(draws)
+        single_sided = np.array([not d.item.double_sided for d in draws])
+        key = (tuple(id(d.geometry.clusters) for d in draws), models.tobytes(), single_sided.tobytes())
+        if key in self._tables:
+            self._tables.move_to_end(key)
+            return self._tables[key][1]
+        table = cluster_table(models, [d.geometry for d in draws], single_sided)
+        self._tables[key] = ([d.geometry.clusters for d in draws], table)
+        while len(self._tables) > TABLES_KEPT:
+            self._tables.popitem(last=False)
+        return table
+
     def _command_buffer(self, commands: np.ndarray) -> moderngl.Buffer:
         """The capture's indirect commands in a reused buffer (grown by doubling, orphaned on write)."""
         data = np.ascontiguousarray(commands, np.uint32).tobytes()
@@ -181,6 +199,7 @@ class CubeCapture:
         if self._commands is not None:
             self._commands.release()
             self._commands = None
+        self._tables.clear()
 
 
 def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:

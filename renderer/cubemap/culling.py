@@ -1,7 +1,8 @@
 """Per-face culling of one capture, vectorised over every cluster of every draw, and the indirect
 draw commands it leaves.
 
-Every mesh is split into clusters (clusters.py; a small mesh is one cluster). For a capture at p,
+Every mesh is split into clusters (clusters.py; a small mesh is one cluster), and the clusters of
+a capture's draws are carried to world space once (ClusterTable). For a capture at p,
 cluster k of draw d gets a face mask: bit f set when its world bounding sphere meets face f's
 frustum (faces.py's planes), when draw d's own sphere does too, when face f is being captured, and
 when the cluster is not wholly back-facing (single-sided, unmirrored draws of shaded captures).
@@ -65,34 +66,54 @@ def transform_rows(matrices: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return rows[:, 0:1] * matrices[:, 0, :] + rows[:, 1:2] * matrices[:, 1, :] + rows[:, 2:3] * matrices[:, 2, :]
 
 
-def cluster_masks(models: np.ndarray, geometries: list, single_sided: np.ndarray, position,
-                  near: float, far: float, wanted: int, culling: bool, backface: bool):
-    """(draw, first, count, mask) per cluster, in draw order then triangle order. `models` (D, 4, 4)
-    and `geometries` (GpuGeometry, with .clusters, .centre, .radius) are the draws'; `single_sided`
-    (D,) marks draws whose back faces the rasteriser culls. Without `culling` every cluster gets
-    `wanted`."""
+@dataclass
+class ClusterTable:
+    """Every cluster of a list of draws in world space, in draw order then triangle order: what
+    culling needs that does not depend on the capture position (built once for draws that do not
+    move, and shared by every probe that captures them)."""
+
+    draw: np.ndarray  # (K,) index of the cluster's draw
+    first: np.ndarray  # (K,) first triangle
+    count: np.ndarray  # (K,) triangles
+    centres: np.ndarray  # (K, 3) world bounding spheres
+    radii: np.ndarray  # (K,)
+    axes: np.ndarray  # (K, 3) world normal-cone axes (any length)
+    cone_angles: np.ndarray  # (K,) half-angles widened by the draw's anisotropy, radians
+    culls_back: np.ndarray  # (K,) the draw is single-sided and unmirrored
+    object_centres: np.ndarray  # (D, 3) the draws' world bounding spheres
+    object_radii: np.ndarray  # (D,)
+
+
+def cluster_table(models: np.ndarray, geometries: list, single_sided: np.ndarray) -> ClusterTable:
+    """The table of draws with object-to-world `models` (D, 4, 4), `geometries` (GpuGeometry, with
+    .clusters, .centre, .radius) and `single_sided` (D,) (back faces culled by the rasteriser)."""
     clusters = [g.clusters for g in geometries]
-    sizes = np.array([c.first.size for c in clusters], np.int64)
-    draw = np.repeat(np.arange(len(clusters)), sizes)
-    first = np.concatenate([c.first for c in clusters])
-    count = np.concatenate([c.count for c in clusters])
-    if not culling:
-        return draw, first, count, np.full(draw.size, wanted, np.int64)
-    planes = face_frustum_planes(position, near, far)
-    object_centres, object_radii = world_spheres(models, np.array([g.centre for g in geometries], np.float64),
-                                                 np.array([g.radius for g in geometries], np.float64))
-    object_masks = FACE_BITS @ spheres_visible(planes, object_centres, object_radii) & wanted  # (D,)
+    draw = np.repeat(np.arange(len(clusters)), [c.first.size for c in clusters])
     centres, radii = world_spheres(models[draw], np.concatenate([c.centre for c in clusters]),
                                    np.concatenate([c.radius for c in clusters]))
-    masks = FACE_BITS @ spheres_visible(planes, centres, radii) & object_masks[draw]
+    normal_axes, widening = normal_transforms(models)
+    object_centres, object_radii = world_spheres(models, np.array([g.centre for g in geometries], np.float64),
+                                                 np.array([g.radius for g in geometries], np.float64))
+    culls_back = single_sided & (np.linalg.det(models[:, :3, :3]) > 0.0)
+    return ClusterTable(
+        draw=draw, first=np.concatenate([c.first for c in clusters]), count=np.concatenate([c.count for c in clusters]),
+        centres=centres, radii=radii,
+        axes=transform_rows(normal_axes[draw], np.concatenate([c.cone_axis for c in clusters])),  # a M^-1
+        cone_angles=np.concatenate([c.cone_angle for c in clusters]) + widening[draw], culls_back=culls_back[draw],
+        object_centres=object_centres, object_radii=object_radii)
+
+
+def cluster_masks(table: ClusterTable, position, near: float, far: float, wanted: int, culling: bool, backface: bool):
+    """(draw, first, count, mask) per cluster of `table` for a capture at `position`. Without
+    `culling` every cluster gets `wanted`; without `backface` no cone test."""
+    if not culling:
+        return table.draw, table.first, table.count, np.full(table.draw.size, wanted, np.int64)
+    planes = face_frustum_planes(position, near, far)
+    object_masks = FACE_BITS @ spheres_visible(planes, table.object_centres, table.object_radii) & wanted  # (D,)
+    masks = FACE_BITS @ spheres_visible(planes, table.centres, table.radii) & object_masks[table.draw]
     if backface:
-        eligible = single_sided & (np.linalg.det(models[:, :3, :3]) > 0.0)
-        normal_axes, widening = normal_transforms(models)
-        axes = transform_rows(normal_axes[draw], np.concatenate([c.cone_axis for c in clusters]))  # a M^-1
-        culled = eligible[draw] & backfacing(centres, radii, axes, np.concatenate([c.cone_angle for c in clusters]) + widening[draw],
-                                             position)
-        masks[culled] = 0
-    return draw, first, count, masks
+        masks[table.culls_back & backfacing(table.centres, table.radii, table.axes, table.cone_angles, position)] = 0
+    return table.draw, table.first, table.count, masks
 
 
 def normal_transforms(models: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
