@@ -46,7 +46,8 @@ class LoopbackRayCluster:
                        timeout=120, env=env)
 
     def processes(self) -> list[int]:
-        """Every process naming this cluster's temporary folder, and their descendants."""
+        """Every live (not zombie) process naming this cluster's temporary folder, and their
+        descendants."""
         parents, marked = {}, set()
         for entry in Path("/proc").iterdir():
             if not entry.name.isdigit():
@@ -63,20 +64,23 @@ class LoopbackRayCluster:
             children = {pid for pid, parent in parents.items() if parent in marked} - marked
             marked |= children
             grown = bool(children)
-        return sorted(marked - {os.getpid()})
+        return sorted(pid for pid in marked - {os.getpid()} if _alive(pid))
 
     def stop(self, grace_s: float = 10.0) -> None:
+        """SIGTERM every process of the cluster, SIGKILL what is left after `grace_s`, and again
+        for processes started meanwhile (a raylet may start a worker while it is stopped), until
+        none is alive or twice the grace has passed."""
         ray = sys.modules.get("ray")
         if ray is not None and ray.is_initialized():
             ray.shutdown()
-        pids = self.processes()
-        for pid in pids:
-            _signal(pid, signal.SIGTERM)
-        give_up = time.monotonic() + grace_s
-        while (alive := [pid for pid in pids if _alive(pid)]) and time.monotonic() < give_up:
+        start = time.monotonic()
+        while pids := self.processes():
+            waited = time.monotonic() - start
+            if waited > 2 * grace_s:
+                break
+            for pid in pids:
+                _signal(pid, signal.SIGTERM if waited < grace_s else signal.SIGKILL)
             time.sleep(0.2)
-        for pid in alive:
-            _signal(pid, signal.SIGKILL)
         shutil.rmtree(self.temp_dir, ignore_errors=True)
 
 
