@@ -154,7 +154,7 @@ class ForwardPrograms:
         self._programs.move_to_end(key)
         return self._programs[key]
 
-    def trim(self, keep: int = None) -> None:
+    def trim(self, keep: int | None = None) -> None:
         """Release the least recently used programs beyond `keep` (default MAX_PROGRAMS)."""
         keep = MAX_PROGRAMS if keep is None else keep
         while len(self._programs) > keep:
@@ -191,7 +191,7 @@ class ForwardPass:
                  debug: str | None = None):
         self._programs = programs
         self._env = env
-        self._lights = env.packed_lights().layout
+        self._lights = env.packed_lights()
         self._target = target
         self._mode = (reflections, lighting, debug)
         self._uniforms: dict[str, object] = {}
@@ -206,8 +206,8 @@ class ForwardPass:
     def program(self, textures: int, target: int | None = None, probes: int = 0) -> moderngl.Program:
         key = (self._target if target is None else target, textures, probe_variant(self._mode[0], probes))
         if key not in self._variants:
-            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights, probes=key[2])
-            bind_environment(program, self._env)
+            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights.layout, probes=key[2])
+            bind_environment(program, self._env, self._lights)
             for name, value in self._uniforms.items():
                 _set(program, name, value)
             self._variants[key] = program
@@ -307,9 +307,9 @@ def pack_lights(lights: list[Light], shadow_index: int | None, point_shadow_indi
     return PackedLights([lights[k] for k in distant + sphere + rect], shadow_index, point_shadow_indices, layout)
 
 
-def bind_environment(program: moderngl.Program, env: Environment) -> None:
-    """Lights, sky, shadow and eye: the uniforms that stay fixed for a whole pass."""
-    packed = env.packed_lights()
+def bind_environment(program: moderngl.Program, env: Environment, packed: PackedLights) -> None:
+    """Lights (`packed` from env.packed_lights()), sky, shadow and eye: the uniforms that stay
+    fixed for a whole pass."""
     lights = packed.lights
     _set_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
     _set_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
