@@ -307,10 +307,7 @@ class RenderEngine:
         items (`probes`: the probe definitions, default the frame's), for its lights and shadows."""
         lights = pack_lights(frame.lights, *self._shadowed_lights(frame)).layout
         definitions = frame.probes if probes is None else probes
-        variants = {(material_texture_mask(item.material, loaded.gpu.texture),
-                     len(shading_probes(item, definitions)) if options.reflections in PROBE_MODES else 0)
-                    for item in frame.items}
-        for textures, probe_count in variants:
+        for textures, probe_count in self._program_variants(loaded, frame, options.reflections, definitions):
             self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
                              lights, probe_count)
             if options.reflections in PROBE_MODES:
@@ -320,8 +317,12 @@ class RenderEngine:
                                          probes=probe_count)
 
     @staticmethod
-    def _texture_sets(loaded: LoadedScene, frame: SceneFrame) -> set[int]:
-        return {material_texture_mask(item.material, loaded.gpu.texture) for item in frame.items}
+    def _program_variants(loaded: LoadedScene, frame: SceneFrame, reflections: str, probes: list) -> set[tuple[int, int]]:
+        """(material texture set, number of shading probes) of each of the frame's items, the
+        probes chosen among the definitions `probes` in the reflection modes that read them."""
+        return {(material_texture_mask(item.material, loaded.gpu.texture),
+                 len(shading_probes(item, probes)) if reflections in PROBE_MODES else 0)
+                for item in frame.items}
 
     def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
         if options.strategy != "auto":
@@ -344,7 +345,7 @@ class RenderEngine:
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
         lights = env.packed_lights().layout
         for strategy in STRATEGIES:
-            for textures in self._texture_sets(loaded, frame):
+            for textures, _ in self._program_variants(loaded, frame, "sky", []):
                 for program_target in strategy_targets(strategy):
                     self.forward.get(program_target, "sky", lighting, textures=textures, lights=lights)
 
