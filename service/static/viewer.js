@@ -456,14 +456,19 @@ async function pumpFrames() {
   }
 }
 
-// The <img> keeps showing the previous frame until the new one has decoded.
-async function showFrame(blob, query) {
-  const image = $("frame");
+// Shows `blob` in `image` once it has decoded (until then the image keeps what it showed) and
+// revokes the object URL it replaces; returns the new object URL.
+async function showBlob(image, blob, previousUrl) {
   const url = URL.createObjectURL(blob);
   image.src = url;
   await image.decode();
-  if (frames.url) URL.revokeObjectURL(frames.url);
-  frames.url = url;
+  if (previousUrl) URL.revokeObjectURL(previousUrl);
+  return url;
+}
+
+async function showFrame(blob, query) {
+  const image = $("frame");
+  frames.url = await showBlob(image, blob, frames.url);
   const shown = new URLSearchParams(query);
   image.dataset.query = query;
   image.alt = `Frame of ${state.scene} at time ${shown.get("time")}, ${shown.get("reflections")} reflections`;
@@ -672,11 +677,7 @@ async function bakeProbe() {
 
 async function showCross(blob, manifest) {
   const image = $("cross");
-  const url = URL.createObjectURL(blob);
-  image.src = url;
-  await image.decode();
-  if (bakes.crossUrl) URL.revokeObjectURL(bakes.crossUrl);
-  bakes.crossUrl = url;
+  bakes.crossUrl = await showBlob(image, blob, bakes.crossUrl);
   const size = manifest.face_size;
   image.dataset.faceSize = String(size);
   image.alt = `The six faces of ${manifest.probe || "the probe"} as a horizontal cross, ${size} px each`;
