@@ -11,6 +11,7 @@ import ctypes.util
 import os
 
 import moderngl
+import threadpoolctl
 
 from ..errors import RenderError
 
@@ -42,6 +43,7 @@ def create_gl_context(device_index: int | None = None) -> moderngl.Context:
     which honours GLCONTEXT_DEVICE_INDEX). Mesa needs EGL_PLATFORM=surfaceless, set here if unset.
     """
     os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    leave_cores_to_gl()
     kwargs = {"standalone": True, "backend": "egl", "require": REQUIRED_GL_VERSION}
     if device_index is not None:
         kwargs["device_index"] = int(device_index)
@@ -58,6 +60,14 @@ def create_gl_context(device_index: int | None = None) -> moderngl.Context:
     raw = RawGL.get()
     raw.glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS)
     return ctx
+
+
+def leave_cores_to_gl() -> None:
+    """One BLAS thread for this process. numpy's OpenBLAS workers busy-wait for a while after each
+    call, and on a CPU driver (llvmpipe) they take the cores its rasteriser threads draw on: a 512²
+    capture of the stress probe measured 99 ms with two BLAS threads and 62 ms with one. The
+    renderer's matrices have at most a few thousand rows, so one thread is enough for them."""
+    threadpoolctl.threadpool_limits(limits=1, user_api="blas")
 
 
 class RawGL:
