@@ -3,11 +3,12 @@
     .venv/bin/python bench/capture.py [--sizes 128,256,512] [--repeat 5] [--probes 1,6,12]
 
 Part 1, per scene and face size: the median capture time (ms, ctx.finish() included) of one probe
-with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of six plain
-passes without culling, of the original
+with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of multipass
+with every draw shaded per fragment (no per-vertex shading of small triangles, shading_rate.py),
+of six plain passes without culling, of the original
 single-pass scheme (a geometry shader sending every triangle to all six faces, no culling), and of
 the floor (one pass of the whole scene into one face + a trivial layered fill of all six faces),
-each as a ratio to multipass. Runs are interleaved (every variant once per round, --repeat rounds)
+each as a ratio to multipass. All but "per fragment" shade at the same rate. Runs are interleaved (every variant once per round, --repeat rounds)
 so that drift on a shared machine hits all alike.
 
 Part 2: frame time at --width x --height of the showcase with N authored probes (boxes tiling the
@@ -33,6 +34,7 @@ import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
 from renderer.cubemap.capture import CaptureDraw, draw_order  # noqa: E402
+from renderer.cubemap.shading_rate import VERTEX_SHADING_MAX_TEXELS  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
@@ -46,9 +48,10 @@ CAPTURE_SCENES = {
     "reflections_showcase": (12.0, "/World/Spheres/MirrorOrbit/MirrorSphere"),
     "stress": (12.0, "/World/StressProbe"),
 }
-VARIANTS = ("gs", "instanced", "multipass", "plain", "original", "floor")
+VARIANTS = ("gs", "instanced", "multipass", "per_fragment", "plain", "original", "floor")
 VARIANT_TITLES = {"gs": "gs", "instanced": "instanced", "multipass": "multipass",
-                  "plain": "six plain passes (no culling)", "original": "original GS (no culling)", "floor": "floor"}
+                  "per_fragment": "multipass, per fragment", "plain": "six plain passes (no culling)",
+                  "original": "original GS (no culling)", "floor": "floor"}
 STRATEGY_VARIANTS = ("gs", "instanced", "multipass")
 
 
@@ -83,6 +86,12 @@ class CaptureBench:
             self.capture(target, "gs", culling=False)
         elif variant == "plain":
             self.capture(target, "multipass", culling=False)
+        elif variant == "per_fragment":
+            self.engine.capture.vertex_shading_max_texels = 0.0
+            try:
+                self.capture(target, "multipass")
+            finally:
+                self.engine.capture.vertex_shading_max_texels = VERTEX_SHADING_MAX_TEXELS
         elif variant == "floor":
             self.capture(target, "multipass", faces=(0,), culling=False)  # every triangle once, into one face
             target.use(target.layered)
@@ -181,7 +190,8 @@ def main() -> None:
             fastest = min(STRATEGY_VARIANTS, key=ms.get)
             targets.append(f"{scene} {size}: gs is {ms['original'] / ms['gs']:.2f}x faster than the original scheme; "
                            f"the fastest ({fastest}) is {ms['plain'] / ms[fastest]:.2f}x faster than six plain passes "
-                           f"and {ms[fastest] / ms['floor']:.2f}x the floor")
+                           f"and {ms[fastest] / ms['floor']:.2f}x the floor; per-vertex shading makes multipass "
+                           f"{ms['per_fragment'] / ms['multipass']:.2f}x faster")
         bench.release()
         engine.evict(str(REPO / "scenes" / f"{scene}.usda"))
     print("\n" + "\n".join(targets))

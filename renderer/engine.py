@@ -22,7 +22,7 @@ from .cubemap.prefilter import Prefilter
 from .cubemap.sh import radiance_sh9
 from .encode import write_bake
 from .errors import NotFound
-from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
+from .gl.context import Submission, check_gl, collect_garbage, count_live_gl_objects, create_gl_context
 from .gl.framebuffer import CubeTarget, leave_framebuffers
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
@@ -30,8 +30,8 @@ from .manifest import build_manifest, provenance, provenance_attributes, write_m
 from .options import PROBE_MODES, BakeOptions, RenderOptions
 from .passes.debug import ProbeBoxesPass
 from .passes.forward import (MAX_LIGHTS, MAX_POINT_SHADOWS, SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures,
-                             Environment, ForwardPass, ForwardPrograms, ShadowInfo, gl_matrix, material_texture_mask,
-                             pack_lights)
+                             Environment, ForwardPass, ForwardPrograms, LightLayout, ShadowInfo, gl_matrix,
+                             material_texture_mask, pack_lights)
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
@@ -312,9 +312,16 @@ class RenderEngine:
                              lights, probe_count)
             if options.reflections in PROBE_MODES:
                 for mode in {"sky", options.reflections}:
-                    for program_target in strategy_targets(strategy):
-                        self.forward.get(program_target, mode, options.lighting, textures=textures, lights=lights,
-                                         probes=probe_count)
+                    self._prepare_capture_programs(strategy, mode, options.lighting, textures, lights, probe_count)
+
+    def _prepare_capture_programs(self, strategy: str, reflections: str, lighting: str, textures: int,
+                                  lights: LightLayout, probes: int = 0) -> None:
+        """A strategy's capture programs for one variant, at both shading rates where a draw of it
+        could be shaded per vertex (untextured: cubemap/shading_rate.py)."""
+        for program_target in strategy_targets(strategy):
+            for vertex_shading in {False, textures == 0}:
+                self.forward.get(program_target, reflections, lighting, textures=textures, lights=lights,
+                                 probes=probes, vertex_shading=vertex_shading)
 
     @staticmethod
     def _program_variants(loaded: LoadedScene, frame: SceneFrame, reflections: str, probes: list) -> set[tuple[int, int]]:
@@ -346,8 +353,7 @@ class RenderEngine:
         lights = env.packed_lights().layout
         for strategy in STRATEGIES:
             for textures, _ in self._program_variants(loaded, frame, "sky", []):
-                for program_target in strategy_targets(strategy):
-                    self.forward.get(program_target, "sky", lighting, textures=textures, lights=lights)
+                self._prepare_capture_programs(strategy, "sky", lighting, textures, lights)
 
         def run(strategy: str) -> None:
             self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)
@@ -425,16 +431,20 @@ class RenderEngine:
                                         loaded.probes.bindings_for(item) if use_probes else [])
                             for item in frame.items], view.eye)
         opaque = [d for d in draws if not is_transparent(d.item)]
-        for draw in opaque:
+        submission = Submission()
+
+        def render(draw: CaptureDraw) -> None:
             set_draw_state(ctx, draw.item)
             program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
+            submission.submitted(draw.geometry.triangle_count)
+
+        for draw in opaque:
+            render(draw)
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         loaded.sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
         for draw in draws[len(opaque):]:
-            set_draw_state(ctx, draw.item)
-            program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
-            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
+            render(draw)
         if options.debug == "boxes":
             self.boxes.draw(frame.probes, view.view_projection)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)

@@ -11,6 +11,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from .cubemap.clusters import Clusters, build_clusters
+from .cubemap.shading_rate import mean_triangle_area
 from .scene.types import MeshGeometry, SceneFrame, TextureRef
 
 # Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
@@ -29,6 +30,7 @@ class GpuGeometry:
     # bounding sphere in object space, for per-face culling
     centre: np.ndarray
     radius: float
+    triangle_area: float  # mean, object space (cubemap/shading_rate.py)
     vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray]]  # by program name
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
@@ -106,6 +108,7 @@ class GpuScene:
             clusters=clusters,
             centre=0.5 * (lo + hi),
             radius=0.5 * float(np.linalg.norm(hi - lo)),
+            triangle_area=mean_triangle_area(geometry.positions, geometry.indices),
             vaos={},
         )
 

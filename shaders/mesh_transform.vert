@@ -7,6 +7,14 @@
 //   CAPTURE_TARGET 2: instanced capture (instance k draws into the k-th face of the run's mask,
 //                     gl_Layer from here)
 // In layered captures each indirect command's baseInstance is its run's face mask (bit f: face f).
+// With SHADE_PER_VERTEX (captures of draws whose triangles cover a few texels:
+// renderer/cubemap/shading_rate.py) the surface is shaded here, once per vertex, instead of once
+// per fragment.
+#include "surface_varyings.glsl"
+#if SHADE_PER_VERTEX
+#include "surface_shading.glsl"
+#endif
+
 in vec3 in_position;
 in vec3 in_normal;
 in vec2 in_uv;
@@ -16,10 +24,7 @@ uniform mat4 u_model;
 uniform mat3 u_normalMatrix;
 
 out Surface {
-    vec3 worldPos;
-    vec3 normal;
-    vec2 uv;
-    vec3 color;
+    SurfaceVaryings v;
 } vs_out;
 
 #if CAPTURE_TARGET == 0
@@ -37,10 +42,14 @@ int nthFace(int mask, int n) {  // the face of the n-th set bit (from 0) of mask
 
 void main() {
     vec4 world = u_model * vec4(in_position, 1.0);
-    vs_out.worldPos = world.xyz;
-    vs_out.normal = u_normalMatrix * in_normal;
-    vs_out.uv = in_uv;
-    vs_out.color = in_color;
+#if SHADE_PER_VERTEX
+    vs_out.v.shaded = shadeSurface(world.xyz, normalize(u_normalMatrix * in_normal), in_uv, in_color).rgb;
+#else
+    vs_out.v.worldPos = world.xyz;
+    vs_out.v.normal = u_normalMatrix * in_normal;
+    vs_out.v.uv = in_uv;
+    vs_out.v.color = in_color;
+#endif
 #if CAPTURE_TARGET == 0
     gl_Position = u_viewProj * world;
 #elif CAPTURE_TARGET == 1 || CAPTURE_TARGET == 3

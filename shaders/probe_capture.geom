@@ -16,18 +16,14 @@ uniform mat4 u_faceViewProj[6];
 uniform bool u_keepAllTriangles;
 flat in int faceMask[];
 
+#include "surface_varyings.glsl"
+
 in Surface {
-    vec3 worldPos;
-    vec3 normal;
-    vec2 uv;
-    vec3 color;
+    SurfaceVaryings v;
 } gs_in[];
 
 out Surface {
-    vec3 worldPos;
-    vec3 normal;
-    vec2 uv;
-    vec3 color;
+    SurfaceVaryings v;
 } gs_out;
 
 bool outsideFrustum(vec4 a, vec4 b, vec4 c) {
@@ -43,10 +39,7 @@ void emitToFace(int face) {
     for (int k = 0; k < 3; ++k) {
         gl_Layer = face;
         gl_Position = clip[k];
-        gs_out.worldPos = gs_in[k].worldPos;
-        gs_out.normal = gs_in[k].normal;
-        gs_out.uv = gs_in[k].uv;
-        gs_out.color = gs_in[k].color;
+        gs_out.v = gs_in[k].v;
         EmitVertex();
     }
     EndPrimitive();

@@ -24,7 +24,8 @@ def test_probe_memory_is_its_colour_and_depth_cubes(engine):
 def test_evicting_a_scene_releases_every_gl_object_it_made(engine):
     showcase = str(SCENES / "reflections_showcase.usda")
     room = str(SCENES / "mirror_room.usda")
-    options = RenderOptions(width=64, height=36, probe_size=16)
+    # a fixed strategy: `auto` may choose another one on the second load and compile its variants
+    options = RenderOptions(width=64, height=36, probe_size=16, strategy="gs")
     engine.evict(showcase)  # other tests may have left it in the cache
     engine.render(room, options)  # frame targets and shadow cubes exist from here on
     engine.render(showcase, options)  # and the showcase's shader variants, kept by the engine for any scene

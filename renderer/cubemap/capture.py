@@ -29,6 +29,7 @@ from typing import Callable, Iterable
 import moderngl
 import numpy as np
 
+from ..gl.context import Submission
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
 from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE_FACE, TARGET_INSTANCED, DummyTextures,
@@ -36,6 +37,7 @@ from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE
 from ..scene.types import DrawItem
 from .culling import ClusterTable, cluster_masks, cluster_table, plan_capture, world_spheres
 from .faces import capture_projection, capture_views
+from .shading_rate import VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, texels_per_triangle
 
 STRATEGIES = ("gs", "instanced", "multipass")
 STRATEGY_TARGET = {"gs": TARGET_GS, "instanced": TARGET_INSTANCED, "multipass": TARGET_FRAME}
@@ -78,10 +80,12 @@ class CubeCapture:
     """Renders CaptureDraws into a CubeTarget with one of the three strategies: shaded (probes) or
     depth only (SphereLight shadow cubes)."""
 
-    def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures):
+    def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures,
+                 vertex_shading_max_texels: float = VERTEX_SHADING_MAX_TEXELS):
         self.ctx = ctx
         self.programs = programs
         self.dummy = dummy
+        self.vertex_shading_max_texels = vertex_shading_max_texels  # 0: every draw shaded per fragment
         self._depth_programs: dict[int, moderngl.Program] = {}
         self._commands: moderngl.Buffer | None = None
         self._tables: OrderedDict[tuple, tuple[list, ClusterTable]] = OrderedDict()
@@ -91,10 +95,13 @@ class CubeCapture:
                 lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> None:
         """Clear and render `faces` of `target` shaded."""
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
+        per_vertex = vertex_shaded(draws, textures, position, target.size, self.vertex_shading_max_texels)
 
-        def bind(draw: CaptureDraw, program_target: int) -> moderngl.Program:
+        def bind(index: int, program_target: int) -> moderngl.Program:
+            draw = draws[index]
             set_draw_state(self.ctx, draw.item)
-            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, program_target)
+            return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, program_target,
+                                bool(per_vertex[index]))
 
         self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
@@ -107,9 +114,9 @@ class CubeCapture:
             for program in programs.values():
                 program[name].value = value
 
-        def bind(draw: CaptureDraw, program_target: int) -> moderngl.Program:
+        def bind(index: int, program_target: int) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            programs[program_target]["u_model"].value = gl_matrix(draw.item.world)
+            programs[program_target]["u_model"].value = gl_matrix(draws[index].item.world)
             return programs[program_target]
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
@@ -125,8 +132,8 @@ class CubeCapture:
     def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
                 backface: bool = True) -> None:
-        """set_uniform(name, value) sets a uniform of the pass; bind(draw, program_target) readies
-        a draw and returns its program for that program target (TARGET_*)."""
+        """set_uniform(name, value) sets a uniform of the pass; bind(index, program_target) readies
+        draws[index] and returns its program for that program target (TARGET_*)."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
@@ -153,15 +160,16 @@ class CubeCapture:
             if strategy == "gs":
                 set_uniform("u_keepAllTriangles", not culling)
         face = None
+        submission = Submission()
         for call in plan.calls:
             if call.face is not None and call.face != face:
                 face = call.face
                 target.use(target.faces[face])
                 ctx.viewport = (0, 0, raster_side, raster_side)
                 set_uniform("u_viewProj", gl_matrix(view_projections[face]))
-            draw = draws[call.draw]
-            program = bind(draw, TARGET_GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
-            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
+            program = bind(call.draw, TARGET_GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
+            draws[call.draw].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
+            submission.submitted(call.triangles)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
 
     def _cluster_table(self, draws: list[CaptureDraw]) -> ClusterTable:
@@ -216,6 +224,18 @@ def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
         ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
     else:
         ctx.disable(moderngl.BLEND)
+
+
+def vertex_shaded(draws: list[CaptureDraw], textures: Callable, position, size: int, max_texels: float) -> np.ndarray:
+    """(D,) bool: the draws shaded per vertex in a capture at `position` with faces of `size`
+    texels (shading_rate.py): those that may be, whose mean triangle covers at most `max_texels`."""
+    if not draws:
+        return np.zeros(0, bool)
+    eligible = np.array([may_shade_per_vertex(d.item, textures) for d in draws])
+    texels = texels_per_triangle(draw_models(draws), np.array([d.geometry.triangle_area for d in draws], np.float64),
+                                 np.array([d.geometry.centre for d in draws], np.float64),
+                                 np.array([d.geometry.radius for d in draws], np.float64), position, size)
+    return eligible & (texels <= max_texels)
 
 
 def draw_order(draws: list[CaptureDraw], eye) -> list[CaptureDraw]:

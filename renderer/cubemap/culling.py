@@ -42,6 +42,7 @@ class Call:
     count: int
     face: int | None = None  # the face of a per-face pass, None for layered calls
     one_face: bool = False  # every command's mask holds a single face (split out for gs only)
+    triangles: int = 0  # triangles submitted, instances counted
 
 
 @dataclass
@@ -170,8 +171,9 @@ def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool
         new_call[1:] = (block_draw[1:] != block_draw[:-1]) | (one_face[1:] != one_face[:-1])
         starts = np.flatnonzero(new_call)
         ends = np.append(starts[1:], block_draw.size)
-        calls.extend(Call(int(block_draw[s]), total + int(s), int(e - s), face, bool(one_face[s]))
-                     for s, e in zip(starts, ends))
+        triangles = np.add.reduceat(block_count * instances, starts) if starts.size else starts
+        calls.extend(Call(int(block_draw[s]), total + int(s), int(e - s), face, bool(one_face[s]), int(n))
+                     for s, e, n in zip(starts, ends, triangles))
         blocks.append(block)
         total += block_draw.size
 

@@ -128,14 +128,16 @@ class ForwardPrograms:
         self._programs: OrderedDict[tuple, moderngl.Program] = OrderedDict()
 
     def get(self, target: int, reflections: str, lighting: str, debug: str | None = None,
-            textures: int = 0, lights: "LightLayout | None" = None, probes: int = 0) -> moderngl.Program:
+            textures: int = 0, lights: "LightLayout | None" = None, probes: int = 0,
+            vertex_shading: bool = False) -> moderngl.Program:
         """debug "weights" or "coverage" replaces the shaded colour with that view (frames only);
         `textures` is the set of material texture slots compiled in (material_texture_mask),
-        `lights` the light layout (pack_lights; None: no lights) and `probes` the number of probes
-        shading a draw (probe_variant)."""
+        `lights` the light layout (pack_lights; None: no lights), `probes` the number of probes
+        shading a draw (probe_variant) and `vertex_shading` shades per vertex (captures only,
+        cubemap/shading_rate.py)."""
         lights = lights or LightLayout()
         probes = probe_variant(reflections, probes)
-        key = (target, reflections, lighting, debug, textures, lights, probes)
+        key = (target, reflections, lighting, debug, textures, lights, probes, vertex_shading)
         if key not in self._programs:
             defines = {
                 "CAPTURE_TARGET": target,
@@ -144,6 +146,7 @@ class ForwardPrograms:
                 "DEBUG_VIEW": SHADER_DEBUG_VIEWS.get(debug, 0),
                 "MATERIAL_TEXTURES": textures,
                 "PROBE_COUNT": probes,
+                "SHADE_PER_VERTEX": vertex_shading,
                 **lights.defines(),
             }
             self._programs[key] = load_program(
@@ -195,7 +198,7 @@ class ForwardPass:
         self._target = target
         self._mode = (reflections, lighting, debug)
         self._uniforms: dict[str, object] = {}
-        self._variants: dict[tuple[int, int, int], moderngl.Program] = {}
+        self._variants: dict[tuple[int, int, int, bool], moderngl.Program] = {}
 
     def set(self, name: str, value) -> None:
         """A uniform for every variant of the pass (a view-projection, a face's matrices)."""
@@ -203,10 +206,12 @@ class ForwardPass:
         for program in self._variants.values():
             _set(program, name, value)
 
-    def program(self, textures: int, target: int | None = None, probes: int = 0) -> moderngl.Program:
-        key = (self._target if target is None else target, textures, probe_variant(self._mode[0], probes))
+    def program(self, textures: int, target: int | None = None, probes: int = 0,
+                vertex_shading: bool = False) -> moderngl.Program:
+        key = (self._target if target is None else target, textures, probe_variant(self._mode[0], probes), vertex_shading)
         if key not in self._variants:
-            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights.layout, probes=key[2])
+            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights.layout, probes=key[2],
+                                         vertex_shading=vertex_shading)
             bind_environment(program, self._env, self._lights)
             for name, value in self._uniforms.items():
                 _set(program, name, value)
@@ -214,9 +219,9 @@ class ForwardPass:
         return self._variants[key]
 
     def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: "DummyTextures",
-             probes: list[ProbeBinding], target: int | None = None) -> moderngl.Program:
+             probes: list[ProbeBinding], target: int | None = None, vertex_shading: bool = False) -> moderngl.Program:
         """The item's program, with its model matrix, material and probes set."""
-        program = self.program(material_texture_mask(item.material, textures), target, len(probes))
+        program = self.program(material_texture_mask(item.material, textures), target, len(probes), vertex_shading)
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
         return program
 
@@ -340,8 +345,8 @@ def bind_environment(program: moderngl.Program, env: Environment, packed: Packed
 def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool, textures,
               dummy: DummyTextures, probes: list[ProbeBinding]) -> None:
     """Model matrix, material and the probes that may shade this item."""
-    _set(program, "u_model", gl_matrix(item.world))
-    _set(program, "u_normalMatrix", gl_matrix(item.normal_matrix))
+    _set(program, "u_model", item.gl_world)
+    _set(program, "u_normalMatrix", item.gl_normal_matrix)
     bind_material(program, item.material, textures, dummy)
     _set(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
     _set(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
@@ -358,6 +363,8 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     _set(program, "u_ior", float(material.ior))
     _set(program, "u_specularColor", tuple(material.specular_color))
     _set(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
+    if not material.textures:  # its variant reads no texture slot
+        return
     scales, biases, channels = [], [], []
     for slot, name in enumerate(TEXTURE_SLOTS):
         ref = material.textures.get(name)

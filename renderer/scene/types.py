@@ -100,6 +100,16 @@ class DrawItem:
         return np.linalg.inv(np.asarray(self.world, np.float64)[:3, :3]).T
 
     @cached_property
+    def gl_world(self) -> tuple[float, ...]:
+        """`world` as a GL mat4 uniform value (column-major), made once per evaluated frame."""
+        return tuple(np.asarray(self.world, np.float32).T.ravel().tolist())
+
+    @cached_property
+    def gl_normal_matrix(self) -> tuple[float, ...]:
+        """`normal_matrix` as a GL mat3 uniform value (column-major)."""
+        return tuple(np.asarray(self.normal_matrix, np.float32).T.ravel().tolist())
+
+    @cached_property
     def mirrored(self) -> bool:
         """det M < 0: the transform turns counter-clockwise front faces clockwise."""
         return bool(np.linalg.det(np.asarray(self.world, np.float64)[:3, :3]) < 0.0)
