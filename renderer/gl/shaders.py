@@ -67,6 +67,20 @@ class ShaderSource:
         return _LOG_LOCATION.sub(name, log)
 
 
+_STAGE_HEADING = re.compile(r"^(vertex_shader|fragment_shader|geometry_shader)\n=+\n", re.MULTILINE)
+
+
+def explain_log(message: str, sources: dict[str, ShaderSource]) -> str:
+    """moderngl's log with each stage's section ("fragment_shader\n====") explained by that stage's
+    own file table; text outside a stage's section (a link log) by the first stage's."""
+    parts = _STAGE_HEADING.split(message)  # [before, stage, body, stage, body, ...]
+    first = next(iter(sources.values()))
+    out = [first.explain(parts[0])]
+    for stage, body in zip(parts[1::2], parts[2::2]):
+        out.append(f"{stage}\n{'=' * len(stage)}\n" + sources.get(stage, first).explain(body))
+    return "".join(out)
+
+
 def _define_value(value) -> str:
     if isinstance(value, bool):
         return "1" if value else "0"
@@ -82,9 +96,7 @@ def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None
     try:
         return ctx.program(**{key: source.text for key, source in sources.items()})
     except moderngl.Error as exc:
-        message = str(exc)
-        for source in sources.values():
-            message = source.explain(message)
+        message = explain_log(str(exc), sources)
         files = ", ".join(path for path in stages.values() if path)
         first_line = next((line for line in message.splitlines() if "error" in line.lower()), message.strip())
         raise ShaderError(f"shader program ({files}) failed: {first_line.strip()}", problems=message.splitlines()) from exc
