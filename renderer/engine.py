@@ -396,16 +396,17 @@ class RenderEngine:
         return shadows
 
     def _capture_probes(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,
-                        shadows: FrameShadows | None, extra_probes=(), force_mips: bool = False, need_sh: bool = False) -> dict:
+                        shadows: FrameShadows | None, extra_probes=(), mips_also=(), need_sh: bool = False) -> dict:
+        """Capture the frame's probes (and `extra_probes`); the probes named in `mips_also` get
+        their GGX mip chain whether or not a surface reads it (a bake with --mips)."""
         probes = loaded.probes
         definitions = list(frame.probes) + list(extra_probes)
         probes.sync(definitions, options.probe_size, sets=2 if options.bounces > 1 else 1)
-        rough_reflective = force_mips or any(item.reflective and is_rough(item.material) for item in frame.items)
         return probes.run(strategy, frame.items, loaded.gpu.geometries,
                           lambda position: self._environment(loaded, frame, position, shadows),
                           loaded.gpu.texture, options.reflections, options.lighting, options.bounces,
                           loaded.frame_index, need_sh=need_sh or options.lighting == "lights+probes",
-                          rough_needed=rough_reflective)
+                          mips_for=probes_needing_mips(frame.items, definitions) | set(mips_also))
 
     def _target(self, width: int, height: int, samples: int) -> FrameTarget:
         target = self._frame_target
@@ -478,7 +479,7 @@ class RenderEngine:
             shadows = self._shadows(frame, loaded, strategy)
             frame_for_capture = replace(frame, probes=others)
             self._capture_probes(loaded, frame_for_capture, render, strategy, shadows, extra_probes=extra,
-                                 force_mips=options.mips)
+                                 mips_also={probe.path} if options.mips else ())
         gpu = loaded.probes.probes[probe.path]
         with timer.phase("readback"):
             levels = self._read_probe_levels(loaded, gpu, options.mips)
@@ -567,6 +568,13 @@ class RenderEngine:
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()
+
+
+def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> set[str]:
+    """Paths of the probes whose GGX mip chain some surface reads: those shading a rough
+    reflective item. A probe that shades only mirrors is read at level 0."""
+    return {d.path for item in items if item.reflective and is_rough(item.material)
+            for d in shading_probes(item, definitions)}
 
 
 def is_rough(material) -> bool:

@@ -124,8 +124,9 @@ class ProbeSystem:
 
     def run(self, strategy: str, items: list[DrawItem], geometries: dict, environment_for, textures,
             reflections: str, lighting: str, bounces: int, frame_index: int, need_sh: bool,
-            rough_needed: bool) -> dict[str, list[str]]:
-        """Capture rounds for one frame; returns the faces captured per probe path."""
+            mips_for: set[str]) -> dict[str, list[str]]:
+        """Capture rounds for one frame; returns the faces captured per probe path. The probes
+        in `mips_for` get their GGX mip chain after each capture; the others drop theirs."""
         captured: dict[str, list[str]] = {}
         schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
         for round_index in range(bounces):
@@ -146,15 +147,18 @@ class ProbeSystem:
             self.current = write
             for path, gpu in self.probes.items():
                 if schedule[path]:
-                    self._finish(gpu, write, rough_needed, need_sh)
+                    self._finish(gpu, write, path in mips_for, need_sh)
         return captured
 
-    def _finish(self, gpu: ProbeGpu, index: int, rough_needed: bool, need_sh: bool) -> None:
-        if rough_needed:
+    def _finish(self, gpu: ProbeGpu, index: int, mips: bool, need_sh: bool) -> None:
+        if mips:
             if gpu.filtered[index] is None:
                 gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
-                                                 with_color=True, color_mips=True)
+                                                 color_mips=True, with_depth=False)
             self.prefilter.run(gpu.targets[index].color, gpu.size, gpu.filtered[index])
+        elif gpu.filtered[index] is not None:  # mips of an earlier capture would be read instead of this one
+            gpu.filtered[index].release()
+            gpu.filtered[index] = None
         if need_sh:
             gpu.sh[index] = self.sky_composited_sh(gpu, index)
 

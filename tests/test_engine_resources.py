@@ -21,6 +21,22 @@ def test_probe_memory_is_its_colour_and_depth_cubes(engine):
     assert stats["gpu_bytes"]["probes"] == {"/World/RoomProbe": 6 * size * size * (8 + 4)}
 
 
+def test_only_probes_read_by_rough_mirrors_keep_a_mip_chain(engine):
+    """The showcase's three automatic probes: the mirror sphere's is read at level 0 only, the
+    brushed-metal (roughness 0.3) and reflection-amount (0.1) spheres' through their GGX mips,
+    a colour-only chain of 8 B per texel on every level, with no depth cube of its own."""
+    size = 32
+    stats = engine.render(str(SCENES / "reflections_showcase.usda"),
+                          RenderOptions(width=64, height=36, probe_size=size, reflections="parallax")).stats
+    capture = 6 * size * size * (8 + 4)
+    mips = sum(6 * (size >> level) ** 2 * 8 for level in range(size.bit_length()))
+    assert stats["gpu_bytes"]["probes"] == {
+        "/World/Spheres/MirrorOrbit/MirrorSphere": capture,
+        "/World/Spheres/BrushedMetalSphere": capture + mips,
+        "/World/Spheres/ReflectionAmountOrbit/ReflectionAmountSphere": capture + mips,
+    }
+
+
 def test_evicting_a_scene_releases_every_gl_object_it_made(engine):
     showcase = str(SCENES / "reflections_showcase.usda")
     room = str(SCENES / "mirror_room.usda")

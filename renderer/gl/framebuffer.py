@@ -22,10 +22,11 @@ def mip_count(size: int) -> int:
 
 
 class CubeTarget:
-    """A colour cube + depth cube of `size` texels a side, attachable layered or per face."""
+    """A colour cube + depth cube of `size` texels a side, attachable layered or per face (either
+    cube may be left out: a shadow cube has no colour, a prefiltered mip chain no depth)."""
 
     def __init__(self, ctx: moderngl.Context, size: int, label: str, with_color: bool = True,
-                 color_mips: bool = False, dtype: str = "f2"):
+                 color_mips: bool = False, dtype: str = "f2", with_depth: bool = True):
         self.ctx = ctx
         self.size = size
         self.label = label
@@ -38,8 +39,10 @@ class CubeTarget:
                 self.color.build_mipmaps(0, self.levels - 1)  # allocates the chain; contents are rewritten
             self.color.filter = (moderngl.LINEAR_MIPMAP_LINEAR if self.levels > 1 else moderngl.LINEAR, moderngl.LINEAR)
             _label(self.color, f"{label}.color")
-        self.depth = ctx.depth_texture_cube((size, size))
-        _label(self.depth, f"{label}.depth")
+        self.depth = None
+        if with_depth:
+            self.depth = ctx.depth_texture_cube((size, size))
+            _label(self.depth, f"{label}.depth")
         self._fbo_ids: list[int] = []
         self.layered = self._framebuffer(layer=None, level=0)
         self.faces = [self._framebuffer(layer=f, level=0) for f in range(6)]
@@ -54,7 +57,7 @@ class CubeTarget:
         attachments = []
         if self.color is not None:
             attachments.append((GL_COLOR_ATTACHMENT0, self.color.glo, level))
-        if depth:
+        if depth and self.depth is not None:
             attachments.append((GL_DEPTH_ATTACHMENT, self.depth.glo, 0))
         for attachment, texture, tex_level in attachments:
             if layer is None:
@@ -109,18 +112,17 @@ class CubeTarget:
     @property
     def nbytes(self) -> int:
         """GPU memory of the textures: RGBA16F is 8 B/texel (x 4/3 with mips), depth 4 B/texel."""
-        texels = 6 * self.size * self.size
         color = 0 if self.color is None else sum(6 * self.level_size(m) ** 2 * 8 for m in range(self.levels))
-        return color + texels * 4
+        return color + (0 if self.depth is None else 6 * self.size * self.size * 4)
 
     def release(self) -> None:
         leave_framebuffers(self.ctx, [self.layered, *self.faces, *self._level_fbos.values(), *self._face_level_fbos.values()])
         for fbo in self._fbo_ids:
             self._raw.delete_framebuffer(fbo)
         self._fbo_ids.clear()
-        if self.color is not None:
-            self.color.release()
-        self.depth.release()
+        for texture in (self.color, self.depth):
+            if texture is not None:
+                texture.release()
 
 
 def leave_framebuffers(ctx: moderngl.Context, framebuffers) -> None:

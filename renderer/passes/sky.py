@@ -67,7 +67,7 @@ class SkyEnvironment:
     def ensure_prefiltered(self, prefilter: Prefilter) -> None:
         """Build the GGX mip chain once (the sky is static)."""
         if self.filtered is None:
-            self.filtered = CubeTarget(self.ctx, self.size, "sky.prefiltered", color_mips=True)
+            self.filtered = CubeTarget(self.ctx, self.size, "sky.prefiltered", color_mips=True, with_depth=False)
             prefilter.run(self.base.color, self.size, self.filtered)
 
     def draw_background(self, inverse_view_projection: np.ndarray) -> None:
