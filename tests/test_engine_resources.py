@@ -7,8 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pxr import Sdf, UsdShade
 
+from probe_scenes import save, sphere
 from renderer.options import RenderOptions
+from usd_builders import new_stage, preview_material
 
 pytestmark = pytest.mark.gl
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
@@ -35,6 +38,25 @@ def test_only_probes_read_by_rough_mirrors_keep_a_mip_chain(engine):
         "/World/Spheres/BrushedMetalSphere": capture + mips,
         "/World/Spheres/ReflectionAmountOrbit/ReflectionAmountSphere": capture + mips,
     }
+
+
+def test_a_probe_drops_its_mips_when_no_rough_mirror_reads_them(engine, tmp_path):
+    """A metal sphere whose roughness goes from 0.4 (frame 0) to 0 (frame 1): its probe's mip
+    chain is built, then released, so the mirror reads the new capture, not the old chain."""
+    stage = new_stage(tmp_path / "roughness.usda", 0.0, 1.0)
+    metal = preview_material(stage, "/World/Looks/Metal", diffuseColor=(0.9, 0.9, 0.9), metallic=1.0)
+    roughness = UsdShade.Shader.Get(stage, "/World/Looks/Metal/Surface").CreateInput("roughness", Sdf.ValueTypeNames.Float)
+    roughness.Set(0.4, 0.0)
+    roughness.Set(0.0, 1.0)
+    sphere(stage, "/World/Ball", (0.0, 0.0, 0.0), 1.0, metal)
+    path = save(stage)
+    size = 16
+    capture = 6 * size * size * (8 + 4)
+    mips = sum(6 * (size >> level) ** 2 * 8 for level in range(size.bit_length()))
+    for time, expected in ((0.0, capture + mips), (1.0, capture), (0.0, capture + mips)):
+        stats = engine.render(path, RenderOptions(width=32, height=18, probe_size=size, reflections="probes",
+                                                  time=time)).stats
+        assert stats["gpu_bytes"]["probes"] == {"/World/Ball": expected}, f"time {time}"
 
 
 def test_evicting_a_scene_releases_every_gl_object_it_made(engine):

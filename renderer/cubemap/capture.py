@@ -116,7 +116,7 @@ class CubeCapture:
 
         def bind(index: int, program_target: int) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            programs[program_target]["u_model"].value = gl_matrix(draws[index].item.world)
+            programs[program_target]["u_model"].value = draws[index].item.gl_world
             return programs[program_target]
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
