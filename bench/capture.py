@@ -8,8 +8,9 @@ with every draw shaded per fragment (no per-vertex shading of small triangles, s
 of six plain passes without culling, of the original
 single-pass scheme (a geometry shader sending every triangle to all six faces, no culling), and of
 the floor (one pass of the whole scene into one face + a trivial layered fill of all six faces),
-each as a ratio to multipass. All but "per fragment" shade at the same rate. Runs are interleaved (every variant once per round, --repeat rounds)
-so that drift on a shared machine hits all alike.
+each as a ratio to multipass. All but "per fragment" shade at the same rate. Runs are interleaved
+(every variant once per round, --repeat rounds) so that drift on a shared machine hits all alike.
+Then a table of the target ratios of issue 3 per scene and size.
 
 Part 2: frame time at --width x --height of the showcase with N authored probes (boxes tiling the
 floor, so no automatic probe is left), median of --frame-repeat frames after a warm-up frame.
@@ -53,6 +54,13 @@ VARIANT_TITLES = {"gs": "gs", "instanced": "instanced", "multipass": "multipass"
                   "per_fragment": "multipass, per fragment", "plain": "six plain passes (no culling)",
                   "original": "original GS (no culling)", "floor": "floor"}
 STRATEGY_VARIANTS = ("gs", "instanced", "multipass")
+# name (target) -> ratio of the medians, given the fastest strategy
+TARGET_RATIOS = {
+    "original GS / gs (>= 2 on stress)": lambda ms, fastest: ms["original"] / ms["gs"],
+    "six plain passes / fastest (>= 2)": lambda ms, fastest: ms["plain"] / ms[fastest],
+    "fastest / floor (<= 2)": lambda ms, fastest: ms[fastest] / ms["floor"],
+    "multipass per fragment / multipass": lambda ms, fastest: ms["per_fragment"] / ms["multipass"],
+}
 
 
 class CaptureBench:
@@ -179,7 +187,7 @@ def main() -> None:
     print("Capture of one probe, median ms of %d interleaved runs (ratio to multipass)\n" % args.repeat)
     print("| scene | triangles | face size | " + " | ".join(VARIANT_TITLES[v] for v in VARIANTS) + " |")
     print("|---|---|---|" + "---|" * len(VARIANTS))
-    targets: list[str] = []
+    ratios: dict[str, dict[str, float]] = {}  # "scene size" -> ratio name -> value
     for scene in args.scenes.split(","):
         time_code, probe_path = CAPTURE_SCENES[scene]
         bench = CaptureBench(engine, scene, time_code, probe_path)
@@ -188,13 +196,14 @@ def main() -> None:
             cells = " | ".join(cell(ms[v], ms["multipass"]) for v in VARIANTS)
             print(f"| {scene} | {bench.triangles} | {size} | {cells} |", flush=True)
             fastest = min(STRATEGY_VARIANTS, key=ms.get)
-            targets.append(f"{scene} {size}: gs is {ms['original'] / ms['gs']:.2f}x faster than the original scheme; "
-                           f"the fastest ({fastest}) is {ms['plain'] / ms[fastest]:.2f}x faster than six plain passes "
-                           f"and {ms[fastest] / ms['floor']:.2f}x the floor; per-vertex shading makes multipass "
-                           f"{ms['per_fragment'] / ms['multipass']:.2f}x faster")
+            ratios[f"{scene} {size}"] = {name: ratio(ms, fastest) for name, ratio in TARGET_RATIOS.items()}
         bench.release()
         engine.evict(str(REPO / "scenes" / f"{scene}.usda"))
-    print("\n" + "\n".join(targets))
+    print("\nTarget ratios (fastest: the quickest of the three strategies at that scene and size)\n")
+    print("| ratio (target) | " + " | ".join(ratios) + " |")
+    print("|---|" + "---|" * len(ratios))
+    for name in TARGET_RATIOS:
+        print(f"| {name} | " + " | ".join(f"{r[name]:.2f}" for r in ratios.values()) + " |")
 
     if not args.probes:
         return
