@@ -10,7 +10,7 @@ single-pass scheme (a geometry shader sending every triangle to all six faces, n
 the floor (one pass of the whole scene into one face + a trivial layered fill of all six faces),
 each as a ratio to multipass. All but "per fragment" shade at the same rate. Runs are interleaved
 (every variant once per round, --repeat rounds) so that drift on a shared machine hits all alike.
-Then a table of the target ratios of issue 3 per scene and size.
+Then a table of the capture-speed target ratios per scene and size.
 
 Part 2: frame time at --width x --height of the showcase with N authored probes (boxes tiling the
 floor, so no automatic probe is left), median of --frame-repeat frames after a warm-up frame.
