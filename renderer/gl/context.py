@@ -124,7 +124,6 @@ class RawGL:
         self.glEnable = bind("glEnable", None, u)
         self.glGetError = bind("glGetError", u)
         self.glFlush = bind("glFlush", None)
-        self.glFlush = bind("glFlush", None)
         self.glGetIntegerv = bind("glGetIntegerv", None, u, ctypes.POINTER(ctypes.c_int))
         self.glProgramUniform1iv = bind("glProgramUniform1iv", None, u, ctypes.c_int, ctypes.c_int,
                                         ctypes.POINTER(ctypes.c_int))
