@@ -17,11 +17,21 @@ pytestmark = pytest.mark.gl
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
+def capture_bytes(size: int) -> int:
+    """A probe's capture cubes: RGBA16F colour (8 B per texel) + 32-bit depth (4 B), six faces."""
+    return 6 * size * size * (8 + 4)
+
+
+def mip_chain_bytes(size: int) -> int:
+    """A prefiltered chain: RGBA16F colour on every level down to 1 x 1, no depth."""
+    return sum(6 * (size >> level) ** 2 * 8 for level in range(size.bit_length()))
+
+
 def test_probe_memory_is_its_colour_and_depth_cubes(engine):
     size = 64
     stats = engine.render(str(SCENES / "mirror_room.usda"), RenderOptions(width=64, height=36, probe_size=size)).stats
-    # RGBA16F colour (8 B per texel) + 32-bit depth (4 B per texel), six faces, no mips (mirror only)
-    assert stats["gpu_bytes"]["probes"] == {"/World/RoomProbe": 6 * size * size * (8 + 4)}
+    # no mips: the room holds a mirror only
+    assert stats["gpu_bytes"]["probes"] == {"/World/RoomProbe": capture_bytes(size)}
 
 
 def test_only_probes_read_by_rough_mirrors_keep_a_mip_chain(engine):
@@ -31,8 +41,7 @@ def test_only_probes_read_by_rough_mirrors_keep_a_mip_chain(engine):
     size = 32
     stats = engine.render(str(SCENES / "reflections_showcase.usda"),
                           RenderOptions(width=64, height=36, probe_size=size, reflections="parallax")).stats
-    capture = 6 * size * size * (8 + 4)
-    mips = sum(6 * (size >> level) ** 2 * 8 for level in range(size.bit_length()))
+    capture, mips = capture_bytes(size), mip_chain_bytes(size)
     assert stats["gpu_bytes"]["probes"] == {
         "/World/Spheres/MirrorOrbit/MirrorSphere": capture,
         "/World/Spheres/BrushedMetalSphere": capture + mips,
@@ -51,8 +60,7 @@ def test_a_probe_drops_its_mips_when_no_rough_mirror_reads_them(engine, tmp_path
     sphere(stage, "/World/Ball", (0.0, 0.0, 0.0), 1.0, metal)
     path = save(stage)
     size = 16
-    capture = 6 * size * size * (8 + 4)
-    mips = sum(6 * (size >> level) ** 2 * 8 for level in range(size.bit_length()))
+    capture, mips = capture_bytes(size), mip_chain_bytes(size)
     for time, expected in ((0.0, capture + mips), (1.0, capture), (0.0, capture + mips)):
         stats = engine.render(path, RenderOptions(width=32, height=18, probe_size=size, reflections="probes",
                                                   time=time)).stats
