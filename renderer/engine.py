@@ -19,6 +19,7 @@ from .camera import ViewSetup, camera_view, default_camera
 from .cubemap.capture import (STRATEGIES, CaptureDraw, CubeCapture, draw_order, is_transparent, strategy_targets,
                               measure_strategies, set_draw_state)
 from .cubemap.prefilter import Prefilter
+from .cubemap.shading_rate import may_shade_per_vertex
 from .cubemap.sh import radiance_sh9
 from .encode import write_bake
 from .errors import NotFound
@@ -307,29 +308,36 @@ class RenderEngine:
         items (`probes`: the probe definitions, default the frame's), for its lights and shadows."""
         lights = pack_lights(frame.lights, *self._shadowed_lights(frame)).layout
         definitions = frame.probes if probes is None else probes
-        for textures, probe_count in self._program_variants(loaded, frame, options.reflections, definitions):
+        variants = self._program_variants(loaded, frame, options.reflections, definitions)
+        for (textures, probe_count), per_vertex in variants.items():
             self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
                              lights, probe_count)
             if options.reflections in PROBE_MODES:
                 for mode in {"sky", options.reflections}:
-                    self._prepare_capture_programs(strategy, mode, options.lighting, textures, lights, probe_count)
+                    self._prepare_capture_programs(strategy, mode, options.lighting, textures, lights, probe_count,
+                                                   per_vertex)
 
     def _prepare_capture_programs(self, strategy: str, reflections: str, lighting: str, textures: int,
-                                  lights: LightLayout, probes: int = 0) -> None:
-        """A strategy's capture programs for one variant, at both shading rates where a draw of it
-        could be shaded per vertex (untextured: cubemap/shading_rate.py)."""
+                                  lights: LightLayout, probes: int, per_vertex: bool) -> None:
+        """A strategy's capture programs for one variant, at both shading rates when one of its
+        draws may be shaded per vertex (`per_vertex`, cubemap/shading_rate.py)."""
         for program_target in strategy_targets(strategy):
-            for vertex_shading in {False, textures == 0}:
+            for vertex_shading in {False, per_vertex}:
                 self.forward.get(program_target, reflections, lighting, textures=textures, lights=lights,
                                  probes=probes, vertex_shading=vertex_shading)
 
     @staticmethod
-    def _program_variants(loaded: LoadedScene, frame: SceneFrame, reflections: str, probes: list) -> set[tuple[int, int]]:
+    def _program_variants(loaded: LoadedScene, frame: SceneFrame, reflections: str,
+                          probes: list) -> dict[tuple[int, int], bool]:
         """(material texture set, number of shading probes) of each of the frame's items, the
-        probes chosen among the definitions `probes` in the reflection modes that read them."""
-        return {(material_texture_mask(item.material, loaded.gpu.texture),
-                 len(shading_probes(item, probes)) if reflections in PROBE_MODES else 0)
-                for item in frame.items}
+        probes chosen among the definitions `probes` in the reflection modes that read them; each
+        with whether one of its items may be shaded per vertex in a capture."""
+        variants: dict[tuple[int, int], bool] = {}
+        for item in frame.items:
+            key = (material_texture_mask(item.material, loaded.gpu.texture),
+                   len(shading_probes(item, probes)) if reflections in PROBE_MODES else 0)
+            variants[key] = variants.get(key, False) or may_shade_per_vertex(item, loaded.gpu.texture)
+        return variants
 
     def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
         if options.strategy != "auto":
@@ -352,8 +360,8 @@ class RenderEngine:
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
         lights = env.packed_lights().layout
         for strategy in STRATEGIES:
-            for textures, _ in self._program_variants(loaded, frame, "sky", []):
-                self._prepare_capture_programs(strategy, "sky", lighting, textures, lights)
+            for (textures, _), per_vertex in self._program_variants(loaded, frame, "sky", []).items():
+                self._prepare_capture_programs(strategy, "sky", lighting, textures, lights, 0, per_vertex)
 
         def run(strategy: str) -> None:
             self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)
