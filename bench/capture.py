@@ -5,10 +5,12 @@
 Part 1, per scene and face size: the median capture time (ms, ctx.finish() included) of one probe
 with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of multipass
 with every draw shaded per fragment (no per-vertex shading of small triangles, shading_rate.py),
-of six plain passes without culling, of the original
-single-pass scheme (a geometry shader sending every triangle to all six faces, no culling), and of
-the floor (one pass of the whole scene into one face + a trivial layered fill of all six faces),
-each as a ratio to multipass. All but "per fragment" shade at the same rate. Runs are interleaved
+of multipass with round gprims at full detail (no coarser levels, cubemap/detail.py), of six
+plain passes without culling and of the original single-pass scheme (a geometry shader sending
+every triangle to all six faces, no culling), both at full detail as a plain implementation
+draws them, and of the floor (one pass of the whole scene, at the capture's levels of detail,
+into one face + a trivial layered fill of all six faces), each as a ratio to multipass. All but
+"per fragment" shade at the same rate. Runs are interleaved
 (every variant once per round, --repeat rounds) so that drift on a shared machine hits all alike.
 Then a table of the capture-speed target ratios per scene and size.
 
@@ -25,6 +27,7 @@ import statistics
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
@@ -35,7 +38,6 @@ import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
 from renderer.cubemap.capture import CaptureDraw, draw_order  # noqa: E402
-from renderer.cubemap.shading_rate import VERTEX_SHADING_MAX_TEXELS  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
@@ -49,9 +51,10 @@ CAPTURE_SCENES = {
     "reflections_showcase": (12.0, "/World/Spheres/MirrorOrbit/MirrorSphere"),
     "stress": (12.0, "/World/StressProbe"),
 }
-VARIANTS = ("gs", "instanced", "multipass", "per_fragment", "plain", "original", "floor")
+VARIANTS = ("gs", "instanced", "multipass", "per_fragment", "full_detail", "plain", "original", "floor")
 VARIANT_TITLES = {"gs": "gs", "instanced": "instanced", "multipass": "multipass",
-                  "per_fragment": "multipass, per fragment", "plain": "six plain passes (no culling)",
+                  "per_fragment": "multipass, per fragment", "full_detail": "multipass, full detail",
+                  "plain": "six plain passes (no culling)",
                   "original": "original GS (no culling)", "floor": "floor"}
 STRATEGY_VARIANTS = ("gs", "instanced", "multipass")
 # name (target) -> ratio of the medians, given the fastest strategy
@@ -60,6 +63,7 @@ TARGET_RATIOS = {
     "six plain passes / fastest (>= 2)": lambda ms, fastest: ms["plain"] / ms[fastest],
     "fastest / floor (<= 2)": lambda ms, fastest: ms[fastest] / ms["floor"],
     "multipass per fragment / multipass": lambda ms, fastest: ms["per_fragment"] / ms["multipass"],
+    "multipass full detail / multipass": lambda ms, fastest: ms["full_detail"] / ms["multipass"],
 }
 
 
@@ -89,17 +93,26 @@ class CaptureBench:
         self.engine.capture.capture(strategy, target, p.position, p.near, p.far, self.draws, self.environment,
                                     self.textures, "sky", "lights", faces, culling=culling)
 
+    @contextmanager
+    def capture_setting(self, name: str, value: float):
+        """The engine's CubeCapture with attribute `name` set to `value` for the block."""
+        kept = getattr(self.engine.capture, name)
+        setattr(self.engine.capture, name, value)
+        try:
+            yield
+        finally:
+            setattr(self.engine.capture, name, kept)
+
     def run(self, variant: str, target: CubeTarget) -> None:
-        if variant == "original":
-            self.capture(target, "gs", culling=False)
-        elif variant == "plain":
-            self.capture(target, "multipass", culling=False)
+        if variant in ("original", "plain", "full_detail"):
+            with self.capture_setting("max_sagitta_texels", 0.0):
+                if variant == "full_detail":
+                    self.capture(target, "multipass")
+                else:
+                    self.capture(target, "gs" if variant == "original" else "multipass", culling=False)
         elif variant == "per_fragment":
-            self.engine.capture.vertex_shading_max_texels = 0.0
-            try:
+            with self.capture_setting("vertex_shading_max_texels", 0.0):
                 self.capture(target, "multipass")
-            finally:
-                self.engine.capture.vertex_shading_max_texels = VERTEX_SHADING_MAX_TEXELS
         elif variant == "floor":
             self.capture(target, "multipass", faces=(0,), culling=False)  # every triangle once, into one face
             target.use(target.layered)

@@ -4,7 +4,7 @@ whose version changed is re-uploaded; one that left the scene is released)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import moderngl
 import numpy as np
@@ -32,6 +32,9 @@ class GpuGeometry:
     radius: float
     triangle_area: float  # mean, object space (cubemap/shading_rate.py)
     vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray]]  # by program name
+    segments: int = 0  # round implicit gprims: segments around the axis (scene/shapes.py)
+    revolution_radius: float = 0.0  # round implicit gprims: largest distance from the axis
+    coarser: list["GpuGeometry"] = field(default_factory=list)  # coarser levels, finest first (cubemap/detail.py)
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         """This geometry's vertex array for `program`; rebuilt when a released program's GL name
@@ -54,10 +57,12 @@ class GpuGeometry:
             vao.release()
         self.vbo.release()
         self.ibo.release()
+        for level in self.coarser:
+            level.release()
 
     @property
     def nbytes(self) -> int:
-        return self.vbo.size + self.ibo.size
+        return self.vbo.size + self.ibo.size + sum(level.nbytes for level in self.coarser)
 
 
 def interleave(geometry: MeshGeometry) -> np.ndarray:
@@ -66,6 +71,30 @@ def interleave(geometry: MeshGeometry) -> np.ndarray:
     uvs = geometry.uvs if geometry.uvs is not None else np.zeros((count, 2), np.float32)
     colors = geometry.colors if geometry.colors is not None else np.ones((count, 3), np.float32)
     return np.ascontiguousarray(np.hstack([geometry.positions, geometry.normals, uvs, colors]).astype(np.float32))
+
+
+def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry) -> GpuGeometry:
+    """Buffers and culling clusters of `geometry` and of each of its coarser levels."""
+    vertices = interleave(geometry)
+    indices, clusters = build_clusters(geometry.positions, geometry.indices)
+    indices = np.ascontiguousarray(np.asarray(indices, np.uint32))
+    lo = np.asarray(geometry.bounds_min, np.float64)
+    hi = np.asarray(geometry.bounds_max, np.float64)
+    return GpuGeometry(
+        version=geometry.version,
+        vbo=ctx.buffer(vertices.tobytes()),
+        ibo=ctx.buffer(indices.tobytes()),
+        triangle_count=int(indices.shape[0]),
+        has_colors=geometry.colors is not None,
+        clusters=clusters,
+        centre=0.5 * (lo + hi),
+        radius=0.5 * float(np.linalg.norm(hi - lo)),
+        triangle_area=mean_triangle_area(geometry.positions, geometry.indices),
+        vaos={},
+        segments=geometry.segments,
+        revolution_radius=geometry.revolution_radius,
+        coarser=[upload_geometry(ctx, level) for level in geometry.coarser],
+    )
 
 
 class GpuScene:
@@ -93,24 +122,9 @@ class GpuScene:
             self.geometries[key] = self._upload(geometry)
 
     def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
-        vertices = interleave(geometry)
-        indices, clusters = build_clusters(geometry.positions, geometry.indices)
-        indices = np.ascontiguousarray(np.asarray(indices, np.uint32))
-        lo = np.asarray(geometry.bounds_min, np.float64)
-        hi = np.asarray(geometry.bounds_max, np.float64)
         self.uploads += 1
-        return GpuGeometry(
-            version=geometry.version,
-            vbo=self.ctx.buffer(vertices.tobytes()),
-            ibo=self.ctx.buffer(indices.tobytes()),
-            triangle_count=int(indices.shape[0]),
-            has_colors=geometry.colors is not None,
-            clusters=clusters,
-            centre=0.5 * (lo + hi),
-            radius=0.5 * float(np.linalg.norm(hi - lo)),
-            triangle_area=mean_triangle_area(geometry.positions, geometry.indices),
-            vaos={},
-        )
+        return upload_geometry(self.ctx, geometry)
+
 
     def texture(self, ref: TextureRef) -> moderngl.Texture | None:
         """The texture of a UsdUVTexture, linear RGBA16F with mipmaps; None if unreadable."""

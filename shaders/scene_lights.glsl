@@ -24,6 +24,10 @@ uniform vec2 u_lightResponse[MAX_LIGHTS];  // UsdLux inputs:diffuse, inputs:spec
 uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
 uniform float u_shadowTexelWorld;          // one shadow texel in world units
+// How far (world units) the drawn surface may lie inside the one the shadows were cast from: a
+// round gprim drawn at a coarser level of detail in a capture (renderer/cubemap/detail.py), 0
+// otherwise. Shadow lookups start that much further out along N.
+uniform float u_shadowInset;
 
 // SphereLight shadow cubes (renderer/passes/point_shadow.py), slot k for sphere light k
 // (units set with glProgramUniform1iv: renderer/gl/context.py set_sampler_units)
@@ -37,7 +41,7 @@ float pointShadow(int slot, vec3 P, vec3 N, vec3 lightPos) {
     vec3 range = u_pointShadowRange[slot];
     vec3 d = P - lightPos;
     float texel = range.z * length(d);               // one texel at this distance
-    d += N * texel;                                  // normal offset against acne
+    d += N * (texel + u_shadowInset);                // normal offset against acne
     vec3 up = abs(d.y) < 0.99 * length(d) ? vec3(0.0, 1.0, 0.0) : vec3(1.0, 0.0, 0.0);
     vec3 t = normalize(cross(up, d)) * (0.75 * texel);
     vec3 b = normalize(cross(d, t)) * (0.75 * texel);
@@ -54,7 +58,7 @@ float pointShadow(int slot, vec3 P, vec3 N, vec3 lightPos) {
 
 float distantShadow(vec3 P, vec3 N, vec3 L) {
     // normal offset against acne: half a shadow texel in world units along N
-    vec4 clip = u_shadowViewProj * vec4(P + N * u_shadowTexelWorld, 1.0);
+    vec4 clip = u_shadowViewProj * vec4(P + N * (u_shadowTexelWorld + u_shadowInset), 1.0);
     vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
     if (any(lessThan(ndc, vec3(0.0))) || any(greaterThan(ndc, vec3(1.0)))) return 1.0;
     // one bilinear comparison tap: 2 x 2 texel PCF

@@ -63,3 +63,13 @@ def _rgba(image: np.ndarray) -> np.ndarray:
     if image.shape[-1] == 3:
         image = np.concatenate([image, np.ones(image.shape[:-1] + (1,), np.float32)], axis=-1)
     return image
+
+
+def capture_draws(engine, path: str, time: float = 0.0) -> tuple[object, list]:
+    """(loaded scene, a CaptureDraw per item of its frame at `time`, no probes), geometry uploaded."""
+    from renderer.cubemap.capture import CaptureDraw
+
+    loaded = engine.load(path)
+    frame = loaded.stage.evaluate(time)
+    loaded.gpu.sync(frame)
+    return loaded, [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]

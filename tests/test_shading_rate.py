@@ -7,9 +7,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from conftest import SCENES, save_failure_images
+from conftest import SCENES, capture_draws, save_failure_images
 from probe_scenes import save, sphere
-from renderer.cubemap.capture import CaptureDraw, vertex_shaded
+from renderer.cubemap.capture import vertex_shaded
 from renderer.cubemap.shading_rate import (VERTEX_SHADING_MAX_TEXELS, VERTEX_SHADING_MIN_ROUGHNESS, mean_triangle_area,
                                            texels_per_triangle)
 from renderer.options import BakeOptions
@@ -55,10 +55,7 @@ def rate_scene(tmp_path) -> str:
 
 @pytest.mark.gl
 def test_vertex_shading_takes_rough_single_sided_draws_with_small_triangles(engine, tmp_path):
-    loaded = engine.load(rate_scene(tmp_path))
-    frame = loaded.stage.evaluate(0.0)
-    loaded.gpu.sync(frame)
-    draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]
+    loaded, draws = capture_draws(engine, rate_scene(tmp_path))
     names = [d.item.path.rsplit("/", 1)[-1] for d in draws]
     geometry = draws[names.index("Rough")].geometry
     # the face size at which the rough sphere's mean triangle covers exactly the limit, seen from

@@ -11,8 +11,10 @@ same per-face triangle order):
 Every strategy culls per face on the CPU first (culling.py): per object and per cluster of
 triangles (clusters.py: bounding spheres against each face frustum, and back-facing normal
 cones), and submits the surviving runs of triangles as one indirect multi-draw per object (per
-object and face in six passes). `culling=False` runs the original single-pass scheme instead
-(every object to every face and, in `gs`, every triangle to all six faces), for benchmarks.
+object and face in six passes). Round implicit gprims are drawn at the level of detail the
+capture cannot tell from the finest (detail.py). `culling=False` runs the original single-pass
+scheme instead (every object to every face and, in `gs`, every triangle to all six faces), for
+benchmarks.
 
 The viewport is always a power of two (raster_fit): llvmpipe applies the viewport transform with
 fused multiply-adds in its JIT vertex path but unfused in its C path after a geometry shader, and
@@ -36,8 +38,9 @@ from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE
                               Environment, ForwardPass, ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
 from .culling import ClusterTable, cluster_masks, cluster_table, plan_capture, world_spheres
+from .detail import MAX_SAGITTA_TEXELS, detail_level, level_inset
 from .faces import capture_projection, capture_views
-from .shading_rate import VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, texels_per_triangle
+from .shading_rate import VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, normals_close_enough, texels_per_triangle
 
 STRATEGIES = ("gs", "instanced", "multipass")
 STRATEGY_TARGET = {"gs": TARGET_GS, "instanced": TARGET_INSTANCED, "multipass": TARGET_FRAME}
@@ -52,6 +55,7 @@ class CaptureDraw:
     item: DrawItem
     geometry: object  # gpu_scene.GpuGeometry
     probes: list[ProbeBinding]
+    shadow_inset: float = 0.0  # world units a coarser level lies inside the finest (detail.py)
 
 
 def strategy_targets(strategy: str) -> tuple[int, ...]:
@@ -81,11 +85,13 @@ class CubeCapture:
     depth only (SphereLight shadow cubes)."""
 
     def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures,
-                 vertex_shading_max_texels: float = VERTEX_SHADING_MAX_TEXELS):
+                 vertex_shading_max_texels: float = VERTEX_SHADING_MAX_TEXELS,
+                 max_sagitta_texels: float = MAX_SAGITTA_TEXELS):
         self.ctx = ctx
         self.programs = programs
         self.dummy = dummy
         self.vertex_shading_max_texels = vertex_shading_max_texels  # 0: every draw shaded per fragment
+        self.max_sagitta_texels = max_sagitta_texels  # 0: round gprims at full detail
         self._depth_programs: dict[int, moderngl.Program] = {}
         self._commands: moderngl.Buffer | None = None
         self._tables: OrderedDict[tuple, tuple[list, ClusterTable]] = OrderedDict()
@@ -94,6 +100,7 @@ class CubeCapture:
                 draws: list[CaptureDraw], env: Environment, textures: Callable, reflections: str,
                 lighting: str, faces: Iterable[int] = ALL_FACES, culling: bool = True) -> None:
         """Clear and render `faces` of `target` shaded."""
+        draws = at_capture_detail(draws, position, target.size, self.max_sagitta_texels)
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
         per_vertex = vertex_shaded(draws, textures, position, target.size, self.vertex_shading_max_texels)
 
@@ -101,13 +108,14 @@ class CubeCapture:
             draw = draws[index]
             set_draw_state(self.ctx, draw.item)
             return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, program_target,
-                                bool(per_vertex[index]))
+                                bool(per_vertex[index]), draw.shadow_inset)
 
         self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                       draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> None:
         """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
+        draws = at_capture_detail(draws, position, target.size, self.max_sagitta_texels)
         programs = {t: self._depth_program(t) for t in strategy_targets(strategy)}
 
         def set_uniform(name: str, value) -> None:
@@ -226,12 +234,34 @@ def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
         ctx.disable(moderngl.BLEND)
 
 
+def at_capture_detail(draws: list[CaptureDraw], position, size: int, max_texels: float) -> list[CaptureDraw]:
+    """`draws` with each round implicit gprim's geometry at the level detail.py picks for a capture
+    at `position` with faces of `size` texels (sagittas of at most `max_texels`)."""
+    rounds = [k for k, d in enumerate(draws) if d.geometry.coarser]
+    if not rounds:
+        return draws
+    geometries = [draws[k].geometry for k in rounds]
+    radii = np.array([g.radius for g in geometries], np.float64)
+    centres, world_radii = world_spheres(draw_models([draws[k] for k in rounds]),
+                                         np.array([g.centre for g in geometries], np.float64), radii)
+    scales = np.divide(world_radii, radii, out=np.ones_like(world_radii), where=radii > 0)  # largest axis scale
+    distances = np.linalg.norm(centres - np.asarray(position, np.float64), axis=1) - world_radii
+    detailed = list(draws)
+    for k, geometry, scale, distance in zip(rounds, geometries, scales, distances):
+        levels = [geometry] + geometry.coarser
+        radius = geometry.revolution_radius * scale
+        chosen = levels[detail_level([g.segments for g in levels], radius, distance, size, max_texels)]
+        if chosen is not geometry:
+            detailed[k] = CaptureDraw(draws[k].item, chosen, draws[k].probes, level_inset(radius, chosen.segments))
+    return detailed
+
+
 def vertex_shaded(draws: list[CaptureDraw], textures: Callable, position, size: int, max_texels: float) -> np.ndarray:
     """(D,) bool: the draws shaded per vertex in a capture at `position` with faces of `size`
     texels (shading_rate.py): those that may be, whose mean triangle covers at most `max_texels`."""
     if not draws:
         return np.zeros(0, bool)
-    eligible = np.array([may_shade_per_vertex(d.item, textures) for d in draws])
+    eligible = np.array([may_shade_per_vertex(d.item, textures) and normals_close_enough(d.geometry.segments) for d in draws])
     texels = texels_per_triangle(draw_models(draws), np.array([d.geometry.triangle_area for d in draws], np.float64),
                                  np.array([d.geometry.centre for d in draws], np.float64),
                                  np.array([d.geometry.radius for d in draws], np.float64), position, size)

@@ -219,10 +219,13 @@ class ForwardPass:
         return self._variants[key]
 
     def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: "DummyTextures",
-             probes: list[ProbeBinding], target: int | None = None, vertex_shading: bool = False) -> moderngl.Program:
-        """The item's program, with its model matrix, material and probes set."""
+             probes: list[ProbeBinding], target: int | None = None, vertex_shading: bool = False,
+             shadow_inset: float = 0.0) -> moderngl.Program:
+        """The item's program, with its model matrix, material and probes set; `shadow_inset`: world
+        units its geometry may lie inside what cast the shadows (scene_lights.glsl)."""
         program = self.program(material_texture_mask(item.material, textures), target, len(probes), vertex_shading)
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
+        _set(program, "u_shadowInset", float(shadow_inset))
         return program
 
 

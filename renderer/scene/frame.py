@@ -15,7 +15,7 @@ from .lights import read_light
 from .materials import MaterialReader, display_color_material
 from .mesh import SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
-from .shapes import build_shape
+from .shapes import build_shape_levels
 from .traversal import GprimSource, InstancerSource, Subtree
 from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky
 from .xform import from_gf, invertible, transform_bounds
@@ -49,14 +49,16 @@ class GeometryStore:
                 estimate = estimated_triangles(mesh, code)
                 if self.max_triangles is not None and estimate > self.max_triangles:
                     raise TooLarge(f"mesh {gprim.key} has {estimate} triangles, over the limit of {self.max_triangles}")
-                arrays = build_mesh(mesh, code, gprim.uv_primvar, self.problems)
+                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.problems)]
             else:
-                arrays = build_shape(gprim.source, code)
+                levels = build_shape_levels(gprim.source, code)
         except (SkipGprim, TypeError, ValueError) as error:
             self.problems.append(f"{gprim.prim.GetPath()}: {error}; skipped")
             return None
         self._last_version += 1
-        return arrays.to_geometry(gprim.key, self._last_version)
+        geometry = levels[0].to_geometry(gprim.key, self._last_version)
+        geometry.coarser = [level.to_geometry(gprim.key, self._last_version) for level in levels[1:]]
+        return geometry
 
 
 @dataclass

@@ -26,6 +26,8 @@ class GeometryArrays:
     indices: np.ndarray  # (T, 3) uint32, counter-clockwise front faces
     uvs: np.ndarray | None = None  # (V, 2) float32
     colors: np.ndarray | None = None  # (V, 3) float32
+    segments: int = 0  # implicit round shapes: segments around the axis (shapes.py)
+    revolution_radius: float = 0.0  # implicit round shapes: largest distance from the axis
 
     def to_geometry(self, key: str, version: int) -> MeshGeometry:
         used = self.positions[self.indices.ravel()] if self.indices.size else self.positions
@@ -39,6 +41,8 @@ class GeometryArrays:
             version=version,
             bounds_min=used.min(axis=0).astype(np.float32),
             bounds_max=used.max(axis=0).astype(np.float32),
+            segments=self.segments,
+            revolution_radius=self.revolution_radius,
         )
 
 

@@ -1,9 +1,12 @@
 """Implicit gprims (Sphere, Cube, Cylinder, Cone, Capsule, Plane) tessellated into triangles.
 
 Round shapes are surfaces of revolution ("lathes") built around a canonical +Z axis, then turned
-onto the prim's `axis` by a cyclic permutation of coordinates (which keeps the winding). 128
-segments around and 64 rings on a sphere keep a mirror sphere's outline smooth at 1080p (a
-segment of a 1000-pixel-wide sphere spans under 25 pixels and deviates < 0.04% of the radius).
+onto the prim's `axis` by a cyclic permutation of coordinates (which keeps the winding). N
+segments around, and rings at the same angular step 2 pi / N along a sphere's or a capsule's
+arcs (N / 2 rings pole to pole). N = 128 keeps a mirror sphere's outline smooth at 1080p (a
+segment of a 1000-pixel-wide sphere spans under 25 pixels and deviates < 0.04% of the radius);
+round shapes are also built at the COARSER_SEGMENTS levels, for captures that see them small
+(cubemap/detail.py).
 """
 
 from __future__ import annotations
@@ -14,9 +17,8 @@ import numpy as np
 
 from .mesh import GeometryArrays, SkipGprim
 
-SEGMENTS = 128  # around the axis
-SPHERE_RINGS = 64  # pole to pole
-CAP_RINGS = 32  # per capsule hemisphere
+SEGMENTS = 128  # around the axis, in frames
+COARSER_SEGMENTS = (64, 32, 16)  # the coarser levels of round shapes
 
 # canonical (a, b, c) with c on the axis -> world coordinates, cyclic so the winding is kept
 _AXIS_PERMUTATION = {"X": [2, 0, 1], "Y": [1, 2, 0], "Z": [0, 1, 2]}
@@ -29,7 +31,7 @@ def _on_axis(part: GeometryArrays, axis: str) -> GeometryArrays:
     return part
 
 
-def _lathe(radius, height, normal_radial, normal_axial, segments: int = SEGMENTS) -> GeometryArrays:
+def _lathe(radius, height, normal_radial, normal_axial, segments: int) -> GeometryArrays:
     """Revolve a profile (radius_i, height_i) about +Z, listed so that it climbs the outside of
     the surface; normals come from the profile's (radial, axial) normal. u = θ/2π, v = i/(rings-1).
     Triangles of zero area (at a pole or a cap's centre) are dropped."""
@@ -57,6 +59,8 @@ def _lathe(radius, height, normal_radial, normal_axial, segments: int = SEGMENTS
         normals=normals.reshape(-1, 3).astype(np.float32),
         indices=triangles.astype(np.uint32),
         uvs=uvs.reshape(-1, 2).astype(np.float32),
+        segments=segments,
+        revolution_radius=float(np.abs(radius).max()),
     )
 
 
@@ -67,51 +71,55 @@ def _join(parts: list[GeometryArrays]) -> GeometryArrays:
         normals=np.concatenate([p.normals for p in parts]),
         indices=np.concatenate([p.indices + np.uint32(o) for p, o in zip(parts, offsets)]),
         uvs=np.concatenate([p.uvs for p in parts]),
+        segments=max(p.segments for p in parts),
+        revolution_radius=max(p.revolution_radius for p in parts),
     )
 
 
-def _disk(radius: float, height: float, facing_up: bool) -> GeometryArrays:
+def _disk(radius: float, height: float, facing_up: bool, segments: int) -> GeometryArrays:
     """A cap: the profile runs centre -> rim at the bottom (normal -Z), rim -> centre on top (+Z)."""
     if facing_up:
-        return _lathe([radius, 0.0], [height, height], [0.0, 0.0], [1.0, 1.0])
-    return _lathe([0.0, radius], [height, height], [0.0, 0.0], [-1.0, -1.0])
+        return _lathe([radius, 0.0], [height, height], [0.0, 0.0], [1.0, 1.0], segments)
+    return _lathe([0.0, radius], [height, height], [0.0, 0.0], [-1.0, -1.0], segments)
 
 
-def _frustum_side(bottom_radius: float, top_radius: float, height: float) -> GeometryArrays:
+def _frustum_side(bottom_radius: float, top_radius: float, height: float, segments: int) -> GeometryArrays:
     """Side of a cylinder/cone frustum from z = -h/2 to +h/2; normal ∝ (h, r_bottom − r_top)."""
     normal = np.array([height, bottom_radius - top_radius])
     normal /= np.linalg.norm(normal)
-    return _lathe([bottom_radius, top_radius], [-height / 2, height / 2], [normal[0]] * 2, [normal[1]] * 2)
+    return _lathe([bottom_radius, top_radius], [-height / 2, height / 2], [normal[0]] * 2, [normal[1]] * 2, segments)
 
 
-def _hemisphere_arc(radius: float, centre: float, lower: bool, rings: int) -> GeometryArrays:
-    """A half sphere about z = centre: the lower one climbs from the pole to the equator."""
+def _hemisphere_arc(radius: float, centre: float, lower: bool, segments: int) -> GeometryArrays:
+    """A half sphere about z = centre: the lower one climbs from the pole to the equator, in
+    segments / 4 rings."""
+    rings = segments // 4
     phi = np.linspace(-math.pi / 2, 0.0, rings + 1) if lower else np.linspace(0.0, math.pi / 2, rings + 1)
-    return _lathe(radius * np.cos(phi), centre + radius * np.sin(phi), np.cos(phi), np.sin(phi))
+    return _lathe(radius * np.cos(phi), centre + radius * np.sin(phi), np.cos(phi), np.sin(phi), segments)
 
 
-def sphere(radius: float) -> GeometryArrays:
-    phi = np.linspace(-math.pi / 2, math.pi / 2, SPHERE_RINGS + 1)
-    return _on_axis(_lathe(radius * np.cos(phi), radius * np.sin(phi), np.cos(phi), np.sin(phi)), "Y")
+def sphere(radius: float, segments: int = SEGMENTS) -> GeometryArrays:
+    phi = np.linspace(-math.pi / 2, math.pi / 2, segments // 2 + 1)
+    return _on_axis(_lathe(radius * np.cos(phi), radius * np.sin(phi), np.cos(phi), np.sin(phi), segments), "Y")
 
 
-def cylinder(bottom_radius: float, top_radius: float, height: float, axis: str) -> GeometryArrays:
-    parts = [_disk(bottom_radius, -height / 2, False), _frustum_side(bottom_radius, top_radius, height)]
-    parts.append(_disk(top_radius, height / 2, True))
+def cylinder(bottom_radius: float, top_radius: float, height: float, axis: str, segments: int = SEGMENTS) -> GeometryArrays:
+    parts = [_disk(bottom_radius, -height / 2, False, segments), _frustum_side(bottom_radius, top_radius, height, segments),
+             _disk(top_radius, height / 2, True, segments)]
     return _on_axis(_join([p for p in parts if p.indices.size]), axis)
 
 
-def cone(radius: float, height: float, axis: str) -> GeometryArrays:
+def cone(radius: float, height: float, axis: str, segments: int = SEGMENTS) -> GeometryArrays:
     """USD's cone: base at −height/2, apex at +height/2 on the axis."""
-    return _on_axis(_join([_disk(radius, -height / 2, False), _frustum_side(radius, 0.0, height)]), axis)
+    return _on_axis(_join([_disk(radius, -height / 2, False, segments), _frustum_side(radius, 0.0, height, segments)]), axis)
 
 
-def capsule(bottom_radius: float, top_radius: float, height: float, axis: str) -> GeometryArrays:
+def capsule(bottom_radius: float, top_radius: float, height: float, axis: str, segments: int = SEGMENTS) -> GeometryArrays:
     """A cylinder of length `height` between two half spheres (total extent ±(height/2 + r))."""
     parts = [
-        _hemisphere_arc(bottom_radius, -height / 2, True, CAP_RINGS),
-        _frustum_side(bottom_radius, top_radius, height),
-        _hemisphere_arc(top_radius, height / 2, False, CAP_RINGS),
+        _hemisphere_arc(bottom_radius, -height / 2, True, segments),
+        _frustum_side(bottom_radius, top_radius, height, segments),
+        _hemisphere_arc(top_radius, height / 2, False, segments),
     ]
     return _on_axis(_join([p for p in parts if p.indices.size]), axis)
 
@@ -168,8 +176,18 @@ def _size(value, name: str) -> float:
     return value
 
 
-def build_shape(prim, time) -> GeometryArrays:
-    """Tessellate an implicit gprim with its attributes at `time`."""
+def build_shape_levels(prim, time) -> list[GeometryArrays]:
+    """An implicit gprim tessellated with its attributes at `time`: for a round shape, at SEGMENTS
+    and at each of COARSER_SEGMENTS (finest first); for a cube or a plane, once."""
+    finest = build_shape(prim, time)
+    if finest.revolution_radius <= 0.0:
+        return [finest]
+    return [finest] + [build_shape(prim, time, segments) for segments in COARSER_SEGMENTS]
+
+
+def build_shape(prim, time, segments: int = SEGMENTS) -> GeometryArrays:
+    """Tessellate an implicit gprim with its attributes at `time`, round ones with `segments`
+    around their axis."""
     kind = prim.GetTypeName()
 
     def attr(name: str):
@@ -179,19 +197,19 @@ def build_shape(prim, time) -> GeometryArrays:
     if axis not in _AXIS_PERMUTATION:
         raise SkipGprim(f"has axis {axis!r}")
     if kind == "Sphere":
-        shape = sphere(_size(attr("radius"), "radius"))
+        shape = sphere(_size(attr("radius"), "radius"), segments)
     elif kind == "Cube":
         shape = cube(_size(attr("size"), "size"))
     elif kind in ("Cylinder", "Capsule"):
         radius = _size(attr("radius"), "radius")
         height = _size(attr("height"), "height")
-        shape = (cylinder if kind == "Cylinder" else capsule)(radius, radius, height, axis)
+        shape = (cylinder if kind == "Cylinder" else capsule)(radius, radius, height, axis, segments)
     elif kind in ("Cylinder_1", "Capsule_1"):
         bottom, top = _size(attr("radiusBottom"), "radiusBottom"), _size(attr("radiusTop"), "radiusTop")
         height = _size(attr("height"), "height")
-        shape = (cylinder if kind == "Cylinder_1" else capsule)(bottom, top, height, axis)
+        shape = (cylinder if kind == "Cylinder_1" else capsule)(bottom, top, height, axis, segments)
     elif kind == "Cone":
-        shape = cone(_size(attr("radius"), "radius"), _size(attr("height"), "height"), axis)
+        shape = cone(_size(attr("radius"), "radius"), _size(attr("height"), "height"), axis, segments)
     elif kind == "Plane":
         shape = plane(_size(attr("width"), "width"), _size(attr("length"), "length"), axis)
     else:

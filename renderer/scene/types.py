@@ -55,6 +55,10 @@ class MeshGeometry:
 
     `version` changes whenever the arrays change (time-sampled points); the GPU side re-uploads
     only then. Static geometry keeps one object and one version for the stage's lifetime.
+
+    A round implicit gprim (scene/shapes.py) is tessellated with `segments` around its axis and
+    also carries `coarser` tessellations of itself (halving the segments), which captures draw
+    when they cannot tell them apart (cubemap/detail.py).
     """
 
     key: str  # unique: the prim path (or the prototype's path for instances)
@@ -66,6 +70,9 @@ class MeshGeometry:
     version: int = 0
     bounds_min: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
     bounds_max: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
+    segments: int = 0  # around the axis of a round implicit gprim; 0 for meshes and flat shapes
+    revolution_radius: float = 0.0  # largest distance of the surface from that axis (object space)
+    coarser: list["MeshGeometry"] = field(default_factory=list)  # finest first, same key and version
 
     @property
     def triangle_count(self) -> int:

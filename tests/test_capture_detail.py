@@ -1,0 +1,161 @@
+"""Level of detail of round implicit gprims in captures (renderer/cubemap/detail.py): the coarser
+tessellations, which level a capture picks, and that a capture at those levels matches one at
+full detail."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from pxr import Gf, Usd, UsdGeom
+
+from conftest import capture_draws, save_failure_images
+from probe_scenes import probe, save, sphere
+from renderer.cubemap.capture import at_capture_detail
+from renderer.cubemap.detail import MAX_SAGITTA_TEXELS, detail_level, sagitta_texels
+from renderer.options import BakeOptions
+from renderer.scene.shapes import COARSER_SEGMENTS, SEGMENTS, build_shape_levels
+from usd_builders import distant_light, dome_light, new_stage, preview_material
+
+LEVELS = (SEGMENTS,) + COARSER_SEGMENTS
+FACES = ("px", "nx", "py", "ny", "pz", "nz")
+
+
+def test_round_shapes_come_in_levels_that_halve_the_segments(tmp_path):
+    stage = new_stage(tmp_path / "shapes.usda")
+    ball = UsdGeom.Sphere.Define(stage, "/World/Ball")
+    ball.CreateRadiusAttr(2.0)
+    cylinder = UsdGeom.Cylinder.Define(stage, "/World/Can")
+    cylinder.CreateRadiusAttr(0.5)
+    cylinder.CreateHeightAttr(10.0)
+    UsdGeom.Cube.Define(stage, "/World/Box")
+    UsdGeom.Plane.Define(stage, "/World/Ground")
+    time = Usd.TimeCode.Default()
+
+    levels = build_shape_levels(ball.GetPrim(), time)
+    assert [level.segments for level in levels] == list(LEVELS)
+    for level in levels:
+        n = level.segments
+        # N segments x N/2 rings, two triangles a quad, less the N degenerate ones at each pole
+        assert level.indices.shape[0] == n * n - 2 * n
+        assert level.revolution_radius == pytest.approx(2.0)
+        np.testing.assert_allclose(np.linalg.norm(level.positions, axis=1), 2.0, rtol=1e-6)
+        np.testing.assert_allclose(level.normals, level.positions / 2.0, atol=1e-6)
+
+    can = build_shape_levels(cylinder.GetPrim(), time)
+    assert [level.segments for level in can] == list(LEVELS)
+    assert can[0].revolution_radius == pytest.approx(0.5), "the radius about the axis, not the half height"
+    for flat in ("/World/Box", "/World/Ground"):
+        only = build_shape_levels(stage.GetPrimAtPath(flat), time)
+        assert len(only) == 1 and only[0].revolution_radius == 0.0, "flat shapes are exact: one level"
+
+
+def test_detail_level_is_the_coarsest_within_the_sagitta_limit():
+    """e = r (1 - cos(pi / N)) (S / 2) / d; the level flips exactly where e crosses the limit."""
+    radius, size = 1.5, 256
+    assert sagitta_texels(radius, 32, 10.0, size) == pytest.approx(1.5 * (1 - math.cos(math.pi / 32)) * 128 / 10.0)
+    for k in range(1, len(LEVELS)):
+        # the distance at which level k's sagitta is exactly the limit
+        flip = radius * (1 - math.cos(math.pi / LEVELS[k])) * (size / 2) / MAX_SAGITTA_TEXELS
+        assert detail_level(LEVELS, radius, flip * 1.001, size, MAX_SAGITTA_TEXELS) >= k
+        assert detail_level(LEVELS, radius, flip * 0.999, size, MAX_SAGITTA_TEXELS) == k - 1
+    assert detail_level(LEVELS, radius, 1e6, size, MAX_SAGITTA_TEXELS) == len(LEVELS) - 1
+    assert detail_level(LEVELS, radius, -0.1, size, MAX_SAGITTA_TEXELS) == 0, "from inside the bounds: finest"
+    assert detail_level(LEVELS, radius, 1e6, size, 0.0) == 0, "limit 0: full detail"
+
+
+def ring_scene(tmp_path) -> str:
+    """Lit diffuse spheres around a probe at the origin, at 3, 6, 12 and 24 units (one scaled 2x),
+    and a cube (a flat shape, one level)."""
+    stage = new_stage(tmp_path / "ring.usda")
+    dome_light(stage, "/World/Sky", (0.3, 0.4, 0.6))
+    distant_light(stage, "/World/Sun", (-50.0, 30.0, 0.0), intensity=2.0)
+    colours = ((0.8, 0.2, 0.2), (0.2, 0.8, 0.2), (0.2, 0.2, 0.8), (0.8, 0.8, 0.2))
+    for k, (distance, colour) in enumerate(zip((3.0, 6.0, 12.0, 24.0), colours)):
+        material = preview_material(stage, f"/World/Looks/M{k}", diffuseColor=colour, roughness=0.6)
+        angle = k * math.pi / 2 + 0.3
+        sphere(stage, f"/World/Ball{k}", (distance * math.cos(angle), 0.3 * k - 0.5, distance * math.sin(angle)), 1.0,
+               material)
+    UsdGeom.Xformable(stage.GetPrimAtPath("/World/Ball3")).AddScaleOp().Set(Gf.Vec3f(2.0))
+    UsdGeom.Cube.Define(stage, "/World/Box").AddTranslateOp().Set(Gf.Vec3d(0.0, -4.0, 0.0))
+    probe(stage, "/World/Probe", (0.0, 0.0, 0.0))
+    return save(stage)
+
+
+@pytest.mark.gl
+def test_capture_picks_each_round_gprim_s_level_from_its_world_size_and_distance(engine, tmp_path):
+    loaded, draws = capture_draws(engine, ring_scene(tmp_path))
+    size = 128
+    picked = {d.item.path.rsplit("/", 1)[-1]: d.geometry for d in at_capture_detail(draws, (0, 0, 0), size,
+                                                                                      MAX_SAGITTA_TEXELS)}
+    for k, distance in enumerate((3.0, 6.0, 12.0, 24.0)):
+        scale = 2.0 if k == 3 else 1.0
+        centre = np.array([distance * math.cos(k * math.pi / 2 + 0.3), (0.3 * k - 0.5) * scale,
+                           distance * math.sin(k * math.pi / 2 + 0.3)])
+        # world bounding sphere of the unit sphere's bounds: radius sqrt(3) x scale
+        nearest = np.linalg.norm(centre) - math.sqrt(3.0) * scale
+        fits = [n for n in LEVELS if scale * (1 - math.cos(math.pi / n)) * (size / 2) / nearest <= MAX_SAGITTA_TEXELS]
+        expected = min(fits) if fits else SEGMENTS
+        assert picked[f"Ball{k}"].segments == expected, f"Ball{k} at {distance}"
+    assert picked["Ball0"].segments > picked["Ball2"].segments, "nearer spheres keep more segments"
+    box = next(d for d in draws if d.item.path == "/World/Box")
+    assert picked["Box"] is box.geometry, "a flat shape has one level"
+    engine.capture.max_sagitta_texels = 0.0
+    try:
+        assert at_capture_detail(draws, (0, 0, 0), size, engine.capture.max_sagitta_texels) == draws
+    finally:
+        engine.capture.max_sagitta_texels = MAX_SAGITTA_TEXELS
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("size", [64, 256])
+def test_capture_at_coarser_levels_matches_full_detail(engine, tmp_path, size):
+    """The ring probe baked at the picked levels against full detail. An outline moves by under one
+    texel (e <= 0.25 at a face's centre, 0.75 at its corners), so coverage may differ only next to
+    the full-detail outline, on under a tenth of the texels it touches (measured: 2-3 %). Away
+    from the outline, radiance differs by under 0.5 % on average and 0.03 at most (measured 0.2 %
+    and 0.012, for a mean of 0.19; without the shadow inset the sun's shadow map darkened the
+    coarser spheres by up to 0.26)."""
+    path = ring_scene(tmp_path)
+    faces = {}
+    for label, limit in (("levels", MAX_SAGITTA_TEXELS), ("full", 0.0)):
+        engine.capture.max_sagitta_texels = limit
+        try:
+            engine.bake(path, BakeOptions(probe="/World/Probe", size=size), tmp_path / label)
+        finally:
+            engine.capture.max_sagitta_texels = MAX_SAGITTA_TEXELS
+        faces[label] = np.stack([oiio.ImageBuf(str(tmp_path / label / f"{name}.exr")).get_pixels(oiio.FLOAT)
+                                 for name in FACES])
+    levels, full = faces["levels"], faces["full"]
+    covered = full[..., 3] > 0
+    outline = outline_texels(covered)
+    flipped = (levels[..., 3] > 0) != covered
+    interior = covered & (levels[..., 3] > 0) & ~grow(outline)
+    difference = np.abs(levels[..., :3] - full[..., :3]).max(axis=-1)[interior]
+    mean_relative = difference.mean() / full[..., :3][interior].mean()
+    if (flipped & ~grow(outline)).any() or flipped.sum() >= 0.1 * outline.sum() or mean_relative > 0.005 \
+            or difference.max() > 0.03:
+        save_failure_images(f"capture_detail_{size}", levels.reshape(-1, size, 4), full.reshape(-1, size, 4))
+    assert not np.array_equal(levels, full), "no coarser level was drawn"
+    assert not (flipped & ~grow(outline)).any(), "coverage changed away from the outline"
+    assert flipped.sum() < 0.1 * outline.sum()
+    assert mean_relative < 0.005
+    assert difference.max() < 0.03
+
+
+def outline_texels(covered: np.ndarray) -> np.ndarray:
+    """(6, S, S) covered texels with an uncovered 4-neighbour in their face, and the uncovered
+    ones next to a covered texel: the texels an outline passes through or touches."""
+    return grow(covered) & grow(~covered)
+
+
+def grow(mask: np.ndarray) -> np.ndarray:
+    """`mask` (6, S, S) dilated by one texel (4-neighbours) within each face."""
+    grown = mask.copy()
+    grown[:, 1:, :] |= mask[:, :-1, :]
+    grown[:, :-1, :] |= mask[:, 1:, :]
+    grown[:, :, 1:] |= mask[:, :, :-1]
+    grown[:, :, :-1] |= mask[:, :, 1:]
+    return grown
