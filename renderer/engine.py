@@ -395,7 +395,8 @@ class RenderEngine:
         index, spheres = self._shadowed_lights(frame)
         if index is not None:
             view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
-            self.shadow.render(view_projection, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items])
+            self.shadow.render(view_projection, texel, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items],
+                               self.capture.max_sagitta_texels)
             shadows.distant = ShadowInfo(index, self.shadow.depth, view_projection, texel)
         if spheres:
             draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]

@@ -12,12 +12,12 @@ import pytest
 from pxr import Gf, Usd, UsdGeom
 
 from conftest import capture_draws, save_failure_images
-from probe_scenes import probe, save, sphere
+from probe_scenes import look_at_camera, probe, save, sphere
 from renderer.cubemap.capture import at_capture_detail
 from renderer.cubemap.detail import MAX_SAGITTA_TEXELS, detail_level, sagitta_texels
-from renderer.options import BakeOptions
+from renderer.options import BakeOptions, RenderOptions
 from renderer.scene.shapes import COARSER_SEGMENTS, SEGMENTS, build_shape_levels
-from usd_builders import distant_light, dome_light, new_stage, preview_material
+from usd_builders import bind as bind_material, distant_light, dome_light, new_stage, preview_material
 
 LEVELS = (SEGMENTS,) + COARSER_SEGMENTS
 FACES = ("px", "nx", "py", "ny", "pz", "nz")
@@ -53,17 +53,17 @@ def test_round_shapes_come_in_levels_that_halve_the_segments(tmp_path):
 
 
 def test_detail_level_is_the_coarsest_within_the_sagitta_limit():
-    """e = r (1 - cos(pi / N)) (S / 2) / d; the level flips exactly where e crosses the limit."""
-    radius, size = 1.5, 256
-    assert sagitta_texels(radius, 32, 10.0, size) == pytest.approx(1.5 * (1 - math.cos(math.pi / 32)) * 128 / 10.0)
+    """e = r (1 - cos(pi / N)) t for t texels per world unit; the level flips exactly where e
+    crosses the limit."""
+    radius = 1.5
+    assert sagitta_texels(radius, 32, 12.8) == pytest.approx(1.5 * (1 - math.cos(math.pi / 32)) * 12.8)
     for k in range(1, len(LEVELS)):
-        # the distance at which level k's sagitta is exactly the limit
-        flip = radius * (1 - math.cos(math.pi / LEVELS[k])) * (size / 2) / MAX_SAGITTA_TEXELS
-        assert detail_level(LEVELS, radius, flip * 1.001, size, MAX_SAGITTA_TEXELS) >= k
-        assert detail_level(LEVELS, radius, flip * 0.999, size, MAX_SAGITTA_TEXELS) == k - 1
-    assert detail_level(LEVELS, radius, 1e6, size, MAX_SAGITTA_TEXELS) == len(LEVELS) - 1
-    assert detail_level(LEVELS, radius, -0.1, size, MAX_SAGITTA_TEXELS) == 0, "from inside the bounds: finest"
-    assert detail_level(LEVELS, radius, 1e6, size, 0.0) == 0, "limit 0: full detail"
+        # the texels per unit at which level k's sagitta is exactly the limit
+        flip = MAX_SAGITTA_TEXELS / (radius * (1 - math.cos(math.pi / LEVELS[k])))
+        assert detail_level(LEVELS, radius, flip / 1.001, MAX_SAGITTA_TEXELS) >= k
+        assert detail_level(LEVELS, radius, flip / 0.999, MAX_SAGITTA_TEXELS) == k - 1
+    assert detail_level(LEVELS, radius, 1e-6, MAX_SAGITTA_TEXELS) == len(LEVELS) - 1
+    assert detail_level(LEVELS, radius, 1e-6, 0.0) == 0, "limit 0: full detail"
 
 
 def ring_scene(tmp_path) -> str:
@@ -115,9 +115,10 @@ def test_capture_at_coarser_levels_matches_full_detail(engine, tmp_path, size):
     """The ring probe baked at the picked levels against full detail. An outline moves by under one
     texel (e <= 0.25 at a face's centre, 0.75 at its corners), so coverage may differ only next to
     the full-detail outline, on under a tenth of the texels it touches (measured: 2-3 %). Away
-    from the outline, radiance differs by under 0.5 % on average and 0.03 at most (measured 0.2 %
-    and 0.012, for a mean of 0.19; without the shadow inset the sun's shadow map darkened the
-    coarser spheres by up to 0.26)."""
+    from the outline, radiance differs by under 0.5 % on average and by over 0.03 on at most one
+    texel in a thousand (measured 0.2 %, and one texel of 16k at 256², on the edge of a shadow the
+    coarser casters moved by a fraction of a shadow texel; for a mean of 0.19). Without the shadow
+    inset the shadow map darkened the coarser spheres by up to 0.26."""
     path = ring_scene(tmp_path)
     faces = {}
     for label, limit in (("levels", MAX_SAGITTA_TEXELS), ("full", 0.0)):
@@ -135,14 +136,15 @@ def test_capture_at_coarser_levels_matches_full_detail(engine, tmp_path, size):
     interior = covered & (levels[..., 3] > 0) & ~grow(outline)
     difference = np.abs(levels[..., :3] - full[..., :3]).max(axis=-1)[interior]
     mean_relative = difference.mean() / full[..., :3][interior].mean()
+    off = np.count_nonzero(difference > 0.03)
     if (flipped & ~grow(outline)).any() or flipped.sum() >= 0.1 * outline.sum() or mean_relative > 0.005 \
-            or difference.max() > 0.03:
+            or off > 0.001 * difference.size:
         save_failure_images(f"capture_detail_{size}", levels.reshape(-1, size, 4), full.reshape(-1, size, 4))
     assert not np.array_equal(levels, full), "no coarser level was drawn"
     assert not (flipped & ~grow(outline)).any(), "coverage changed away from the outline"
     assert flipped.sum() < 0.1 * outline.sum()
     assert mean_relative < 0.005
-    assert difference.max() < 0.03
+    assert off <= 0.001 * difference.size, f"{off} of {difference.size} texels differ by over 0.03"
 
 
 def outline_texels(covered: np.ndarray) -> np.ndarray:
@@ -159,3 +161,47 @@ def grow(mask: np.ndarray) -> np.ndarray:
     grown[:, :, 1:] |= mask[:, :, :-1]
     grown[:, :, :-1] |= mask[:, :, 1:]
     return grown
+
+
+def shadow_scene(tmp_path) -> str:
+    """A grey floor under a low sun and four spheres of radius 0.5 casting long shadows on it, seen
+    from above; no probes (reflections none)."""
+    stage = new_stage(tmp_path / "shadows.usda")
+    grey = preview_material(stage, "/World/Looks/Grey", diffuseColor=(0.5, 0.5, 0.5), roughness=0.9)
+    floor = UsdGeom.Mesh.Define(stage, "/World/Floor")
+    floor.CreatePointsAttr([(-10, 0, -10), (-10, 0, 10), (10, 0, 10), (10, 0, -10)])
+    floor.CreateFaceVertexCountsAttr([4])
+    floor.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    bind_material(floor, grey)
+    for k in range(4):
+        sphere(stage, f"/World/Ball{k}", (-6.0 + 4.0 * k, 0.6, 0.0), 0.5, grey)
+    distant_light(stage, "/World/Sun", (-35.0, 20.0, 0.0), intensity=3.0)
+    look_at_camera(stage, "/World/Camera", (0.0, 14.0, 6.0), (0.0, 0.0, 0.0))
+    return save(stage)
+
+
+@pytest.mark.gl
+def test_shadow_map_of_coarser_casters_moves_shadow_edges_by_a_fraction_of_a_texel(engine, tmp_path):
+    """A frame whose shadow map draws the spheres at their shadow-map levels against one at full
+    detail (the frame itself always draws 128 segments): shadow edges move by at most a quarter of a
+    shadow texel, a quarter of the 2 x 2 filter's penumbra, so under 0.1 % of the pixels differ by
+    over 0.01 and the mean difference is under 0.03 % of the mean (measured 0.035 % and 0.008 %;
+    with every sphere at 16 segments in the shadow map, 0.125 % and 0.05 %)."""
+    path = shadow_scene(tmp_path)
+    options = RenderOptions(width=320, height=240, reflections="none", strategy="multipass")
+    images = {}
+    for label, limit in (("levels", MAX_SAGITTA_TEXELS), ("full", 0.0)):
+        engine.capture.max_sagitta_texels = limit
+        try:
+            images[label] = engine.render(path, options).image
+        finally:
+            engine.capture.max_sagitta_texels = MAX_SAGITTA_TEXELS
+    levels, full = images["levels"][..., :3], images["full"][..., :3]
+    difference = np.abs(levels - full).max(axis=-1)
+    changed = np.count_nonzero(difference > 0.01) / difference.size
+    mean_relative = np.abs(levels - full).mean() / full.mean()
+    if changed > 0.001 or mean_relative > 0.0003:
+        save_failure_images("shadow_detail", images["levels"], images["full"])
+    assert not np.array_equal(levels, full), "the shadow map drew no coarser level"
+    assert changed < 0.001
+    assert mean_relative < 0.0003

@@ -38,7 +38,7 @@ from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE
                               Environment, ForwardPass, ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
 from .culling import ClusterTable, cluster_masks, cluster_table, plan_capture, world_spheres
-from .detail import MAX_SAGITTA_TEXELS, detail_level, level_inset
+from .detail import MAX_SAGITTA_TEXELS, pick_level
 from .faces import capture_projection, capture_views
 from .shading_rate import VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, normals_close_enough, texels_per_triangle
 
@@ -248,11 +248,11 @@ def at_capture_detail(draws: list[CaptureDraw], position, size: int, max_texels:
     distances = np.linalg.norm(centres - np.asarray(position, np.float64), axis=1) - world_radii
     detailed = list(draws)
     for k, geometry, scale, distance in zip(rounds, geometries, scales, distances):
-        levels = [geometry] + geometry.coarser
-        radius = geometry.revolution_radius * scale
-        chosen = levels[detail_level([g.segments for g in levels], radius, distance, size, max_texels)]
-        if chosen is not geometry:
-            detailed[k] = CaptureDraw(draws[k].item, chosen, draws[k].probes, level_inset(radius, chosen.segments))
+        if distance <= 0.0:
+            continue  # inside the bounding sphere: the finest level
+        level, inset = pick_level(geometry, scale, 0.5 * size / distance, max_texels)
+        if level is not geometry:
+            detailed[k] = CaptureDraw(draws[k].item, level, draws[k].probes, inset)
     return detailed
 
 

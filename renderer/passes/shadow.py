@@ -1,5 +1,6 @@
 """Shadow map of the first DistantLight: an orthographic depth render of the whole scene along
-the light, fitted to the scene's bounding sphere."""
+the light, fitted to the scene's bounding sphere, round gprims at the coarsest level of detail
+whose outline moves by at most MAX_SAGITTA_TEXELS of its texels (cubemap/detail.py)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import moderngl
 import numpy as np
 
 from ..camera import look_at_inverse
+from ..cubemap.detail import MAX_SAGITTA_TEXELS, largest_axis_scale, pick_level
 from ..gl.shaders import load_program
 from ..scene.types import Light
 from .forward import TARGET_FRAME, gl_matrix
@@ -39,8 +41,10 @@ class DistantShadowPass:
         projection[2, 3] = -(far + near) / (far - near)
         return (projection @ view).astype(np.float32), 2.0 * radius / self.size
 
-    def render(self, view_projection: np.ndarray, draws) -> None:
-        """Depth of every draw (both sides: thin geometry must still cast)."""
+    def render(self, view_projection: np.ndarray, texel_world: float, draws,
+               max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> None:
+        """Depth of every draw (both sides: thin geometry must still cast); `texel_world` is one
+        texel in world units (fit), `max_sagitta_texels` 0 draws round gprims at full detail."""
         self.fbo.use()
         self.ctx.viewport = (0, 0, self.size, self.size)
         self.fbo.clear(depth=1.0)
@@ -48,8 +52,9 @@ class DistantShadowPass:
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         self.program["u_viewProj"].value = gl_matrix(view_projection)
         for item, geometry in draws:
+            level, _ = pick_level(geometry, largest_axis_scale(item.world), 1.0 / texel_world, max_sagitta_texels)
             self.program["u_model"].value = gl_matrix(item.world)
-            geometry.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
+            level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
 
     def release(self) -> None:
         for obj in (self.fbo, self.depth, self.program):
