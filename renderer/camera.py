@@ -93,3 +93,37 @@ def look_at_inverse(eye, target, up) -> np.ndarray:
     world = np.eye(4)
     world[:3, 0], world[:3, 1], world[:3, 2], world[:3, 3] = right, true_up, -forward, eye
     return world
+
+
+def frustum_planes(view_projection: np.ndarray) -> np.ndarray:
+    """(6, 4) float64 planes (a, b, c, d) of a GL view-projection's frustum (left, right, bottom,
+    top, near, far), unit normals pointing inside: a world point x is inside all six when
+    a x + b y + c z + d >= 0 for each (rows of the clip matrix M: M3 +- M0, M3 +- M1, M3 +- M2)."""
+    m = np.asarray(view_projection, np.float64)
+    planes = np.array([m[3] + m[0], m[3] - m[0], m[3] + m[1], m[3] - m[1], m[3] + m[2], m[3] - m[2]])
+    return planes / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+
+
+def boxes_in_view(view_projection: np.ndarray, bounds_min: np.ndarray, bounds_max: np.ndarray) -> np.ndarray:
+    """(K,) bool: which world boxes (K, 3) may reach the view: their bounding spheres are not wholly
+    outside one frustum plane (conservative)."""
+    lo, hi = np.asarray(bounds_min, np.float64).reshape(-1, 3), np.asarray(bounds_max, np.float64).reshape(-1, 3)
+    centres, radii = 0.5 * (lo + hi), 0.5 * np.linalg.norm(hi - lo, axis=1)
+    planes = frustum_planes(view_projection)
+    return (centres @ planes[:, :3].T + planes[:, 3] >= -radii[:, None]).all(axis=1)
+
+
+def pixels_per_unit(view: ViewSetup, height: int, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(K,) the most pixels a world unit spans anywhere on each world sphere (centres (K, 3),
+    radii (K,)) in a frame `height` pixels tall; inf where a sphere reaches the eye's plane.
+    With f = P11 H / 2 pixels per unit of tangent: orthographic, f everywhere; perspective, at a
+    view-space point v a unit spans f / (-v_z) pixels across the view ray and f |v| / v_z^2 along
+    it (the image plane is oblique to rays off the axis), so |c| / (-c_z - r)^2 bounds the sphere."""
+    f = float(view.projection[1, 1]) * height / 2.0
+    c = np.asarray(centres, np.float64).reshape(-1, 3) @ view.view[:3, :3].T.astype(np.float64) + view.view[:3, 3]
+    r = np.asarray(radii, np.float64).reshape(-1)
+    if view.projection[3, 3] != 0.0:  # orthographic
+        return np.full(r.shape, f)
+    depth = -c[:, 2] - r  # the sphere's nearest view depth
+    with np.errstate(divide="ignore"):
+        return np.where(depth > 0.0, f * np.linalg.norm(c, axis=1) / np.maximum(depth, 0.0) ** 2, np.inf)

@@ -15,9 +15,10 @@ from typing import Iterator
 import moderngl
 import numpy as np
 
-from .camera import ViewSetup, camera_view, default_camera
-from .cubemap.capture import (STRATEGIES, CaptureDraw, CubeCapture, draw_order, is_transparent, strategy_targets,
-                              measure_strategies, set_draw_state)
+from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, pixels_per_unit
+from .cubemap.capture import (STRATEGIES, CaptureDraw, CubeCapture, at_detail, draw_order, is_transparent,
+                              measure_strategies, set_draw_state, strategy_targets)
+from .cubemap.detail import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
 from .cubemap.prefilter import Prefilter
 from .cubemap.shading_rate import may_shade_per_vertex
 from .cubemap.sh import radiance_sh9
@@ -167,6 +168,7 @@ class RenderEngine:
         self.sky_programs = SkyPrograms(self.ctx)
         self.prefilter = Prefilter(self.ctx)
         self.capture = CubeCapture(self.ctx, self.forward, self.dummy)
+        self.max_sagitta_pixels = MAX_SAGITTA_TEXELS  # frames' round gprims (cubemap/detail.py); 0: full detail
         self.shadow = DistantShadowPass(self.ctx)
         self.point_shadows = PointShadowPass(self.ctx, self.capture)
         self.boxes = ProbeBoxesPass(self.ctx)
@@ -437,15 +439,20 @@ class RenderEngine:
                               options.reflections, options.lighting, shader_debug_view(options))
         shading.set("u_viewProj", gl_matrix(view.view_projection))
         use_probes = options.reflections in PROBE_MODES
+        in_view = boxes_in_view(view.view_projection, [i.world_bounds_min for i in frame.items],
+                                [i.world_bounds_max for i in frame.items]) if frame.items else []
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
                                         loaded.probes.bindings_for(item) if use_probes else [])
-                            for item in frame.items], view.eye)
+                            for item, seen in zip(frame.items, in_view) if seen], view.eye)
+        draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, target.size[1], centres, radii),
+                          self.max_sagitta_pixels, FRAME_MIN_SEGMENTS)
         opaque = [d for d in draws if not is_transparent(d.item)]
         submission = Submission()
 
         def render(draw: CaptureDraw) -> None:
             set_draw_state(ctx, draw.item)
-            program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes)
+            program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes,
+                                   shadow_inset=draw.shadow_inset)
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
             submission.submitted(draw.geometry.triangle_count)
 

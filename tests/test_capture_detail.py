@@ -5,6 +5,7 @@ full detail."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import OpenImageIO as oiio
@@ -12,11 +13,13 @@ import pytest
 from pxr import Gf, Usd, UsdGeom
 
 from conftest import capture_draws, save_failure_images
+from renderer.camera import camera_view, look_at_inverse, pixels_per_unit
 from probe_scenes import look_at_camera, probe, save, sphere
 from renderer.cubemap.capture import at_capture_detail
 from renderer.cubemap.detail import MAX_SAGITTA_TEXELS, detail_level, sagitta_texels
 from renderer.options import BakeOptions, RenderOptions
 from renderer.scene.shapes import COARSER_SEGMENTS, SEGMENTS, build_shape_levels
+from renderer.scene.types import Camera
 from usd_builders import bind as bind_material, distant_light, dome_light, new_stage, preview_material
 
 LEVELS = (SEGMENTS,) + COARSER_SEGMENTS
@@ -204,4 +207,69 @@ def test_shadow_map_of_coarser_casters_moves_shadow_edges_by_a_fraction_of_a_tex
         save_failure_images("shadow_detail", images["levels"], images["full"])
     assert not np.array_equal(levels, full), "the shadow map drew no coarser level"
     assert changed < 0.001
+    assert mean_relative < 0.0003
+
+
+def test_pixels_per_unit_bounds_what_the_frame_projects():
+    """camera.pixels_per_unit against finite differences of projected points on each sphere: never
+    below what any sampled point and direction spans, and not over 3 times above it; orthographic:
+    exactly P11 H / 2."""
+    rng = np.random.default_rng(7)
+    eye, target = np.array([0.0, 2.0, 8.0]), np.zeros(3)
+    stage_camera = Camera(path="/Camera", world=look_at_inverse(eye, target, np.array([0.0, 1.0, 0.0])),
+                          focal_length=35.0, horizontal_aperture=36.0, vertical_aperture=24.0, near=0.1, far=100.0)
+    width, height = 640, 480
+    view = camera_view(stage_camera, width, height)
+    centres = rng.uniform((-3, -2, -6), (3, 2, 2), (20, 3))
+    radii = rng.uniform(0.1, 0.8, 20)
+    bound = pixels_per_unit(view, height, centres, radii)
+    vp = view.view_projection.astype(np.float64)
+
+    def to_pixels(points):
+        clip = np.c_[points, np.ones(len(points))] @ vp.T
+        return (clip[:, :2] / clip[:, 3:4] * 0.5 + 0.5) * (width, height)
+
+    for c, r, b in zip(centres, radii, bound):
+        directions = rng.normal(size=(400, 3))
+        points = c + r * directions / np.linalg.norm(directions, axis=1, keepdims=True) * rng.uniform(0, 1, (400, 1))
+        steps = rng.normal(size=(400, 3))
+        steps *= 1e-4 / np.linalg.norm(steps, axis=1, keepdims=True)
+        spans = np.linalg.norm(to_pixels(points + steps) - to_pixels(points), axis=1) / 1e-4
+        assert spans.max() <= b * (1 + 1e-3)
+        assert b <= 3.0 * spans.max()
+    ortho = camera_view(replace(stage_camera, projection="orthographic"), width, height)
+    np.testing.assert_allclose(pixels_per_unit(ortho, height, centres, radii), ortho.projection[1, 1] * height / 2)
+
+
+@pytest.mark.gl
+def test_frame_at_levels_of_detail_changes_only_edges(engine, tmp_path):
+    """The shadow scene's frame with its spheres at their frame levels (64 segments at the least)
+    against full detail, shadow maps alike: outlines move by at most a quarter pixel, so only pixels
+    next to a step of over 0.05 in the full-detail frame change, under 0.2 % of all pixels by over
+    0.01 and the mean by under 0.03 % (measured 0.02 % and 0.006 %; with levels down to 16
+    segments, 0.5 % and 0.065 %, the small spheres' lit sides brighter near their terminators)."""
+    path = shadow_scene(tmp_path)
+    options = RenderOptions(width=320, height=240, reflections="none", strategy="multipass")
+    images = {}
+    for label, limit in (("levels", MAX_SAGITTA_TEXELS), ("full", 0.0)):
+        engine.max_sagitta_pixels = limit
+        try:
+            images[label] = engine.render(path, options).image[..., :3]
+        finally:
+            engine.max_sagitta_pixels = MAX_SAGITTA_TEXELS
+    levels, full = images["levels"], images["full"]
+    changed = np.abs(levels - full).max(axis=-1) > 0.01
+    luminance = full.mean(axis=-1)
+    steps = np.zeros(luminance.shape, bool)
+    steps[:, 1:] |= np.abs(np.diff(luminance, axis=1)) > 0.05
+    steps[:, :-1] |= np.abs(np.diff(luminance, axis=1)) > 0.05
+    steps[1:, :] |= np.abs(np.diff(luminance, axis=0)) > 0.05
+    steps[:-1, :] |= np.abs(np.diff(luminance, axis=0)) > 0.05
+    near_edges = grow(steps[None])[0]
+    mean_relative = np.abs(levels - full).mean() / full.mean()
+    if (changed & ~near_edges).any() or changed.mean() > 0.002 or mean_relative > 0.0003:
+        save_failure_images("frame_detail", levels, full)
+    assert not np.array_equal(levels, full), "the frame drew no coarser level"
+    assert not (changed & ~near_edges).any(), "pixels away from edges changed"
+    assert changed.mean() < 0.002
     assert mean_relative < 0.0003

@@ -237,6 +237,21 @@ def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
 def at_capture_detail(draws: list[CaptureDraw], position, size: int, max_texels: float) -> list[CaptureDraw]:
     """`draws` with each round implicit gprim's geometry at the level detail.py picks for a capture
     at `position` with faces of `size` texels (sagittas of at most `max_texels`)."""
+
+    def texels_per_unit(centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        distances = np.linalg.norm(centres - np.asarray(position, np.float64), axis=1) - radii
+        with np.errstate(divide="ignore"):
+            return np.where(distances > 0.0, 0.5 * size / np.maximum(distances, 0.0), np.inf)  # inside: finest
+
+    return at_detail(draws, texels_per_unit, max_texels)
+
+
+def at_detail(draws: list[CaptureDraw], texels_per_unit: Callable, max_texels: float,
+              min_segments: int = 0) -> list[CaptureDraw]:
+    """`draws` with each round implicit gprim's geometry at the level detail.py picks, where
+    texels_per_unit(centres (K, 3), radii (K,)) gives how many texels a world unit spans on each
+    world bounding sphere (inf: the finest level), for sagittas of at most `max_texels` and levels
+    of at least `min_segments`."""
     rounds = [k for k, d in enumerate(draws) if d.geometry.coarser]
     if not rounds:
         return draws
@@ -245,12 +260,9 @@ def at_capture_detail(draws: list[CaptureDraw], position, size: int, max_texels:
     centres, world_radii = world_spheres(draw_models([draws[k] for k in rounds]),
                                          np.array([g.centre for g in geometries], np.float64), radii)
     scales = np.divide(world_radii, radii, out=np.ones_like(world_radii), where=radii > 0)  # largest axis scale
-    distances = np.linalg.norm(centres - np.asarray(position, np.float64), axis=1) - world_radii
     detailed = list(draws)
-    for k, geometry, scale, distance in zip(rounds, geometries, scales, distances):
-        if distance <= 0.0:
-            continue  # inside the bounding sphere: the finest level
-        level, inset = pick_level(geometry, scale, 0.5 * size / distance, max_texels)
+    for k, geometry, scale, texels in zip(rounds, geometries, scales, texels_per_unit(centres, world_radii)):
+        level, inset = pick_level(geometry, scale, float(texels), max_texels, min_segments)
         if level is not geometry:
             detailed[k] = CaptureDraw(draws[k].item, level, draws[k].probes, inset)
     return detailed
