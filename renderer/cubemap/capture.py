@@ -37,7 +37,7 @@ from ..gl.shaders import load_program
 from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE_FACE, TARGET_INSTANCED, DummyTextures,
                               Environment, ForwardPass, ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
 from ..scene.types import DrawItem
-from .culling import ClusterTable, cluster_masks, cluster_table, plan_capture, world_spheres
+from .culling import ClusterTable, cluster_masks, cluster_table, largest_axis_scales, plan_capture, world_spheres
 from .detail import MAX_SAGITTA_TEXELS, pick_level
 from .faces import capture_projection, capture_views
 from .shading_rate import VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, normals_close_enough, texels_per_triangle
@@ -256,10 +256,10 @@ def at_detail(draws: list[CaptureDraw], texels_per_unit: Callable, max_texels: f
     if not rounds:
         return draws
     geometries = [draws[k].geometry for k in rounds]
-    radii = np.array([g.radius for g in geometries], np.float64)
-    centres, world_radii = world_spheres(draw_models([draws[k] for k in rounds]),
-                                         np.array([g.centre for g in geometries], np.float64), radii)
-    scales = np.divide(world_radii, radii, out=np.ones_like(world_radii), where=radii > 0)  # largest axis scale
+    models = draw_models([draws[k] for k in rounds])
+    centres, world_radii = world_spheres(models, np.array([g.centre for g in geometries], np.float64),
+                                         np.array([g.radius for g in geometries], np.float64))
+    scales = largest_axis_scales(models)
     detailed = list(draws)
     for k, geometry, scale, texels in zip(rounds, geometries, scales, texels_per_unit(centres, world_radii)):
         level, inset = pick_level(geometry, scale, float(texels), max_texels, min_segments)

@@ -58,8 +58,14 @@ def world_spheres(models: np.ndarray, centres: np.ndarray, radii: np.ndarray) ->
     radius = r * largest axis scale of M."""
     m3 = models[:, :3, :3]
     world = transform_rows(m3.transpose(0, 2, 1), centres) + models[:, :3, 3]
+    return world, radii * largest_axis_scales(models)
+
+
+def largest_axis_scales(models: np.ndarray) -> np.ndarray:
+    """(K,) the largest length of the columns of each upper 3 x 3 of models (K, 4, 4)."""
+    m3 = models[:, :3, :3]
     squared_scales = m3[:, 0, :] ** 2 + m3[:, 1, :] ** 2 + m3[:, 2, :] ** 2  # |column j|^2
-    return world, radii * np.sqrt(squared_scales.max(axis=1))
+    return np.sqrt(squared_scales.max(axis=1))
 
 
 def transform_rows(matrices: np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -34,8 +34,6 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-import numpy as np
-
 MAX_SAGITTA_TEXELS = 0.25  # at a capture face's centre; anywhere in a shadow map or a frame
 FRAME_MIN_SEGMENTS = 64  # frames: coarser levels put the shadow lookups' inset on view (see above)
 
@@ -59,11 +57,6 @@ def detail_level(segments: Sequence[int], radius: float, texels_per_unit: float,
             break
         level = k
     return level
-
-
-def largest_axis_scale(world: np.ndarray) -> float:
-    """The largest length of the columns of the upper 3 x 3 of `world` (object to world)."""
-    return float(np.linalg.norm(np.asarray(world, np.float64)[:3, :3], axis=0).max())
 
 
 def pick_level(geometry, scale: float, texels_per_unit: float, max_texels: float, min_segments: int = 0):

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..passes.forward import material_texture_mask
 from ..scene.types import DrawItem
-from .culling import world_spheres
+from .culling import largest_axis_scales, world_spheres
 
 VERTEX_SHADING_MAX_TEXELS = 4.0  # mean texels per triangle, at the face centre
 VERTEX_SHADING_MIN_ROUGHNESS = 0.5  # perceptual roughness
@@ -66,8 +66,7 @@ def texels_per_triangle(models: np.ndarray, areas: np.ndarray, centres: np.ndarr
     seen from `position` at the centre of a face of `size` texels; inf where `position` lies inside
     the sphere. `models` (D, 4, 4) object to world; `areas`, `centres`, `radii`: object space."""
     world_centres, world_radii = world_spheres(models, centres, radii)
-    # world area <= object area * (largest axis scale)^2, the scale being world radius / radius
-    scale = np.divide(world_radii, radii, out=np.ones_like(world_radii), where=radii > 0)
+    scale = largest_axis_scales(models)  # world area <= object area * scale^2
     distance = np.linalg.norm(world_centres - np.asarray(position, np.float64), axis=1) - world_radii
     texels = areas * scale ** 2 * (0.5 * size) ** 2 / np.maximum(distance, 1e-12) ** 2
     return np.where(distance > 0.0, texels, np.inf)

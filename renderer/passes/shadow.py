@@ -8,7 +8,8 @@ import moderngl
 import numpy as np
 
 from ..camera import look_at_inverse
-from ..cubemap.detail import MAX_SAGITTA_TEXELS, largest_axis_scale, pick_level
+from ..cubemap.culling import largest_axis_scales
+from ..cubemap.detail import MAX_SAGITTA_TEXELS, pick_level
 from ..gl.shaders import load_program
 from ..scene.types import Light
 from .forward import TARGET_FRAME, gl_matrix
@@ -51,8 +52,9 @@ class DistantShadowPass:
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         self.program["u_viewProj"].value = gl_matrix(view_projection)
-        for item, geometry in draws:
-            level, _ = pick_level(geometry, largest_axis_scale(item.world), 1.0 / texel_world, max_sagitta_texels)
+        scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
+        for (item, geometry), scale in zip(draws, scales):
+            level, _ = pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)
             self.program["u_model"].value = gl_matrix(item.world)
             level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
 
