@@ -125,7 +125,6 @@ class GpuScene:
         self.uploads += 1
         return upload_geometry(self.ctx, geometry)
 
-
     def texture(self, ref: TextureRef) -> moderngl.Texture | None:
         """The texture of a UsdUVTexture, linear RGBA16F with mipmaps; None if unreadable."""
         key = (ref.file, ref.color_space, ref.wrap_s, ref.wrap_t)

@@ -14,6 +14,7 @@ from ..cubemap.capture import CaptureDraw, CubeCapture
 from ..gl.framebuffer import CubeTarget
 from ..scene.types import Light
 from .forward import MAX_POINT_SHADOWS
+
 POINT_SHADOW_SIZE = 512
 POINT_SHADOW_NEAR = 0.05  # scene units
 
