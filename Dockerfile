@@ -10,8 +10,9 @@
 #   docker run --gpus all --shm-size 1g probe-render ray start --address=HEAD:6379 --block
 ARG BASE_IMAGE=debian:bookworm-slim
 
-# /opt/venv with the build requirements and dependencies from pyproject.toml, binary wheels only.
-# Only pyproject.toml goes in, so source edits never rebuild (or re-copy) this layer.
+# /opt/venv: exactly uv.lock's runtime packages (and the EXTRAS groups), binary wheels only, then the
+# project's wheel, built here by the locked setuptools. Only the lock goes in before the packages, so
+# source edits never rebuild (or re-copy) that layer.
 FROM ${BASE_IMAGE} AS builder
 # Unpinned on purpose: the base's Debian release fixes the versions; pins break on every point release.
 # hadolint ignore=DL3008
@@ -19,27 +20,41 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends python3 python3-venv ca-certificates \
  && rm -rf /var/lib/apt/lists/*
 ENV PIP_CERT=/etc/ssl/certs/ca-certificates.crt \
+    SSL_CERT_FILE=/etc/ssl/certs/ca-certificates.crt \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    PIP_NO_CACHE_DIR=1
-RUN python3 -m venv /opt/venv
+    PIP_NO_CACHE_DIR=1 \
+    UV_NO_CACHE=1 \
+    UV_PYTHON_DOWNLOADS=never \
+    UV_PROJECT_ENVIRONMENT=/opt/venv \
+    UV_LINK_MODE=copy
 WORKDIR /app
-COPY pyproject.toml ./
+COPY requirements-uv.txt ./
+RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
+    python3 -m venv /opt/uv \
+ && /opt/uv/bin/pip install --require-hashes -r requirements-uv.txt
+COPY pyproject.toml uv.lock ./
 # EXTRAS: optional-dependency groups to add, comma-separated (`--build-arg EXTRAS=ray`: a Ray worker image).
+# /opt/build holds the locked build backend (the `build` group), kept out of the runtime venv.
 ARG EXTRAS=""
 RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
-    python3 -c "import os, tomllib; p = tomllib.load(open('pyproject.toml', 'rb')); extras = [p['project']['optional-dependencies'][e] for e in os.environ['EXTRAS'].split(',') if e]; print(*p['build-system']['requires'], *p['project']['dependencies'], *sum(extras, []), sep='\n')" \
-      > /tmp/requirements.txt \
- && /opt/venv/bin/pip install --only-binary=:all: -r /tmp/requirements.txt
+    /opt/uv/bin/uv sync --frozen --no-install-project --no-default-groups --no-build --python /usr/bin/python3 \
+      $(echo "$EXTRAS" | tr ',' '\n' | sed '/^$/d; s/^/--extra /') \
+ && UV_PROJECT_ENVIRONMENT=/opt/build /opt/uv/bin/uv sync --frozen --no-install-project --only-group build \
+      --python /usr/bin/python3
+COPY README.md ./
+COPY renderer renderer
+COPY service service
+RUN /opt/uv/bin/uv build --offline --wheel --no-build-isolation --python /opt/build/bin/python --out-dir /dist . \
+ && /opt/uv/bin/uv pip install --offline --python /opt/venv/bin/python --no-deps /dist/*.whl
 
-# The [dev] extra's packages that the venv lacks, under /opt/dev laid out like the venv (bin/, lib/).
+# The same venv plus the [dev] extra, for the api-tests image.
 FROM builder AS test-builder
 RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
-    python3 -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['dev'], sep='\n')" \
-      > /tmp/dev-requirements.txt \
- && /opt/venv/bin/pip install --only-binary=:all: --prefix /opt/dev -r /tmp/dev-requirements.txt
+    /opt/uv/bin/uv sync --frozen --no-install-project --no-default-groups --no-build --inexact --extra dev \
+      --python /usr/bin/python3
 
-# Python, the EGL/GL runtime (no compilers) and the project installed editable from /app, so the
-# renderer finds shaders/ and scenes/ next to its package exactly as in a checkout.
+# Python, the EGL/GL runtime (no compilers) and the venv with the installed wheel: the shaders, the
+# viewer and the bundled scenes come from inside the package.
 FROM ${BASE_IMAGE} AS app
 # hadolint ignore=DL3008
 RUN apt-get update \
@@ -59,17 +74,14 @@ ENV PATH=/opt/venv/bin:$PATH \
     EGL_PLATFORM=surfaceless \
     NVIDIA_VISIBLE_DEVICES=all \
     NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility \
-    PROBE_DATA_DIR=/data \
-    PROBE_SCENES_DIR=/app/scenes
+    PROBE_DATA_DIR=/data
 COPY --from=builder /opt/venv /opt/venv
 WORKDIR /app
-COPY . .
-# Offline: the build requirements are already in the venv.
-RUN pip install --no-cache-dir --disable-pip-version-check --no-deps --no-build-isolation --editable .
 
 # `docker run --network NET -e API_URL=http://service:8000 probe-render:api-tests`
 FROM app AS api-tests
-COPY --from=test-builder /opt/dev /opt/venv
+COPY --from=test-builder /opt/venv /opt/venv
+COPY api_tests api_tests
 USER 10001:10001
 ENTRYPOINT ["tini", "--"]
 CMD ["python", "-m", "pytest", "-q", "-p", "no:cacheprovider", "api_tests", "-m", "not server_control"]

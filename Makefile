@@ -2,30 +2,51 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
+# uv (pinned with hashes in requirements-uv.txt) in a venv of its own; it installs the rest from uv.lock.
+TOOLS  := .tools
+export UV := $(abspath $(TOOLS))/bin/uv
+export UV_PYTHON_DOWNLOADS := never
 export EGL_PLATFORM ?= surfaceless
 
-.PHONY: setup system-deps venv serve test test-unit test-api test-container scenes bench fuzz soak clean
+.PHONY: setup system-deps venv lock wheel serve test test-unit test-api test-container scenes bench fuzz soak clean
 
 setup: system-deps venv
 
-# Mesa's EGL (llvmpipe) for headless OpenGL, and Debian's Chromium for the viewer's page tests;
-# each skipped when already present.
+# Debian packages the two commands need: Mesa's EGL (llvmpipe) for headless OpenGL, Chromium for the
+# page tests and libatomic for Playwright's driver. Only the missing ones are installed.
+SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 chromium libatomic1
 system-deps:
-	@if ! ldconfig -p | grep -q libEGL_mesa; then \
-	  apt-get update -qq && apt-get install -y -qq --no-install-recommends \
-	    libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 ; fi
-	@if [ ! -x /usr/bin/chromium ]; then \
-	  apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium ; fi
+	@missing=$$(for package in $(SYSTEM_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$package 2>/dev/null | grep -q 'install ok installed' || echo $$package; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing" $$missing; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; fi
 
-venv: $(VENV)/.installed
-$(VENV)/.installed: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,ray]'
+$(UV): requirements-uv.txt
+	$(PYTHON) -m venv $(TOOLS)
+	$(TOOLS)/bin/pip install -q --disable-pip-version-check --require-hashes -r requirements-uv.txt
 	touch $@
 
+# The virtualenv is exactly uv.lock (with the dev and ray extras and the build group); the project
+# itself is installed editable.
+venv: $(VENV)/.installed
+$(VENV)/.installed: uv.lock pyproject.toml $(UV)
+	$(UV) sync --frozen --extra dev --extra ray --python $(PYTHON)
+	touch $@
+
+# The one way dependencies change: every package (and uv itself) to the newest version the ranges in
+# pyproject.toml allow, then the whole suite on the new lock.
+lock: $(UV)
+	echo uv | $(UV) pip compile --quiet --generate-hashes --upgrade --no-header - -o requirements-uv.txt
+	$(UV) lock --upgrade
+	$(MAKE) test
+
+# dist/probe_render-VERSION-py3-none-any.whl, built by the locked setuptools of the venv.
+wheel: venv
+	$(UV) build --wheel --no-build-isolation --python $(PY) --out-dir dist
+
 scenes: venv
-	$(PY) scenes/make_scenes.py
+	$(PY) service/bundled_scenes/make_scenes.py
 
 serve: setup
 	$(PY) -m service
@@ -57,4 +78,4 @@ soak: setup
 	$(PY) bench/soak.py --requests 2000 --engines 200
 
 clean:
-	rm -rf $(VENV) test-artifacts .pytest_cache
+	rm -rf $(VENV) $(TOOLS) dist test-artifacts .pytest_cache

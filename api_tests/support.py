@@ -17,8 +17,10 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from service.settings import BUNDLED_SCENES_DIR
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SCENES_DIR = REPO_ROOT / "scenes"
+SCENES_DIR = BUNDLED_SCENES_DIR  # the installed package's (the container's own in the api-tests image)
 READY_TIMEOUT_S = 120.0
 FACE_NAMES = ("px", "nx", "py", "ny", "pz", "nz")
 
@@ -31,12 +33,15 @@ def free_port() -> int:
 
 @dataclass
 class LocalServer:
-    """`python -m service` in a subprocess with PROBE_* settings; its log goes to a file."""
+    """`python -m service` (or `command`, run in `cwd`) in a subprocess with PROBE_* settings; its log
+    goes to a file."""
 
     settings: dict
     folder: Path
     port: int = field(default_factory=free_port)
     process: subprocess.Popen | None = None
+    command: tuple[str, ...] = (sys.executable, "-m", "service")
+    cwd: Path = REPO_ROOT
 
     @property
     def url(self) -> str:
@@ -52,7 +57,7 @@ class LocalServer:
         env.update({f"PROBE_{name.upper()}": str(value) for name, value in self.settings.items()})
         self.folder.mkdir(parents=True, exist_ok=True)
         with open(self.log_path, "wb") as log:
-            self.process = subprocess.Popen([sys.executable, "-m", "service", "--port", str(self.port)], cwd=REPO_ROOT,
+            self.process = subprocess.Popen([*self.command, "--port", str(self.port)], cwd=self.cwd,
                                             env=env, stdout=log, stderr=subprocess.STDOUT)
         self.wait_ready()
         return self

@@ -45,7 +45,7 @@ from renderer.options import RenderOptions  # noqa: E402
 from renderer.passes.forward import LAYER_EXTENSION, Environment  # noqa: E402
 from renderer.probes import hidden_from  # noqa: E402
 
-SHOWCASE = REPO / "scenes" / "reflections_showcase.usda"
+SHOWCASE = REPO / "service" / "bundled_scenes" / "reflections_showcase.usda"
 # scene -> (time code, probe whose capture is measured: the showcase's mirror sphere's automatic probe)
 CAPTURE_SCENES = {
     "reflections_showcase": (12.0, "/World/Spheres/MirrorOrbit/MirrorSphere"),
@@ -72,7 +72,7 @@ class CaptureBench:
 
     def __init__(self, engine: RenderEngine, scene: str, time_code: float, probe_path: str):
         self.engine = engine
-        loaded = engine.load(str(REPO / "scenes" / f"{scene}.usda"))
+        loaded = engine.load(str(REPO / "service" / "bundled_scenes" / f"{scene}.usda"))
         frame = loaded.stage.evaluate(time_code)
         loaded.gpu.sync(frame)
         self.probe = next(p for p in frame.probes if p.path == probe_path)
@@ -211,7 +211,7 @@ def main() -> None:
             fastest = min(STRATEGY_VARIANTS, key=ms.get)
             ratios[f"{scene} {size}"] = {name: ratio(ms, fastest) for name, ratio in TARGET_RATIOS.items()}
         bench.release()
-        engine.evict(str(REPO / "scenes" / f"{scene}.usda"))
+        engine.evict(str(REPO / "service" / "bundled_scenes" / f"{scene}.usda"))
     print("\nTarget ratios (fastest: the quickest of the three strategies at that scene and size)\n")
     print("| ratio (target) | " + " | ".join(ratios) + " |")
     print("|---|" + "---|" * len(ratios))

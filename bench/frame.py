@@ -95,7 +95,7 @@ def main() -> None:
           + " | ratio to none | full detail ms | full detail / frame |")
     print("|---|---|---|---|" + "---|" * len(PHASES) + "---|---|---|")
     with tempfile.TemporaryDirectory() as folder:
-        paths = {scene: REPO / "scenes" / f"{scene}.usda" for scene in args.scenes.split(",")}
+        paths = {scene: REPO / "service" / "bundled_scenes" / f"{scene}.usda" for scene in args.scenes.split(",")}
         if args.spheres > 0:
             paths[f"{args.spheres} spheres"] = spheres_scene(Path(folder), args.spheres)
         for scene, path in paths.items():

@@ -35,7 +35,7 @@ with atheris.instrument_imports(include=["renderer"]):
     from renderer.scene.stage import open_scene
 
 EXTENSIONS = (".usda", ".usdc", ".usdz")
-SEEDS = sorted((REPO / "scenes").glob("*.usda")) + [REPO / "scenes" / "assets" / "stress_assets.usdc"]
+SEEDS = sorted((REPO / "service" / "bundled_scenes").glob("*.usda")) + [REPO / "service" / "bundled_scenes" / "assets" / "stress_assets.usdc"]
 ARTIFACTS = REPO / "test-artifacts" / "fuzz_loader"
 MAX_INPUT_BYTES = 1 << 20
 TIMEOUT_S = 30  # per input: a hang is a finding too

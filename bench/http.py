@@ -145,7 +145,7 @@ def main() -> int:
     rows, engine_p50 = [], {}
     try:
         ready = httpx.get(url + "/readyz", timeout=30).json()
-        in_process = InProcess(REPO / "scenes")
+        in_process = InProcess(REPO / "service" / "bundled_scenes")
         for name, method, path, body, expect in works:
             engine_ms, single = measure_side_by_side(url, getattr(in_process, method), path, body, args.requests, expect)
             engine_p50[name] = statistics.median(engine_ms)

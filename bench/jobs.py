@@ -66,7 +66,7 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=360)
     parser.add_argument("--repeat", type=int, default=2, help="rounds; each configuration keeps its fastest run")
     args = parser.parse_args()
-    spec = BatchSpec("frames", str(REPO / "scenes" / f"{args.scene}.usda"), tuple(parse_time_range(args.time)),
+    spec = BatchSpec("frames", str(REPO / "service" / "bundled_scenes" / f"{args.scene}.usda"), tuple(parse_time_range(args.time)),
                      RenderOptions(width=args.width, height=args.height))
     have_ray = importlib.util.find_spec("ray") is not None
     if not have_ray:

@@ -4,6 +4,7 @@ once at start-up. Sizes are bytes, durations seconds."""
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -12,7 +13,8 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from renderer.options import MAX_BOUNCES, MAX_IMAGE_SIDE
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+# The scenes shipped inside the package (a wheel's site-packages or a checkout alike).
+BUNDLED_SCENES_DIR = Path(str(resources.files("service") / "bundled_scenes"))
 MiB = 1024 * 1024
 
 
@@ -49,8 +51,8 @@ class Settings(BaseSettings):
     max_triangles: int = Field(5_000_000, ge=1, description="per scene, checked when a scene is opened")
     max_texture_size: int = Field(8192, ge=1, le=8192, description="texels per side")
 
-    scenes_dir: Path = Field(REPO_ROOT / "scenes", description="bundled scenes: *.usda, *.usdc, *.usdz")
-    data_dir: Path = Field(REPO_ROOT / "data", description="uploads/ and bakes/ live here")
+    scenes_dir: Path = Field(BUNDLED_SCENES_DIR, description="bundled scenes: *.usda, *.usdc, *.usdz")
+    data_dir: Path = Field(Path("data"), description="uploads/ and bakes/ live here (relative: to the working directory)")
     bake_retention_count: int = Field(200, ge=0, description="newest bakes kept; 0: no count limit")
     bake_retention_age_s: float = Field(0.0, ge=0, description="older bakes are deleted; 0: no age limit")
     scene_cache_bytes: int = Field(2 << 30, ge=0, description="GPU memory each worker keeps for loaded scenes (LRU)")

@@ -12,7 +12,7 @@ import pytest
 os.environ.setdefault("EGL_PLATFORM", "surfaceless")
 
 REPO = Path(__file__).resolve().parents[1]
-SCENES = REPO / "scenes"
+SCENES = REPO / "service" / "bundled_scenes"
 ARTIFACTS = REPO / "test-artifacts"
 
 

@@ -22,7 +22,7 @@ from renderer.errors import BadOption, TooLarge
 from renderer.options import BakeOptions, RenderOptions
 
 REPO = Path(__file__).resolve().parents[1]
-SHOWCASE = str(REPO / "scenes" / "reflections_showcase.usda")
+SHOWCASE = str(REPO / "service" / "bundled_scenes" / "reflections_showcase.usda")
 SHOWCASE_PROBES = ("/World/Spheres/MirrorOrbit/MirrorSphere", "/World/Spheres/BrushedMetalSphere",
                    "/World/Spheres/ReflectionAmountOrbit/ReflectionAmountSphere")
 FACES = ["px", "nx", "py", "ny", "pz", "nz"]

@@ -1,4 +1,4 @@
-"""The bundled scenes hold what scenes/README.md promises. Read with pxr directly (not the renderer's
+"""The bundled scenes hold what their README.md promises. Read with pxr directly (not the renderer's
 loader) and OpenImageIO, so a loader bug cannot hide a scene bug or the other way round."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import OpenImageIO as oiio
 import pytest
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdShade, UsdUtils
 
-SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+SCENES_DIR = Path(__file__).resolve().parents[1] / "service" / "bundled_scenes"
 SCENE_FILES = ["reflections_showcase.usda", "mirror_room.usda", "stress.usda", "cubemap_markers.usda"]
 FACE_AXES = {"px": (1, 0, 0), "nx": (-1, 0, 0), "py": (0, 1, 0), "ny": (0, -1, 0), "pz": (0, 0, 1), "nz": (0, 0, -1)}
 

@@ -13,8 +13,8 @@ import pytest
 from renderer.encode import read_image
 
 REPO = Path(__file__).resolve().parents[1]
-SHOWCASE = REPO / "scenes" / "reflections_showcase.usda"
-ROOM = REPO / "scenes" / "mirror_room.usda"
+SHOWCASE = REPO / "service" / "bundled_scenes" / "reflections_showcase.usda"
+ROOM = REPO / "service" / "bundled_scenes" / "mirror_room.usda"
 
 
 def run_cli(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
@@ -36,7 +36,7 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *words: str) -> N
 def bad_files(tmp_path_factory):
     folder = tmp_path_factory.mktemp("bad")
     (folder / "not_usd.usda").write_text("this is not a USD layer\n{[(\n")
-    crate = (REPO / "scenes" / "assets" / "stress_assets.usdc").read_bytes()
+    crate = (REPO / "service" / "bundled_scenes" / "assets" / "stress_assets.usdc").read_bytes()
     (folder / "truncated.usdc").write_bytes(crate[: len(crate) // 3])
     text = ROOM.read_text()
     (folder / "truncated.usda").write_text(text[: len(text) // 2])

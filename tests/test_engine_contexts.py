@@ -11,7 +11,7 @@ from renderer.engine import RenderEngine
 from renderer.options import RenderOptions
 
 pytestmark = pytest.mark.gl
-ROOM = str(Path(__file__).resolve().parents[1] / "scenes" / "mirror_room.usda")
+ROOM = str(Path(__file__).resolve().parents[1] / "service" / "bundled_scenes" / "mirror_room.usda")
 
 
 def test_an_engine_keeps_working_after_another_is_created_and_closed(engine):

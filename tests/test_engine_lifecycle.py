@@ -25,7 +25,7 @@ from renderer.options import BakeOptions, RenderOptions
 from renderer.passes.forward import TARGET_INSTANCED
 
 pytestmark = pytest.mark.gl
-SCENES = Path(__file__).resolve().parents[1] / "scenes"
+SCENES = Path(__file__).resolve().parents[1] / "service" / "bundled_scenes"
 CYCLES = int(os.environ.get("ENGINE_CYCLES", "20"))  # bench/soak.py runs 200
 MAX_RSS_GROWTH = 50 * 1024 * 1024
 MAX_POOLED_QUERIES = 16  # a frame's GPU-timed phases, each with its own query

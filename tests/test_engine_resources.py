@@ -14,7 +14,7 @@ from renderer.options import RenderOptions
 from usd_builders import new_stage, preview_material
 
 pytestmark = pytest.mark.gl
-SCENES = Path(__file__).resolve().parents[1] / "scenes"
+SCENES = Path(__file__).resolve().parents[1] / "service" / "bundled_scenes"
 
 
 def capture_bytes(size: int) -> int:

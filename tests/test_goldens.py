@@ -36,7 +36,7 @@ def display(image: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bundled_scene_matches_its_golden(engine, case, request):
     options = CASES[case]
-    scene = REPO / "scenes" / f"{case.removesuffix('_bounces2')}.usda"
+    scene = REPO / "service" / "bundled_scenes" / f"{case.removesuffix('_bounces2')}.usda"
     result = engine.render(str(scene), options).image
     golden_path = GOLDENS / f"{case}.exr"
     if request.config.getoption("--update-goldens"):

@@ -1,4 +1,4 @@
-"""Baked cubemaps against SPEC §4: every marker of scenes/cubemap_markers.usda lands on the pixel
+"""Baked cubemaps against SPEC §4: every marker of the bundled cubemap_markers.usda lands on the pixel
 the SPEC's formulas predict in every layout's file (faces, cube, latlong, cross), the `faces` and
 `cube` files differ by exactly the stated mirrorings, and the cross is seamless."""
 

@@ -16,7 +16,7 @@ from renderer.scene.stage import open_scene
 from tests.conftest import save_failure_images
 
 pytestmark = pytest.mark.gl
-SHOWCASE = Path(__file__).resolve().parents[1] / "scenes" / "reflections_showcase.usda"
+SHOWCASE = Path(__file__).resolve().parents[1] / "service" / "bundled_scenes" / "reflections_showcase.usda"
 ORBITS = ["MirrorOrbit/MirrorSphere", "ReflectionAmountOrbit/ReflectionAmountSphere", "DiffuseOrbit/DiffuseSphere"]
 
 

@@ -12,7 +12,7 @@ from renderer.options import RenderOptions
 from renderer.passes.forward import debug_color
 
 pytestmark = pytest.mark.gl
-ROOM = str(Path(__file__).resolve().parents[1] / "scenes" / "mirror_room.usda")
+ROOM = str(Path(__file__).resolve().parents[1] / "service" / "bundled_scenes" / "mirror_room.usda")
 
 
 def render(engine, debug):

@@ -1,6 +1,6 @@
 """GGX prefiltering of a cube map into a mip chain: level m holds the radiance a surface of
 perceptual roughness m / (M - 1) reflects (M levels down to 1 x 1), by filtered importance
-sampling with SAMPLE_COUNT samples per texel (shaders/cubemap_prefilter.frag)."""
+sampling with SAMPLE_COUNT samples per texel (renderer/shaders/cubemap_prefilter.frag)."""
 
 from __future__ import annotations
 

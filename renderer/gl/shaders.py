@@ -1,4 +1,4 @@
-"""Shader files: `shaders/<domain>_<name>.<stage>` with `#include "file.glsl"`, injected
+"""Shader files: `renderer/shaders/<domain>_<name>.<stage>` with `#include "file.glsl"`, injected
 `#define`s and `#line` directives, so a compile error names the file and line it came from.
 
 Each expanded file is given a source-string number; `#line L N` resets the driver's counter, and
@@ -7,15 +7,14 @@ compile logs ("0:12(3): error" or "ERROR: 3:12") are rewritten back to "file.gls
 
 from __future__ import annotations
 
-import os
 import re
-from pathlib import Path
+from importlib import resources
 
 import moderngl
 
 from ..errors import RenderError
 
-SHADER_DIR = Path(os.environ.get("PROBE_SHADERS_DIR", Path(__file__).resolve().parents[2] / "shaders"))
+SHADER_DIR = resources.files("renderer") / "shaders"  # renderer/shaders/, shipped inside the package
 GLSL_VERSION = "#version 430 core"
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
 _LOG_LOCATION = re.compile(r"(?:(\d+):(\d+)\(\d+\)|ERROR:\s*(\d+):(\d+))")

@@ -1,7 +1,7 @@
 """Forward shading of draw items, shared by frames and probe captures.
 
-Programs are compiled per (target, reflection mode, lighting) from shaders/mesh_transform.vert,
-shaders/probe_capture.geom (the `gs` target) and shaders/mesh_forward.frag, and cached.
+Programs are compiled per (target, reflection mode, lighting) from renderer/shaders/mesh_transform.vert,
+probe_capture.geom (the `gs` target) and mesh_forward.frag, and cached.
 Texture units are fixed: 0-4 material textures, 5 the sky cube, 6 the shadow map, 7-10 probes.
 """
 

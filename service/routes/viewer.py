@@ -4,6 +4,7 @@ elsewhere."""
 
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
 
 from fastapi import APIRouter
@@ -13,7 +14,7 @@ from ..errors import ApiError
 
 router = APIRouter(tags=["viewer"], include_in_schema=False)
 
-STATIC_DIR = Path(__file__).resolve().parents[1] / "static"
+STATIC_DIR = Path(str(resources.files("service") / "static"))  # shipped inside the package
 MEDIA_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml"}
 # Frames, crosses and downloads arrive through fetch() as blob: URLs.

@@ -1,4 +1,4 @@
-"""Generate the bundled scenes: `python scenes/make_scenes.py [--out DIR]` (default: this folder).
+"""Generate the bundled scenes: `python service/bundled_scenes/make_scenes.py [--out DIR]` (default: this folder).
 
 Every scene is Y-up, metersPerUnit 1, 24 time codes per second. Output is deterministic: running the
 script again writes the same bytes (no random numbers, no timestamps). Asset paths are relative
