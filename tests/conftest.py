@@ -18,6 +18,7 @@ ARTIFACTS = REPO / "test-artifacts"
 
 def pytest_addoption(parser):
     parser.addoption("--update-goldens", action="store_true", help="rewrite tests/goldens from the current renderer")
+    parser.addoption("--update-hashes", action="store_true", help="rewrite tests/goldens/output_hashes.json")
 
 
 @pytest.fixture(scope="session")
