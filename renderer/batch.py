@@ -18,6 +18,10 @@ contiguous chunks, chunks run by an executor, each finished item committed exact
   item back as its encoded files (EXR bytes) through a Ray streaming generator and the driver
   commits it, so nodes need no shared folder. A worker or actor that dies costs only its
   unfinished items: they go back to the queue as a new chunk (attempt + 1) on a fresh worker.
+- Ray token authentication (RAY_AUTH_MODE=token, Ray ≥ 2.52; the default for every cluster from 2.61):
+  every node and the driver need the cluster's token, from $RAY_AUTH_TOKEN, else the file
+  $RAY_AUTH_TOKEN_PATH names, else ~/.ray/auth_token. The ray executor's `token_file` sets
+  RAY_AUTH_TOKEN_PATH for this process; actors take the token of the node they run on.
 """
 
 from __future__ import annotations
@@ -447,15 +451,33 @@ class LocalExecutor:
         pass
 
 
+def ray_token_path(path: str | Path) -> str:
+    """The absolute path of a Ray token file, after checking that it can be read and is not blank
+    (its contents never go into a message)."""
+    try:
+        token = Path(path).read_bytes()
+    except OSError as error:
+        raise BadOption(f"cannot read the Ray token file {path}: {error.strerror or error}") from None
+    if not token.strip():
+        raise BadOption(f"the Ray token file {path} is empty")
+    return str(Path(path).resolve())
+
+
 class RayExecutor:
     """Ray actors, one RenderEngine each, on the cluster at `address` (None: $RAY_ADDRESS, else a
     local Ray instance with `workers` CPUs and a small object store). `workers` None: one actor per
     GPU of the cluster, or per CPU where it has none (and never more). `node_ip`: this driver's address where it
-    must not be the machine's default one (a test cluster on loopback addresses)."""
+    must not be the machine's default one (a test cluster on loopback addresses). `token_file`: the
+    cluster's authentication token (None: Ray's own sources, see the module docstring); Ray reads it
+    once per process, at its first connection."""
 
     name = "ray"
 
-    def __init__(self, address: str | None = None, workers: int | None = None, node_ip: str | None = None):
+    def __init__(self, address: str | None = None, workers: int | None = None, node_ip: str | None = None,
+                 token_file: str | Path | None = None):
+        if token_file is not None:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = ray_token_path(token_file)
+            os.environ.pop("RAY_AUTH_TOKEN", None)  # Ray prefers it to the file
         try:
             import ray
         except ImportError as error:
@@ -486,14 +508,16 @@ class RayExecutor:
         pass
 
 
-def make_executor(name: str, workers: int | None = None, address: str | None = None):
-    """`workers` None: the executor's default (local 1; ray one per GPU, else per CPU)."""
+def make_executor(name: str, workers: int | None = None, address: str | None = None,
+                  token_file: str | Path | None = None):
+    """`workers` None: the executor's default (local 1; ray one per GPU, else per CPU). `address` and
+    `token_file`: ray only."""
     if workers is not None and workers < 1:
         raise BadOption(f"workers must be at least 1 (got {workers})")
     if name == "local":
         return LocalExecutor(workers or 1)
     if name == "ray":
-        return RayExecutor(address, workers)
+        return RayExecutor(address, workers, token_file=token_file)
     raise BadOption(f"executor must be one of {', '.join(EXECUTORS)} (got {name!r})")
 
 
