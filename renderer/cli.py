@@ -104,6 +104,9 @@ def build_parser() -> OneLineParser:
     batch.add_argument("--probe", nargs="+", help="bake these probes at every time instead of rendering frames")
     batch.add_argument("--executor", choices=("local", "ray"), default="local")
     batch.add_argument("--address", help="Ray cluster address (default $RAY_ADDRESS, else a local Ray instance)")
+    batch.add_argument("--ray-token-file", metavar="PATH",
+                       help="the Ray cluster's authentication token (default Ray's own: $RAY_AUTH_TOKEN, "
+                            "$RAY_AUTH_TOKEN_PATH, ~/.ray/auth_token)")
     batch.add_argument("--workers", type=int, help="local worker processes (default 1) or Ray actors (default one per GPU, else per CPU)")
     batch.add_argument("--max-chunk", type=int, help="at most this many items per chunk")
     batch.add_argument("--width", type=int, default=1280)
@@ -238,7 +241,7 @@ def command_batch(args) -> None:
         spec = BatchSpec("bakes", scene, tuple(times), render, bake, tuple(args.probe))
     else:
         spec = BatchSpec("frames", scene, tuple(times), render)
-    executor = make_executor(args.executor, args.workers, args.address)
+    executor = make_executor(args.executor, args.workers, args.address, args.ray_token_file)
     progress = None
     if sys.stderr.isatty():
         progress = ProgressBar(spec.total, "bakes" if args.probe else "frames", len(ItemStore(args.out).committed()))

@@ -200,6 +200,16 @@ def test_cli_batch_errors_are_one_line(tmp_path, args, words):
         assert word.lower() in lines[0].lower(), lines[0]
 
 
+def test_cli_batch_refuses_a_bad_ray_token_file(tmp_path):
+    (tmp_path / "blank").write_text(" \n")
+    for path, message in ((tmp_path / "none", "cannot read the Ray token file {}: No such file or directory"),
+                          (tmp_path / "blank", "the Ray token file {} is empty"),
+                          (tmp_path, "cannot read the Ray token file {}: Is a directory")):
+        result = batch_cli(SHOWCASE, "--time", "0:1:1", "--executor", "ray", "--ray-token-file", str(path),
+                           "--out", str(tmp_path / "out"))
+        assert result.returncode == 2 and result.stderr.splitlines() == [f"error: {message.format(path)}"], result.stderr
+
+
 # ---- Ray -------------------------------------------------------------------------------------------
 # Three nodes on this machine (tests/ray_cluster.py): a head on 127.0.0.2 and two workers on 127.0.0.3
 # and 127.0.0.4, each a raylet with 1 CPU and a 200 MB object store; stopped by process id after.
