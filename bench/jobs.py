@@ -87,7 +87,8 @@ def main() -> None:
                     else:
                         from renderer.batch import RayExecutor
 
-                        executor = RayExecutor(cluster.address, workers, node_ip=cluster.head_ip)
+                        executor = RayExecutor(cluster.address, workers, node_ip=cluster.head_ip,
+                                               token_file=cluster.token_file)
                     result = measure(spec, executor, Path(root) / f"{name}{workers}-{round_index}")
                     if (name, workers) not in best or result["wall_s"] < best[name, workers]["wall_s"]:
                         best[name, workers] = result

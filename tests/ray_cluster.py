@@ -1,12 +1,15 @@
 """A Ray cluster of several nodes on this machine, for tests and benchmarks: every node (a raylet with
 its own CPUs and a small object store) on its own loopback address (127.0.0.2, 127.0.0.3, …), so no
-connection leaves the loopback range. Its processes are found by the cluster's own temporary folder
-(every Ray daemon names it on its command line; workers are the daemons' children) and stopped by
-process id, leaving any other Ray on the machine alone."""
+connection leaves the loopback range. Token authentication is on (RAY_AUTH_MODE=token): every node
+reads the cluster's own random token from `token_file` (RAY_AUTH_TOKEN_PATH), a 0600 file in its
+temporary folder, and a driver needs the same file (RayExecutor's `token_file`). Its processes are
+found by the cluster's own temporary folder (every Ray daemon names it on its command line; workers
+are the daemons' children) and stopped by process id, leaving any other Ray on the machine alone."""
 
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -27,6 +30,9 @@ class LoopbackRayCluster:
         self.head_ip = self.ips[0]
         self.temp_dir = tempfile.mkdtemp(prefix="rt-", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
         self.address = f"{self.head_ip}:{_free_port(self.head_ip)}"
+        self.token_file = Path(self.temp_dir) / "auth_token"
+        with os.fdopen(os.open(self.token_file, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600), "w") as out:
+            out.write(secrets.token_hex(32))
 
     def start(self) -> "LoopbackRayCluster":
         try:
@@ -41,7 +47,9 @@ class LoopbackRayCluster:
 
     def _ray(self, *args: str) -> None:
         ray = Path(sys.executable).with_name("ray")
-        env = dict(os.environ, EGL_PLATFORM="surfaceless", RAY_USAGE_STATS_ENABLED="0")
+        env = dict(os.environ, EGL_PLATFORM="surfaceless", RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token",
+                   RAY_AUTH_TOKEN_PATH=str(self.token_file))
+        env.pop("RAY_AUTH_TOKEN", None)  # it would take precedence over the file
         subprocess.run([str(ray), *args, "--temp-dir", self.temp_dir, *NODE_OPTIONS], check=True, capture_output=True,
                        timeout=120, env=env)
 

@@ -1,10 +1,11 @@
 """Batch rendering (renderer/batch.py): time ranges, chunking, item naming and commits; the local
 executor equals render_sequence chunk by chunk; a real multi-node Ray cluster on loopback addresses
-gives the local executor's pixels and survives a killed actor."""
+gives the local executor's pixels, survives a killed actor and refuses a driver without its token."""
 
 from __future__ import annotations
 
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -164,9 +165,9 @@ def test_a_rerun_skips_committed_items(engine, sliced_scene, tmp_path):
 # ---- the command line ------------------------------------------------------------------------------
 
 
-def batch_cli(*args: str) -> subprocess.CompletedProcess:
+def batch_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "renderer", "batch", *args], capture_output=True, text=True,
-                          timeout=240, cwd=REPO, env=dict(os.environ, EGL_PLATFORM="surfaceless"))
+                          timeout=240, cwd=REPO, env=dict(os.environ if env is None else env, EGL_PLATFORM="surfaceless"))
 
 
 @pytest.mark.gl
@@ -212,7 +213,8 @@ def test_cli_batch_refuses_a_bad_ray_token_file(tmp_path):
 
 # ---- Ray -------------------------------------------------------------------------------------------
 # Three nodes on this machine (tests/ray_cluster.py): a head on 127.0.0.2 and two workers on 127.0.0.3
-# and 127.0.0.4, each a raylet with 1 CPU and a 200 MB object store; stopped by process id after.
+# and 127.0.0.4, each a raylet with 1 CPU and a 200 MB object store, token authentication on with a token
+# of the cluster's own; stopped by process id after.
 
 
 @pytest.fixture(scope="module")
@@ -234,9 +236,44 @@ def ray_executor(ray_cluster):
 
     from renderer.batch import RayExecutor
 
-    executor = RayExecutor(ray_cluster.address, workers=2, node_ip=ray_cluster.head_ip)
-    assert sorted(node["NodeManagerAddress"] for node in ray.nodes() if node["Alive"]) == ray_cluster.ips
-    return executor
+    with pytest.MonkeyPatch.context() as patch:  # restored after: RayExecutor sets them for this process
+        for name in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH"):
+            patch.delenv(name, raising=False)
+        executor = RayExecutor(ray_cluster.address, workers=2, node_ip=ray_cluster.head_ip,
+                               token_file=ray_cluster.token_file)
+        assert sorted(node["NodeManagerAddress"] for node in ray.nodes() if node["Alive"]) == ray_cluster.ips
+        yield executor
+        ray.shutdown()
+
+
+REFUSALS = {  # a driver → how Ray's reason starts
+    "no token": "Token authentication is enabled on this client, but it has no token",
+    "token authentication off": "RPC error: InvalidAuthToken: Authentication token is missing or incorrect",
+    "another token": "RPC error: InvalidAuthToken: Authentication token is missing or incorrect",
+}
+
+
+@pytest.mark.ray
+@pytest.mark.parametrize("driver", REFUSALS)
+def test_a_driver_without_the_clusters_token_is_refused(ray_cluster, tmp_path, driver):
+    """No token: Ray's client refuses before it connects. Token authentication off (no token sent) or
+    another token: the head's GCS refuses."""
+    env = {name: value for name, value in os.environ.items() if not name.startswith("RAY_AUTH_")}
+    env["HOME"] = str(tmp_path)  # no ~/.ray/auth_token
+    args = []
+    if driver == "token authentication off":
+        env["RAY_AUTH_MODE"] = "disabled"
+    token = secrets.token_hex(32)
+    if driver == "another token":
+        (tmp_path / "token").write_text(token)
+        args = ["--ray-token-file", str(tmp_path / "token")]
+    result = batch_cli(SHOWCASE, "--time", "0:1:1", "--executor", "ray", "--address", ray_cluster.address, *args,
+                       "--out", str(tmp_path / "out"), env=env)
+    # Ray's C++ client may log the refusal on a line of its own first
+    last = result.stderr.strip().splitlines()[-1]
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert last.startswith(f"error: cannot reach the Ray cluster at {ray_cluster.address}: {REFUSALS[driver]}"), last
+    assert token not in result.stderr and not (tmp_path / "out").exists()
 
 
 def local_reference(engine, spec: BatchSpec, folder: Path, workers: int) -> Path:
