@@ -160,8 +160,13 @@ def test_api_key_guards_v1_and_is_never_logged(start_server):
 
 
 def test_bad_settings_stop_the_server_at_start_with_one_line(tmp_path):
+    (tmp_path / "blank_token").write_text("\n")
     for variable, value, mentions in (("PROBE_WORKERS", "0", "PROBE_WORKERS"), ("PROBE_QUEUE_SIZ", "3", "PROBE_QUEUE_SIZ"),
-                                      ("PROBE_SCENES_DIR", str(tmp_path / "none"), "PROBE_SCENES_DIR")):
+                                      ("PROBE_SCENES_DIR", str(tmp_path / "none"), "PROBE_SCENES_DIR"),
+                                      ("PROBE_JOBS_RAY_TOKEN_FILE", str(tmp_path / "none"),
+                                       "PROBE_JOBS_RAY_TOKEN_FILE: Value error, cannot read the Ray token file"),
+                                      ("PROBE_JOBS_RAY_TOKEN_FILE", str(tmp_path / "blank_token"),
+                                       "PROBE_JOBS_RAY_TOKEN_FILE: Value error, the Ray token file")):
         started = subprocess.run([sys.executable, "-m", "service", "--port", "1"], cwd=REPO_ROOT, capture_output=True,
                                  text=True, timeout=60, env=dict(os.environ, **{variable: value}))
         assert started.returncode == 2, started.stderr

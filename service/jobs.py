@@ -341,7 +341,8 @@ class JobManager:
         if self._ray_executor is None:
             from renderer.batch import RayExecutor
 
-            self._ray_executor = await asyncio.to_thread(RayExecutor, None, self.settings.jobs_ray_actors or None)
+            self._ray_executor = await asyncio.to_thread(RayExecutor, None, self.settings.jobs_ray_actors or None,
+                                                         token_file=self.settings.jobs_ray_token_file)
         return self._ray_executor.workers, self._ray_executor.runner
 
     def _retried(self, job: Job, indices: list[int], attempt: int, reason: str) -> None:

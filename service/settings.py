@@ -10,6 +10,8 @@ from typing import Annotated, Literal
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from renderer.batch import ray_token_path
+from renderer.errors import BadOption
 from renderer.options import MAX_BOUNCES, MAX_IMAGE_SIDE
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -60,6 +62,9 @@ class Settings(BaseSettings):
     jobs_max_items: int = Field(100_000, ge=1, description="items per job (frames, or times × probes); more → 413")
     jobs_chunk_items: int = Field(32, ge=1, description="items a job hands one worker at a time (within deadline_s)")
     jobs_ray_actors: int = Field(0, ge=0, description="Ray actors per job; 0: one per GPU of the cluster, else per CPU")
+    jobs_ray_token_file: Path | None = Field(
+        None, description="the Ray cluster's authentication token; unset: Ray's own ($RAY_AUTH_TOKEN, "
+                          "$RAY_AUTH_TOKEN_PATH, ~/.ray/auth_token)")
 
     api_key: SecretStr | None = Field(None, description="when set, /v1 needs `Authorization: Bearer KEY`")
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list, description="empty: CORS off")
@@ -82,6 +87,16 @@ class Settings(BaseSettings):
         if not value.is_dir():
             raise ValueError(f"{value} is not a directory")
         return value.resolve()
+
+    @field_validator("jobs_ray_token_file")
+    @classmethod
+    def _token_file_readable(cls, value: Path | None):
+        if value is None:
+            return value
+        try:
+            return Path(ray_token_path(value))
+        except BadOption as error:
+            raise ValueError(error.message) from None
 
     @field_validator("data_dir")
     @classmethod
