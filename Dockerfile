@@ -6,8 +6,9 @@
 #
 # The `ca` secret is optional: it replaces the CA bundle pip trusts, for networks that re-sign HTTPS.
 # Targets: `runtime` (the default, last stage) and `api-tests` (the same plus the [dev] extra;
-# runs api_tests against $API_URL). With `--build-arg EXTRAS=ray` the image is also a Ray node:
-#   docker run --gpus all --shm-size 1g probe-render ray start --address=HEAD:6379 --block
+# runs api_tests against $API_URL). With `--build-arg EXTRAS=ray` the image is also a Ray node
+# (RAY_AUTH_TOKEN: the cluster's token, from the host's environment):
+#   docker run --gpus all --shm-size 1g -e RAY_AUTH_TOKEN probe-render ray start --address=HEAD:6379 --block
 ARG BASE_IMAGE=debian:bookworm-slim
 
 # /opt/venv with the build requirements and dependencies from pyproject.toml, binary wheels only.
