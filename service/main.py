@@ -15,7 +15,7 @@ from .deps import Services
 from .errors import install_error_handlers
 from .middleware import BodyLimitMiddleware, GateMiddleware, RequestContextMiddleware
 from .pool import WorkerPool
-from .routes import bakes, frames, health, jobs, scenes, viewer
+from .routes import bakes, docs, frames, health, jobs, scenes, viewer
 from .scenes import SceneCatalog
 from .settings import Settings
 from .stats import ServiceStats
@@ -61,11 +61,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 retention.cancel()
             await pool.close()
 
+    # /docs and /redoc are routes/docs.py's, with their files served here instead of from a CDN.
     app = FastAPI(title="Probe render service", version=_package_version(), description=DESCRIPTION,
-                  lifespan=lifespan)
+                  lifespan=lifespan, docs_url=None, redoc_url=None)
     app.state.services = services
     install_error_handlers(app)
-    for module in (frames, bakes, jobs, scenes, health, viewer):
+    for module in (frames, bakes, jobs, scenes, health, viewer, docs):
         app.include_router(module.router)
 
     def limit_for(scope) -> int:
