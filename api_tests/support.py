@@ -1,5 +1,6 @@
 """Helpers for the black-box tests: a local server process, image decoding, scene facts read from the
-bundled USD files (ground truth the images are checked against)."""
+bundled USD files (ground truth the images are checked against), the headless Chromium that page tests
+drive."""
 
 from __future__ import annotations
 
@@ -16,11 +17,18 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SCENES_DIR = REPO_ROOT / "scenes"
 READY_TIMEOUT_S = 120.0
 FACE_NAMES = ("px", "nx", "py", "ny", "pz", "nz")
+
+CHROMIUM = Path("/usr/bin/chromium")
+needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(), reason="headless Chromium is not installed "
+                                    "(/usr/bin/chromium; `make system-deps` installs Debian's chromium)")
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--no-first-run"]
 
 
 def free_port() -> int:

@@ -9,20 +9,13 @@ import io
 import os
 import time
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from .support import REPO_ROOT, decode, open_stage, project, world_position
-
-CHROMIUM = Path("/usr/bin/chromium")
-needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(), reason="headless Chromium is not installed "
-                                    "(/usr/bin/chromium; `make system-deps` installs Debian's chromium)")
+from .support import CHROMIUM, CHROMIUM_FLAGS, REPO_ROOT, decode, needs_chromium, open_stage, project, world_position
 
 ARTIFACTS = REPO_ROOT / "test-artifacts" / "viewer"
-CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run"]
 WIDTH, HEIGHT, PROBE_SIZE = 320, 180, 32
 SMALL = f"width={WIDTH}&height={HEIGHT}&probe_size={PROBE_SIZE}"
 WAIT_MS = 60_000
