@@ -146,7 +146,8 @@ def test_api_key_guards_v1_and_is_never_logged(start_server):
     assert httpx.get(server.url + "/v1/scenes", headers={"Authorization": key}).status_code == 401
     good = httpx.post(server.url + "/v1/render", json=SMALL, headers={"Authorization": f"Bearer {key}"}, timeout=120)
     assert good.status_code == 200
-    for open_path in ("/healthz", "/readyz", "/metrics"):
+    for open_path in ("/healthz", "/readyz", "/metrics", "/docs", "/redoc", "/docs/static/swagger-ui-bundle.js",
+                      "/docs/static/redoc.standalone.js", "/openapi.json"):
         assert httpx.get(server.url + open_path).status_code == 200, open_path
     schema = httpx.get(server.url + "/openapi.json").json()
     assert schema["paths"]["/v1/render"]["post"]["security"] == [{"bearer": []}]
