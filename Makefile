@@ -8,7 +8,7 @@ export EGL_PLATFORM ?= surfaceless
 
 setup: system-deps venv
 
-# Mesa's EGL (llvmpipe) for headless OpenGL, and Debian's Chromium for the viewer's page tests;
+# Mesa's EGL (llvmpipe) for headless OpenGL, and Debian's Chromium for the viewer's and docs' page tests;
 # each skipped when already present.
 system-deps:
 	@if ! ldconfig -p | grep -q libEGL_mesa; then \
