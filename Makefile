@@ -13,7 +13,7 @@ export EGL_PLATFORM ?= surfaceless
 setup: system-deps venv
 
 # Debian packages the two commands need: Mesa's EGL (llvmpipe) for headless OpenGL, Chromium for the
-# page tests and libatomic for Playwright's driver. Only the missing ones are installed.
+# viewer's and docs' page tests and libatomic for Playwright's driver. Only the missing ones are installed.
 SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 chromium libatomic1
 system-deps:
 	@missing=$$(for package in $(SYSTEM_PACKAGES); do \
