@@ -2,7 +2,7 @@
 into a fresh virtualenv outside it (its dependencies exactly uv.lock's, through uv's cache), run from a
 folder outside the checkout. Its console scripts render a frame and bake a probe with the shaders and
 scenes shipped inside it, pixel for pixel what the checkout renders, and its service serves the
-viewer, the bundled scenes and frames."""
+viewer, the bundled scenes, the API docs and frames."""
 
 from __future__ import annotations
 
@@ -113,7 +113,7 @@ def test_the_console_script_bakes_the_checkouts_faces(installed, tmp_path):
         np.testing.assert_array_equal(wheel, checkout, err_msg=face)
 
 
-def test_the_installed_service_serves_viewer_scenes_and_frames(installed, tmp_path):
+def test_the_installed_service_serves_viewer_docs_scenes_and_frames(installed, tmp_path):
     server = LocalServer({"workers": 1}, tmp_path, command=(str(installed / "bin" / "probe-render-service"),),
                          cwd=tmp_path)
     server.start()
@@ -122,6 +122,8 @@ def test_the_installed_service_serves_viewer_scenes_and_frames(installed, tmp_pa
             page = client.get("/")
             assert page.status_code == 200 and "<html" in page.text.lower()
             assert client.get("/static/viewer.js").status_code == 200
+            assert client.get("/docs").status_code == 200
+            assert client.get("/docs/static/swagger-ui-bundle.js").status_code == 200
             scenes = {scene["id"] for scene in client.get("/v1/scenes").json()["scenes"]}
             assert {"mirror_room", "reflections_showcase", "stress", "cubemap_markers"} <= scenes
             frame = client.get("/v1/scenes/mirror_room/frame.png", params={"width": 64, "height": 36})
