@@ -1,4 +1,4 @@
-"""Batch rendering (renderer/batch.py): time ranges, chunking, item naming and commits; the local
+"""Batch rendering (renderer/batch/): time ranges, chunking, item naming and commits; the local
 executor equals render_sequence chunk by chunk; a real multi-node Ray cluster on loopback addresses
 gives the local executor's pixels, survives a killed actor and refuses a driver without its token."""
 
