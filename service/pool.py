@@ -10,7 +10,8 @@
 - A client that disconnects abandons its job: a queued job is dropped; a running one may finish
   within a grace period as long as starting a worker takes, after which its worker is killed and
   replaced, so an abandoned long render holds the worker at most about twice a worker's start time.
-- The server process never touches GL: it only pickles jobs and results through pipes.
+- The server process never touches GL: it only pickles jobs and results through pipes
+  (renderer/worker_protocol.py).
 """
 
 from __future__ import annotations
@@ -18,12 +19,11 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import multiprocessing
-import signal
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from renderer.worker_protocol import Evict, Request, WorkerGone, WorkerProcess
 
 from .errors import ApiError
 from .settings import Settings
@@ -31,13 +31,8 @@ from .worker import WorkerConfig, worker_main
 
 log = logging.getLogger("service.pool")
 
-SPAWN = multiprocessing.get_context("spawn")
 MAX_START_BACKOFF_S = 30.0
 DEFAULT_START_S = 2.0  # a worker's start time (spawn, context, shaders, warm-up) until one is measured
-
-
-class WorkerGone(Exception):
-    """The worker process exited (or could not be reached) while the server waited on it."""
 
 
 class ClientGone(ApiError):
@@ -68,8 +63,7 @@ class WorkerSlot:
     index: int
     device: int | None
     state: str = "starting"  # starting | ready | busy | backoff | stopped
-    process: multiprocessing.process.BaseProcess | None = None
-    conn: object = None
+    worker: WorkerProcess | None = None
     exited: asyncio.Future | None = None  # resolves when the process ends
     pid: int | None = None
     gl_renderer: str | None = None
@@ -150,17 +144,11 @@ class WorkerPool:
 
     def _stop_all_processes(self) -> None:
         for slot in self.slots:
-            if slot.conn is not None:
-                try:
-                    slot.conn.send(("stop", None))
-                except OSError:
-                    pass
+            if slot.worker is not None:
+                slot.worker.stop()
         for slot in self.slots:
-            if slot.process is not None:
-                slot.process.join(timeout=10)
-                if slot.process.is_alive():
-                    slot.process.kill()
-                    slot.process.join(timeout=5)
+            if slot.worker is not None:
+                slot.worker.end(grace_s=10)
             slot.state = "stopped"
 
     # ---- introspection ---------------------------------------------------------------------------
@@ -248,10 +236,10 @@ class WorkerPool:
             asyncio.get_running_loop().call_later(slot.start_s, self._replace_if_still_running, slot, job)
 
     def _replace_if_still_running(self, slot: WorkerSlot, job: Job) -> None:
-        if slot.job is job and slot.process is not None:
+        if slot.job is job and slot.worker is not None:
             log.warning("worker %d still renders abandoned request %s after %.1f s; replacing it", slot.index,
                         job.request_id, slot.start_s)
-            slot.process.kill()
+            slot.worker.kill()
 
     def _idle_worker_waiting(self) -> bool:
         """A job may pass a full (or zero-size) queue when a worker is idle and about to take it."""
@@ -261,18 +249,18 @@ class WorkerPool:
     def broadcast_evict(self, scene_path: str) -> None:
         """Ask every live worker to drop a scene from its cache (after its current job)."""
         for slot in self.slots:
-            if slot.conn is not None and slot.state in ("ready", "busy"):
+            if slot.worker is not None and slot.state in ("ready", "busy"):
                 try:
-                    slot.conn.send(("evict", scene_path))
-                except OSError:
+                    slot.worker.send(Evict(scene_path))
+                except WorkerGone:
                     pass
 
     def _expire(self, job: Job) -> None:
         if job in self._queue:
             self._queue.remove(job)
-        elif job.slot is not None and job.slot.job is job and job.slot.process is not None:
+        elif job.slot is not None and job.slot.job is job and job.slot.worker is not None:
             log.warning("worker %d passed the deadline on request %s; replacing it", job.slot.index, job.request_id)
-            job.slot.process.kill()
+            job.slot.worker.kill()
         self._fail(job, ApiError(504, "deadline passed"))
 
     @staticmethod
@@ -287,7 +275,7 @@ class WorkerPool:
         backoff = 1.0
         while not self._closing:
             try:
-                await self._start_worker(slot)
+                worker = await self._start_worker(slot)
             except (WorkerGone, OSError) as error:
                 slot.state, slot.last_error = "backoff", str(error)
                 log.error("worker %d failed to start: %s (retrying in %.0f s)", slot.index, error, backoff)
@@ -296,7 +284,7 @@ class WorkerPool:
                 continue
             backoff = 1.0
             try:
-                await self._serve(slot)
+                await self._serve(slot, worker)
             except Exception:  # a bug here must not cost the pool a worker slot
                 log.exception("worker %d: slot failed; replacing the worker", slot.index)
                 self._reap(slot)
@@ -304,71 +292,56 @@ class WorkerPool:
                 slot.deaths += 1
                 self._on_worker_event("died", slot)
 
-    async def _start_worker(self, slot: WorkerSlot) -> None:
+    async def _start_worker(self, slot: WorkerSlot) -> WorkerProcess:
         slot.state, slot.job = "starting", None
         slot.starts += 1
         started = time.monotonic()
         loop = asyncio.get_running_loop()
-        server_end, worker_end = SPAWN.Pipe(duplex=True)
         config = WorkerConfig(index=slot.index, device=slot.device, log_level=self.settings.log_level,
                               max_triangles=self.settings.max_triangles,
                               max_texture_size=self.settings.max_texture_size,
                               scene_cache_bytes=self.settings.scene_cache_bytes)
-        process = SPAWN.Process(target=worker_main, args=(worker_end, config), name=f"render-worker-{slot.index}",
-                                daemon=True)
-        await loop.run_in_executor(self._executor, process.start)
-        worker_end.close()  # only the child holds it now, so its death reads as EOF here
-        slot.process, slot.conn, slot.pid, slot.resources = process, server_end, process.pid, None
+        worker = WorkerProcess(worker_main, config, name=f"render-worker-{slot.index}")
+        await loop.run_in_executor(self._executor, worker.start)
+        slot.worker, slot.pid, slot.resources = worker, worker.pid, None
         slot.exited = loop.create_future()
-        loop.add_reader(process.sentinel, self._on_exit, slot, process)
-        timeout = self.settings.worker_start_timeout_s
+        loop.add_reader(worker.process.sentinel, self._on_exit, slot, worker)
         try:
-            message = await loop.run_in_executor(self._executor, _receive, server_end, timeout)
+            ready = await loop.run_in_executor(self._executor, worker.ready, self.settings.worker_start_timeout_s)
         except WorkerGone:
             self._reap(slot)
             raise
-        if message[0] != "ready":
-            self._reap(slot)
-            raise WorkerGone(message[1])
-        info = message[1]
-        slot.gl_renderer, slot.gl_vendor, slot.last_error = info["gl_renderer"], info["gl_vendor"], None
+        slot.gl_renderer, slot.gl_vendor, slot.last_error = ready.gl_renderer, ready.gl_vendor, None
         slot.start_s = time.monotonic() - started
         slot.state = "ready"
-        log.info("worker %d ready: pid %d, %s, warm-up %.0f ms", slot.index, process.pid, slot.gl_renderer,
-                 info["warm_up_ms"])
+        log.info("worker %d ready: pid %d, %s, warm-up %.0f ms", slot.index, ready.pid, slot.gl_renderer,
+                 ready.warm_up_ms)
         self._on_worker_event("ready", slot)
+        return worker
 
-    def _on_exit(self, slot: WorkerSlot, process) -> None:
-        asyncio.get_running_loop().remove_reader(process.sentinel)
-        if slot.process is process and slot.exited is not None and not slot.exited.done():
-            slot.exited.set_result(process.exitcode)
+    def _on_exit(self, slot: WorkerSlot, worker: WorkerProcess) -> None:
+        asyncio.get_running_loop().remove_reader(worker.process.sentinel)
+        if slot.worker is worker and slot.exited is not None and not slot.exited.done():
+            slot.exited.set_result(worker.process.exitcode)
 
     def _reap(self, slot: WorkerSlot) -> str:
         """Make sure the slot's process is gone; returns how it ended."""
-        process = slot.process
-        if process is None:
+        worker = slot.worker
+        if worker is None:
             return "not started"
         try:
-            asyncio.get_running_loop().remove_reader(process.sentinel)
+            asyncio.get_running_loop().remove_reader(worker.process.sentinel)
         except (ValueError, OSError):
             pass
-        if process.is_alive():
-            process.kill()
-        process.join(timeout=5)
-        if slot.conn is not None:
-            slot.conn.close()
-        slot.process, slot.conn = None, None
-        code = process.exitcode
-        if code is None:
-            return "did not exit"
-        return f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+        slot.worker = None
+        return worker.end()
 
     async def _next_job(self) -> Job | None:
         async with self._queue_changed:
             await self._queue_changed.wait_for(lambda: self._queue or self._closing)
             return self._queue.popleft() if self._queue else None
 
-    async def _serve(self, slot: WorkerSlot) -> None:
+    async def _serve(self, slot: WorkerSlot, worker: WorkerProcess) -> None:
         """Take jobs until the worker dies or the pool closes. A job taken in the instant the worker
         died goes back to the front of the queue."""
         loop = asyncio.get_running_loop()
@@ -389,18 +362,18 @@ class WorkerPool:
                 return
             if job.future.done():  # expired or cancelled while queued
                 continue
-            await self._execute(slot, job, loop)
-            if slot.process is None:  # died with the job
+            await self._execute(slot, worker, job, loop)
+            if slot.worker is None:  # died with the job
                 return
 
-    async def _execute(self, slot: WorkerSlot, job: Job, loop) -> None:
+    async def _execute(self, slot: WorkerSlot, worker: WorkerProcess, job: Job, loop: asyncio.AbstractEventLoop) -> None:
         job.started_at, job.slot = time.monotonic(), slot
         slot.job, slot.state = job, "busy"
         self._running_jobs += 1
         try:
-            slot.conn.send((job.kind, job.payload))
-            status, value, slot.resources = await loop.run_in_executor(self._executor, _receive, slot.conn, None)
-        except (WorkerGone, OSError):
+            worker.send(Request(job.kind, job.payload))
+            reply = await loop.run_in_executor(self._executor, worker.reply)
+        except WorkerGone:
             how = self._reap(slot)
             slot.state, slot.last_error = "starting", f"worker died during request {job.request_id} ({how})"
             log.error("worker %d died during request %s (%s); replacing it", slot.index, job.request_id, how)
@@ -410,26 +383,16 @@ class WorkerPool:
         finally:
             self._running_jobs -= 1
             slot.job = None
+        slot.resources = reply.resources
         self._recent_job_s.append(time.monotonic() - job.started_at)
         slot.state = "ready"
         if job.future.done():
             return
-        if status == "ok":
-            job.future.set_result(value)
+        if reply.error is None:
+            job.future.set_result(reply.result)
         else:
-            self._fail(job, ApiError.from_worker(value["category"], value["message"], value.get("problems")))
-
-
-def _receive(conn, timeout: float | None):
-    """Blocking receive (runs in a thread): a message, or WorkerGone at EOF / timeout."""
-    try:
-        if timeout is not None and not conn.poll(timeout):
-            raise WorkerGone(f"no answer within {timeout:g} s")
-        return conn.recv()
-    except WorkerGone:
-        raise
-    except Exception as error:  # EOF, a closed pipe, or a message cut short by the worker's death
-        raise WorkerGone(f"connection closed ({type(error).__name__})") from None
+            self._fail(job, ApiError.from_worker(reply.error["category"], reply.error["message"],
+                                                 reply.error.get("problems")))
 
 
 async def _result_or_none(task: asyncio.Future):

@@ -1,12 +1,11 @@
 """The render worker process: owns one RenderEngine (and so the only GL context), answers jobs sent
-by the server over a pipe, one at a time. Everything GL and every encode happens here.
+by the server over renderer/worker_protocol.py, one at a time. Everything GL and every encode happens
+here.
 
-Protocol (pickled tuples over a multiprocessing Pipe):
-  worker → server once:  ("ready", {pid, gl_renderer, gl_vendor, warm_up_ms}) or ("failed", message)
-  server → worker:       (kind, payload) with kind render | bake | batch | info | validate, or ("evict", path),
-                         or ("stop", None)
-  worker → server:       ("ok", result, resources) or ("error", {category, message, problems}, resources)
-                         for each job; resources: {gl_objects, scene_cache_bytes, scenes_cached} after it
+  Request(kind, payload)  kind render | bake | batch | info | validate
+  Reply                   result, or error {category, message, problems}; resources {gl_objects,
+                          scene_cache_bytes, scenes_cached} after every job
+  Evict(scene_path)       drop the scene from the cache;  Stop(): exit
 """
 
 from __future__ import annotations
@@ -18,10 +17,18 @@ import os
 import signal
 import time
 import traceback
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from renderer.worker_protocol import Reply, Request, serve
 
 from .logs import log_config
+
+if TYPE_CHECKING:
+    from renderer.engine import RenderEngine
 
 log = logging.getLogger("service.worker")
 
@@ -45,7 +52,7 @@ class JobRunner:
     """Runs one job on the engine. The engine caches scenes (reloading a file that changed, dropping
     the least recently used past its byte budget); uploads are checked without being cached."""
 
-    def __init__(self, engine, config: WorkerConfig):
+    def __init__(self, engine: RenderEngine, config: WorkerConfig):
         from renderer.encode import encode_exr, encode_png
 
         self.engine = engine
@@ -114,23 +121,27 @@ class JobRunner:
         finally:
             self.engine.evict(path)
 
-    def run(self, kind: str, payload: dict) -> tuple[str, dict]:
+    def handle(self, request: Request, emit: Callable[[Any], None]) -> Reply:
+        """A job's answer, with what the worker holds after it."""
+        return replace(self.run(request.kind, request.payload), resources=resources(self.engine))
+
+    def run(self, kind: str, payload: dict[str, Any]) -> Reply:
         from renderer.errors import RenderError
 
         handler = {"render": self.render, "bake": self.bake, "batch": self.batch, "info": self.info,
                    "validate": self.validate}.get(kind)
         if handler is None:
-            return "error", {"category": "internal", "message": f"unknown job kind {kind!r}", "problems": []}
+            return Reply(error={"category": "internal", "message": f"unknown job kind {kind!r}", "problems": []})
         try:
-            return "ok", handler(payload)
+            return Reply(result=handler(payload))
         except RenderError as error:
-            return "error", _error_fields(error)
+            return Reply(error=_error_fields(error))
         except OSError as error:
             if error.errno == errno.ENOSPC or (kind == "bake" and _nearly_full(payload["out_dir"])):
-                return "error", {"category": "no_space", "message": f"no space left on the device: {error}", "problems": []}
-            return "error", _unexpected(self.config.index, kind, error)
+                return Reply(error={"category": "no_space", "message": f"no space left on the device: {error}", "problems": []})
+            return Reply(error=_unexpected(self.config.index, kind, error))
         except Exception as error:  # a renderer bug: reported, and the worker carries on
-            return "error", _unexpected(self.config.index, kind, error)
+            return Reply(error=_unexpected(self.config.index, kind, error))
 
 
 def bake_bytes_bound(size: int, float32: bool) -> int:
@@ -149,7 +160,7 @@ def _free_bytes(folder: str) -> int | None:
     return usage.f_bavail * usage.f_frsize
 
 
-def resources(engine) -> dict:
+def resources(engine: RenderEngine) -> dict[str, int]:
     """What the worker holds after a job: live GL objects (a glIs* scan, about 1 ms on llvmpipe) and
     the scene cache's GPU bytes and scene count, for /v1/stats and /readyz (leak checks)."""
     return {"gl_objects": engine.live_gl_objects(), "scene_cache_bytes": sum(s.nbytes for s in engine.scenes.values()),
@@ -172,39 +183,19 @@ def _error_fields(error) -> dict:
     return {"category": error.category, "message": error.message, "problems": list(error.problems)}
 
 
-def worker_main(conn, config: WorkerConfig) -> None:
+def open_runner(config: WorkerConfig) -> JobRunner:
+    """A warmed-up engine under the configured limits, and its JobRunner."""
+    from renderer.engine import RenderEngine
+
+    engine = RenderEngine(device_index=config.device, scene_cache_bytes=config.scene_cache_bytes,
+                          max_texture_size=config.max_texture_size, max_triangles=config.max_triangles)
+    engine.warm_up()
+    return JobRunner(engine, config)
+
+
+def worker_main(conn: Connection, config: WorkerConfig) -> None:
     """Entry point of a spawned worker process."""
-    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
     # Ctrl-C reaches the whole process group; the server decides when its workers stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.config.dictConfig(log_config(config.log_level))
-    started = time.perf_counter()
-    try:
-        from renderer.engine import RenderEngine
-
-        engine = RenderEngine(device_index=config.device, scene_cache_bytes=config.scene_cache_bytes,
-                              max_texture_size=config.max_texture_size, max_triangles=config.max_triangles)
-        engine.warm_up()
-        runner = JobRunner(engine, config)
-    except Exception as error:
-        conn.send(("failed", f"{type(error).__name__}: {error}"))
-        conn.close()
-        return
-    conn.send(("ready", {"pid": os.getpid(), "gl_renderer": engine.gl_renderer, "gl_vendor": engine.gl_vendor,
-                         "warm_up_ms": (time.perf_counter() - started) * 1000.0}))
-    try:
-        while True:
-            try:
-                kind, payload = conn.recv()
-            except EOFError:  # the server is gone
-                break
-            if kind == "stop":
-                break
-            if kind == "evict":
-                engine.evict(payload)
-                continue
-            conn.send((*runner.run(kind, payload), resources(engine)))
-    except (BrokenPipeError, ConnectionResetError):
-        pass
-    finally:
-        engine.close()
+    serve(conn, lambda: open_runner(config))

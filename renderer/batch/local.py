@@ -3,23 +3,26 @@ process); a worker process streams each finished item back over the worker proto
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING, Any
 
 from ..errors import BadOption
+from ..worker_protocol import Message, Partial, Reply, Request, WorkerGone, WorkerProcess, serve
 from .render import render_chunk
 from .scheduler import WorkerLost
 from .spec import BatchSpec, ItemOutput
 
-SPAWN = multiprocessing.get_context("spawn")
+if TYPE_CHECKING:
+    from ..engine import RenderEngine
 
 
 class InProcessRunner:
     """Chunks rendered by a RenderEngine in this process."""
 
-    def __init__(self, engine=None, device_index: int | None = None):
+    def __init__(self, engine: RenderEngine | None = None, device_index: int | None = None):
         """`engine`: a RenderEngine of this thread that the caller keeps (None: a new one on
         `device_index`, closed with the runner)."""
         self.owns_engine = engine is None
@@ -41,64 +44,58 @@ class InProcessRunner:
             self.engine.close()
 
 
-def _process_worker_main(conn, device_index) -> None:
-    """A local worker process: one RenderEngine; (spec, indices) in, ("item", ItemOutput)… ("done",) out."""
-    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-    from ..engine import RenderEngine
+class ChunkHandler:
+    """A local worker process's engine: a request (spec, indices) → one Partial per item."""
 
-    engine = RenderEngine(device_index)
-    conn.send(("ready", os.getpid()))
-    try:
-        while (message := conn.recv()) is not None:
-            spec, indices = message
-            for output in render_chunk(engine, spec, indices):
-                conn.send(("item", output))
-            conn.send(("done", None))
-    except (EOFError, BrokenPipeError, ConnectionResetError):
-        pass
-    finally:
-        engine.close()
+    def __init__(self, device_index: int | None):
+        from ..engine import RenderEngine
+
+        self.engine = RenderEngine(device_index)
+
+    def handle(self, request: Request, emit: Callable[[Any], None]) -> Reply:
+        spec, indices = request.payload
+        for output in render_chunk(self.engine, spec, indices):
+            emit(output)
+        return Reply()
+
+
+def _chunk_worker_main(conn: Connection, device_index: int | None) -> None:
+    serve(conn, lambda: ChunkHandler(device_index))
 
 
 class ProcessRunner:
     """Chunks rendered by a spawned worker process that streams each finished item back."""
 
     def __init__(self, device_index: int | None = None):
-        self.conn, child_end = SPAWN.Pipe()
-        self.process = SPAWN.Process(target=_process_worker_main, args=(child_end, device_index), daemon=True)
-        self.process.start()
-        child_end.close()
-        self.name = f"local pid {self.process.pid}"
-        self._receive()
-
-    def _receive(self):
+        self.worker = WorkerProcess(_chunk_worker_main, device_index)
+        self.worker.start()
+        self.name = f"local pid {self.worker.pid}"
         try:
-            return self.conn.recv()
-        except (EOFError, OSError) as error:
-            raise WorkerLost(f"{self.name} exited (exit code {self.process.exitcode})") from error
+            self.worker.ready()
+        except WorkerGone as error:
+            self.worker.end()
+            raise WorkerLost(f"{self.name} did not start: {error}") from error
 
     def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int) -> Iterator[ItemOutput]:
         try:
-            self.conn.send((spec, indices))
-        except OSError as error:
+            self.worker.send(Request("chunk", (spec, indices)))
+        except WorkerGone as error:
             raise WorkerLost(f"{self.name} is gone") from error
-        while (message := self._receive())[0] == "item":
-            yield message[1]
+        while isinstance(message := self._receive(), Partial):
+            yield message.value
+
+    def _receive(self) -> Message:
+        try:
+            return self.worker.receive()
+        except WorkerGone as error:
+            raise WorkerLost(f"{self.name} exited (exit code {self.worker.process.exitcode})") from error
 
     def interrupt(self) -> None:
-        self.process.kill()
+        self.worker.kill()
 
     def close(self) -> None:
-        if self.process.is_alive():
-            try:
-                self.conn.send(None)
-            except OSError:
-                pass
-            self.process.join(timeout=10)
-        if self.process.is_alive():
-            self.process.kill()
-        self.process.join(timeout=5)
-        self.conn.close()
+        self.worker.stop()
+        self.worker.end(grace_s=10)
 
 
 class LocalExecutor:
