@@ -1,4 +1,4 @@
-"""Batch jobs (`/v1/jobs`): a frames or bakes batch of renderer/batch.py run in the background, one job
+"""Batch jobs (`/v1/jobs`): a frames or bakes batch of renderer/batch/ run in the background, one job
 at a time in the order they were accepted, on the service's render workers (PROBE_JOBS_EXECUTOR=local,
 the default: each chunk is one pool request and the worker commits every item itself) or on Ray actors
 (`ray`: the cluster at $RAY_ADDRESS; items stream back as EXR bytes and this process commits them).
@@ -7,7 +7,7 @@ On disk, under the data folder:
 
   data/jobs/<32 hex>/job.json             the plan (scene, times, options, probes), state, per-item
                                           errors and retries; rewritten atomically on every change
-  data/jobs/<32 hex>/.items/<n>.json      a finished item's record: its commit (renderer/batch.py)
+  data/jobs/<32 hex>/.items/<n>.json      a finished item's record: its commit (renderer/batch/store.py)
   data/jobs/<32 hex>/frame_0007.exr       a frames item;  <probe>/t<time>/…  a bakes item
   data/jobs/<32 hex>/stop                 present while the job must start no new item
   data/jobs/.staging-*/                   a job being created; renamed into place with its job.json
@@ -27,21 +27,29 @@ import re
 import secrets
 import threading
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
 
-from renderer.batch import BatchSpec, ChunkScheduler, ItemOutput, ItemStore, WorkerLost, plan_chunks
+from pydantic import BaseModel
+
+from renderer.batch import BatchSpec, ChunkScheduler, ItemOutput, ItemStore, Runner, WorkerLost, plan_chunks
 from renderer.errors import RenderError
 from renderer.options import BakeOptions, RenderOptions
 
 from .errors import ApiError
 from .storage import BAKE_ID_PATTERN, STAGING_PREFIX, remove_tree, write_json_atomically
 
+if TYPE_CHECKING:
+    from renderer.batch import RayExecutor
+
+    from .deps import Services
+
 log = logging.getLogger("service.jobs")
 
 JOB_ID_PATTERN = BAKE_ID_PATTERN
-STATES = ("queued", "running", "done", "failed", "cancelled")
-ACTIVE_STATES = ("queued", "running")
 STOP_FILE = "stop"
 POLL_S = 0.1  # how often a running pool chunk's committed items are looked for
 BUSY_RETRY_S = 1.0  # pause before resubmitting a chunk the pool had no room for (429, 503)
@@ -51,11 +59,68 @@ def key_digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def request_digest(fields: dict[str, Any]) -> str:
+    """What an Idempotency-Key is bound to: the request's fields as given."""
+    return key_digest(json.dumps(fields, sort_keys=True))
+
+
+class JobState(StrEnum):
+    queued = "queued"
+    running = "running"
+    done = "done"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+ACTIVE_STATES = (JobState.queued, JobState.running)
+
+
+class ItemError(BaseModel):
+    error: str  # the error code an HTTP answer would carry
+    detail: str
+
+
+class Retry(BaseModel):
+    attempt: int
+    reason: str
+
+
+class JobPlan(BaseModel):
+    """A validated job request: what the batch renders (the render and bake options as dicts)."""
+
+    kind: Literal["frames", "bakes"]
+    scene: str
+    times: list[float]
+    render: dict[str, Any]
+    bake: dict[str, Any] | None
+    probes: list[str]
+
+
+class JobRecord(BaseModel):
+    """job.json: the plan, the state and the per-item errors and retries (keys: item indices)."""
+
+    id: str
+    kind: Literal["frames", "bakes"]
+    scene: str
+    total: int
+    state: JobState
+    executor: str
+    created_unix: float
+    started_unix: float | None = None
+    finished_unix: float | None = None
+    error: str | None = None
+    errors: dict[str, ItemError] = {}
+    retried: dict[str, Retry] = {}
+    request_digest: str
+    idempotency_key: str | None  # its sha256
+    plan: JobPlan
+
+
 @dataclass(eq=False)
 class Job:
     id: str
     folder: Path
-    doc: dict  # job.json
+    record: JobRecord
     spec: BatchSpec | None = None
     store: ItemStore | None = None
     done: dict[int, dict] = field(default_factory=dict)  # index → record
@@ -65,48 +130,51 @@ class Job:
     done_at_run_start: int = 0
 
     @property
-    def state(self) -> str:
-        return self.doc["state"]
+    def state(self) -> JobState:
+        return self.record.state
 
     @property
     def total(self) -> int:
-        return self.doc["total"]
+        return self.record.total
 
     def eta_s(self) -> float | None:
         """Seconds left at this run's rate: remaining items / (items done this run / time this run)."""
-        if self.state != "running" or self.run_started is None:
+        if self.state != JobState.running or self.run_started is None:
             return None
         finished_now = len(self.done) - self.done_at_run_start
         if finished_now <= 0:
             return None
         rate = finished_now / max(time.monotonic() - self.run_started, 1e-6)
-        return round((self.total - len(self.done) - len(self.doc["errors"])) / rate, 3)
+        return round((self.total - len(self.done) - len(self.record.errors)) / rate, 3)
+
+    def result_files(self) -> list[str]:
+        """Every finished item's files, in item order."""
+        return [name for _, record in sorted(self.done.items()) for name in record["files"]]
 
 
-def spec_from_plan(plan: dict, scene_path: Path, asset_root: Path) -> BatchSpec:
-    render = RenderOptions(**plan["render"])
+def spec_from_plan(plan: JobPlan, scene_path: Path, asset_root: Path) -> BatchSpec:
+    render = RenderOptions(**plan.render)
     bake = None
-    if plan["bake"] is not None:
-        bake = BakeOptions(**{**plan["bake"], "render": RenderOptions(**plan["bake"]["render"])})
-    return BatchSpec(plan["kind"], str(scene_path), tuple(plan["times"]), render, bake, tuple(plan["probes"]),
-                     str(asset_root))
+    if plan.bake is not None:
+        bake = BakeOptions(**{**plan.bake, "render": RenderOptions(**plan.bake["render"])})
+    return BatchSpec(plan.kind, str(scene_path), tuple(plan.times), render, bake, tuple(plan.probes), str(asset_root))
 
 
-def make_plan(kind: str, scene: str, times: list[float], render: RenderOptions, bake: BakeOptions | None,
-              probes: list[str]) -> dict:
-    return {"kind": kind, "scene": scene, "times": times, "render": asdict(render),
-            "bake": asdict(bake) if bake is not None else None, "probes": probes}
+def make_plan(kind: Literal["frames", "bakes"], scene: str, times: list[float], render: RenderOptions,
+              bake: BakeOptions | None, probes: list[str]) -> JobPlan:
+    return JobPlan(kind=kind, scene=scene, times=times, render=asdict(render),
+                   bake=asdict(bake) if bake is not None else None, probes=probes)
 
 
 class PoolRunner:
     """A chunk as one request to the service's render-worker pool; the worker commits each item into
     the job's folder and this runner reports the records as they appear."""
 
-    def __init__(self, manager: "JobManager", job: Job):
+    def __init__(self, manager: JobManager, job: Job):
         self.manager, self.job = manager, job
         self.name = "service worker"
 
-    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int):
+    def stream(self, spec: BatchSpec, indices: list[int], stop: threading.Event, attempt: int) -> Iterator[ItemOutput]:
         pool = self.manager.services.pool
         payload = {"spec": spec, "indices": indices, "out_dir": str(self.job.folder), "attempt": attempt,
                    "stop_file": str(self.job.folder / STOP_FILE), "worker": self.name}
@@ -152,7 +220,7 @@ class PoolRunner:
 
 
 class JobManager:
-    def __init__(self, services):
+    def __init__(self, services: Services):
         self.services = services
         self.settings = services.settings
         self.root: Path = self.settings.data_dir / "jobs"
@@ -163,7 +231,7 @@ class JobManager:
         self._runner: asyncio.Task | None = None
         self._create_lock = asyncio.Lock()
         self._save_lock = threading.Lock()
-        self._ray_executor = None
+        self._ray_executor: RayExecutor | None = None
 
     # ---- lifecycle ----------------------------------------------------------------------------
 
@@ -195,32 +263,32 @@ class JobManager:
             if not re.match(JOB_ID_PATTERN, folder.name):
                 continue
             try:
-                doc = json.loads((folder / "job.json").read_text())
-                job = Job(folder.name, folder, doc, store=ItemStore(folder))
+                record = JobRecord.model_validate_json((folder / "job.json").read_text())
+                job = Job(folder.name, folder, record, store=ItemStore(folder))
                 job.done = job.store.committed()
             except (OSError, ValueError, KeyError) as error:
                 log.error("job %s is unreadable and skipped: %s", folder.name, error)
                 continue
             self.jobs[job.id] = job
-            if doc.get("idempotency_key"):
-                self.by_key[doc["idempotency_key"]] = job.id
+            if record.idempotency_key:
+                self.by_key[record.idempotency_key] = job.id
             if job.state in ACTIVE_STATES:
                 try:
-                    job.spec = self._spec(doc["plan"])
+                    job.spec = self._spec(record.plan)
                 except ApiError as error:
-                    self._finish(job, "failed", f"cannot resume after a restart: {error.detail}")
+                    self._finish(job, JobState.failed, f"cannot resume after a restart: {error.detail}")
                     continue
                 resumed.append(job)
-        resumed.sort(key=lambda job: job.doc["created_unix"])
+        resumed.sort(key=lambda job: job.record.created_unix)
         return resumed
 
-    def _spec(self, plan: dict) -> BatchSpec:
-        ref = self.services.catalog.resolve(plan["scene"])
+    def _spec(self, plan: JobPlan) -> BatchSpec:
+        ref = self.services.catalog.resolve(plan.scene)
         return spec_from_plan(plan, ref.path, ref.asset_root)
 
     # ---- requests ------------------------------------------------------------------------------
 
-    async def create(self, plan: dict, request_digest: str, idempotency_key: str | None) -> tuple[Job, bool]:
+    async def create(self, plan: JobPlan, request_digest: str, idempotency_key: str | None) -> tuple[Job, bool]:
         """A new queued job for a validated plan, or (same key and request) the job made before:
         (job, created)."""
         async with self._create_lock:
@@ -244,26 +312,25 @@ class JobManager:
         if job_id is None:
             return None
         job = self.jobs[job_id]
-        if job.doc["request_digest"] != request_digest:
+        if job.record.request_digest != request_digest:
             raise ApiError(409, "this Idempotency-Key was used for a different job request", code="idempotency_conflict")
         return job
 
-    def _store_new(self, plan: dict, spec: BatchSpec, request_digest: str, key: str | None) -> Job:
+    def _store_new(self, plan: JobPlan, spec: BatchSpec, request_digest: str, key: str | None) -> Job:
         job_id = secrets.token_hex(16)
         staging = self.root / f"{STAGING_PREFIX}{job_id}"
-        doc = {"id": job_id, "kind": plan["kind"], "scene": plan["scene"], "total": spec.total, "state": "queued",
-               "executor": self.settings.jobs_executor, "created_unix": round(time.time(), 3),
-               "started_unix": None, "finished_unix": None, "error": None, "errors": {}, "retried": {},
-               "request_digest": request_digest, "idempotency_key": key, "plan": plan}
+        record = JobRecord(id=job_id, kind=plan.kind, scene=plan.scene, total=spec.total, state=JobState.queued,
+                           executor=self.settings.jobs_executor, created_unix=round(time.time(), 3),
+                           request_digest=request_digest, idempotency_key=key, plan=plan)
         staging.mkdir(parents=True)
         try:
-            write_json_atomically(staging / "job.json", doc)
+            write_json_atomically(staging / "job.json", record.model_dump(mode="json"))
             os.rename(staging, self.root / job_id)
         except BaseException:
             remove_tree(staging)
             raise
         folder = self.root / job_id
-        return Job(job_id, folder, doc, spec, ItemStore(folder))
+        return Job(job_id, folder, record, spec, ItemStore(folder))
 
     def get(self, job_id: str) -> Job:
         job = self.jobs.get(job_id) if re.match(JOB_ID_PATTERN, job_id) else None
@@ -274,9 +341,9 @@ class JobManager:
     def cancel(self, job: Job) -> None:
         """No new item starts; finished items stay. A queued job is cancelled at once, a running one
         when its items in flight end."""
-        if job.state == "queued":
-            self._finish(job, "cancelled", None)
-        elif job.state == "running":
+        if job.state == JobState.queued:
+            self._finish(job, JobState.cancelled, None)
+        elif job.state == JobState.running:
             self.request_stop(job, "cancel")
 
     def request_stop(self, job: Job, reason: str) -> None:
@@ -296,20 +363,20 @@ class JobManager:
                     await self._run(job)
                 except Exception as error:  # a bug must fail the job, not the job loop
                     log.exception("job %s failed", job.id)
-                    self._finish(job, "failed", f"internal error: {type(error).__name__}: {error}")
+                    self._finish(job, JobState.failed, f"internal error: {type(error).__name__}: {error}")
 
     async def _run(self, job: Job) -> None:
         (job.folder / STOP_FILE).unlink(missing_ok=True)
         job.stop_reason = None
-        job.doc.update(state="running", started_unix=round(time.time(), 3))
+        job.record.state, job.record.started_unix = JobState.running, round(time.time(), 3)
         self._save(job)
         try:
             slots, make_runner = await self._executor(job)
         except RenderError as error:
-            self._finish(job, "failed", error.message)
+            self._finish(job, JobState.failed, error.message)
             return
-        todo = [index for index in range(job.total) if index not in job.done and str(index) not in job.doc["errors"]]
-        attempts = {int(index): entry["attempt"] - 1 for index, entry in job.doc["retried"].items()}
+        todo = [index for index in range(job.total) if index not in job.done and str(index) not in job.record.errors]
+        attempts = {int(index): entry.attempt - 1 for index, entry in job.record.retried.items()}
         # the scheduler's threads report through the event loop: job state changes on this thread only
         on_loop = self.loop.call_soon_threadsafe
         job.scheduler = ChunkScheduler(job.spec, job.store, make_runner, slots,
@@ -326,15 +393,18 @@ class JobManager:
         if job.stop_reason == "shutdown":
             log.info("job %s paused with %d of %d items done; it resumes at the next start", job.id, len(job.done), job.total)
         elif job.stop_reason == "cancel":
-            self._finish(job, "cancelled", None)
-        elif job.doc["errors"]:
-            index, entry = min(job.doc["errors"].items(), key=lambda pair: int(pair[0]))
-            self._finish(job, "failed", f"{len(job.doc['errors'])} of {job.total} items failed; item {index}: {entry['detail']}")
+            self._finish(job, JobState.cancelled, None)
+        elif job.record.errors:
+            index, entry = min(job.record.errors.items(), key=lambda pair: int(pair[0]))
+            self._finish(job, JobState.failed, f"{len(job.record.errors)} of {job.total} items failed; item {index}: {entry.detail}")
         else:
             missing = job.total - len(job.done)
-            self._finish(job, "done" if missing == 0 else "failed", None if missing == 0 else f"{missing} items were not rendered")
+            if missing == 0:
+                self._finish(job, JobState.done, None)
+            else:
+                self._finish(job, JobState.failed, f"{missing} items were not rendered")
 
-    async def _executor(self, job: Job):
+    async def _executor(self, job: Job) -> tuple[int, Callable[[int], Runner]]:
         """(slots, runner factory) of the configured executor."""
         if self.settings.jobs_executor == "local":
             return self.settings.workers, lambda slot: PoolRunner(self, job)
@@ -347,45 +417,46 @@ class JobManager:
 
     def _retried(self, job: Job, indices: list[int], attempt: int, reason: str) -> None:
         for index in indices:
-            job.doc["retried"][str(index)] = {"attempt": attempt, "reason": reason}
+            job.record.retried[str(index)] = Retry(attempt=attempt, reason=reason)
         log.warning("job %s: items %s retried (attempt %d): %s", job.id, indices, attempt, reason)
         self._save(job)
 
-    def _failed_item(self, job: Job, index: int, error: dict) -> None:
+    def _failed_item(self, job: Job, index: int, error: dict[str, str]) -> None:
         answer = ApiError.from_worker(error["category"], error["message"], None)
-        job.doc["errors"][str(index)] = {"error": answer.code, "detail": answer.detail}
+        job.record.errors[str(index)] = ItemError(error=answer.code, detail=answer.detail)
         self._save(job)
 
-    def _finish(self, job: Job, state: str, error: str | None) -> None:
-        job.doc.update(state=state, error=error, finished_unix=round(time.time(), 3))
+    def _finish(self, job: Job, state: JobState, error: str | None) -> None:
+        job.record.state, job.record.error, job.record.finished_unix = state, error, round(time.time(), 3)
         self._save(job)
         log.info("job %s %s: %d of %d items done%s", job.id, state, len(job.done), job.total, f" ({error})" if error else "")
 
     def _save(self, job: Job) -> None:
         with self._save_lock:
-            write_json_atomically(job.folder / "job.json", job.doc)
+            write_json_atomically(job.folder / "job.json", job.record.model_dump(mode="json"))
 
     # ---- answers -------------------------------------------------------------------------------
 
-    def view(self, job: Job) -> dict:
+    def view(self, job: Job) -> dict[str, Any]:
         base = f"/v1/jobs/{job.id}"
-        doc = job.doc
+        record = job.record
         items = [{"index": index, "time": record["time"], "probe": record["probe"], "url": f"{base}/items/{index}",
                   "attempt": record["attempt"], "worker": record["worker"], "timings_ms": _timings(record["timings"])}
                  for index, record in sorted(job.done.items())]
         return {
-            "id": job.id, "url": base, "state": job.state, "kind": doc["kind"], "scene": doc["scene"],
-            "executor": doc["executor"],
-            "progress": {"done": len(job.done), "failed": len(doc["errors"]), "total": job.total},
-            "eta_s": job.eta_s(), "error": doc["error"], "cancel_requested": job.stop_reason == "cancel",
-            "created_unix": doc["created_unix"], "started_unix": doc["started_unix"], "finished_unix": doc["finished_unix"],
+            "id": job.id, "url": base, "state": job.state.value, "kind": record.kind, "scene": record.scene,
+            "executor": record.executor,
+            "progress": {"done": len(job.done), "failed": len(record.errors), "total": job.total},
+            "eta_s": job.eta_s(), "error": record.error, "cancel_requested": job.stop_reason == "cancel",
+            "created_unix": record.created_unix, "started_unix": record.started_unix,
+            "finished_unix": record.finished_unix,
             "results_url": f"{base}/results.zip",
             "items": items,
-            "errors": [{"index": int(index), **entry} for index, entry in sorted(doc["errors"].items(), key=lambda p: int(p[0]))],
-            "retried": [{"index": int(index), **entry} for index, entry in sorted(doc["retried"].items(), key=lambda p: int(p[0]))],
+            "errors": _by_index(record.errors),
+            "retried": _by_index(record.retried),
         }
 
-    def item(self, job: Job, index: int) -> dict:
+    def item(self, job: Job, index: int) -> dict[str, Any]:
         if not 0 <= index < job.total:
             raise ApiError(404, f"job {job.id} has no item {index} (items 0 to {job.total - 1})")
         record = job.done.get(index)
@@ -394,7 +465,11 @@ class JobManager:
         return record
 
 
-def _timings(timings: dict) -> dict:
+def _by_index(entries: dict[str, ItemError] | dict[str, Retry]) -> list[dict[str, Any]]:
+    return [{"index": int(index), **entry.model_dump()} for index, entry in sorted(entries.items(), key=lambda p: int(p[0]))]
+
+
+def _timings(timings: dict[str, Any]) -> dict[str, Any]:
     """An item's headline timings, ms: item (render + encode as the worker saw it), frame, encode."""
     return {name: timings[key] for name, key in (("item", "item_ms"), ("frame", "frame_ms"), ("encode", "encode_ms"))
             if key in timings}

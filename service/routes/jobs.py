@@ -5,9 +5,8 @@ run in service/jobs.py; this router's lifespan starts and stops them inside the 
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import json
 import math
+from collections.abc import AsyncIterator
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, FastAPI, Header, Path as PathParam, Request
@@ -16,9 +15,9 @@ from pydantic import ConfigDict, Field
 
 from renderer.batch import time_codes
 
-from ..deps import RequestId, ServicesDep
+from ..deps import RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses
-from ..jobs import JOB_ID_PATTERN, JobManager, make_plan
+from ..jobs import JOB_ID_PATTERN, JobManager, JobPlan, make_plan, request_digest
 from ..schemas import BakeFormat, BakeRequest, Layout, RenderParameters
 from .bakes import bake_options, zip_stream
 from .frames import render_options
@@ -26,7 +25,7 @@ from .scenes import get_scene
 
 
 @contextlib.asynccontextmanager
-async def lifespan(app: FastAPI):
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     manager = JobManager(app.state.services)
     app.state.jobs = manager
     await manager.start()
@@ -83,7 +82,7 @@ def job_times(body: JobRequest, max_items: int) -> list[float]:
     return time_codes(body.start, body.end, 1.0 if body.step is None else body.step, max_items, name="time range")
 
 
-async def job_plan(body: JobRequest, services, request_id: str) -> dict:
+async def job_plan(body: JobRequest, services: Services, request_id: str) -> JobPlan:
     """The validated plan of a job request: 400 bad options, 404 unknown scene, camera or probe,
     413 too many items or too large an image."""
     settings = services.settings
@@ -124,7 +123,7 @@ async def create_job(body: JobRequest, request: Request, services: ServicesDep, 
                      idempotency_key: Annotated[str | None, Header(description="same key → same job")] = None):
     if idempotency_key is not None and not 1 <= len(idempotency_key) <= MAX_KEY_LENGTH:
         raise ApiError(400, f"Idempotency-Key must be 1 to {MAX_KEY_LENGTH} characters", code="bad_request")
-    digest = hashlib.sha256(json.dumps(body.model_dump(exclude_unset=True), sort_keys=True).encode()).hexdigest()
+    digest = request_digest(body.model_dump(exclude_unset=True))
     manager: JobManager = request.app.state.jobs
     job, created = manager.find_by_key(idempotency_key, digest), False
     if job is None:  # a known key answers at once: its scene and options were checked the first time
@@ -156,7 +155,7 @@ async def job_item(job_id: JobId, index: int, request: Request):
     manager: JobManager = request.app.state.jobs
     job = manager.get(job_id)
     record = manager.item(job, index)
-    if job.doc["kind"] == "frames":
+    if job.record.kind == "frames":
         return FileResponse(job.folder / record["files"][0], media_type="image/x-exr")
     name = record["path"].replace("/", "_")
     return StreamingResponse(zip_stream(job.folder, record["files"]), media_type="application/zip",
@@ -168,6 +167,5 @@ async def job_item(job_id: JobId, index: int, request: Request):
 async def job_results(job_id: JobId, request: Request):
     manager: JobManager = request.app.state.jobs
     job = manager.get(job_id)
-    names = [name for _, record in sorted(job.done.items()) for name in record["files"]]
-    return StreamingResponse(zip_stream(job.folder, names), media_type="application/zip",
+    return StreamingResponse(zip_stream(job.folder, job.result_files()), media_type="application/zip",
                              headers={"Content-Disposition": f'attachment; filename="job-{job_id}.zip"'})
