@@ -5,7 +5,7 @@
 Part 1, per scene and face size: the median capture time (ms, ctx.finish() included) of one probe
 with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of multipass
 with every draw shaded per fragment (no per-vertex shading of small triangles, shading_rate.py),
-of multipass with round gprims at full detail (no coarser levels, cubemap/detail.py), of six
+of multipass with round gprims at full detail (no coarser levels, culling/lod.py), of six
 plain passes without culling and of the original single-pass scheme (a geometry shader sending
 every triangle to all six faces, no culling), both at full detail as a plain implementation
 draws them, and of the floor (one pass of the whole scene, at the capture's levels of detail,
@@ -37,13 +37,14 @@ sys.path.insert(0, str(REPO))
 import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
-from renderer.cubemap.capture import CaptureDraw, draw_order  # noqa: E402
+from renderer.shading.draws import CaptureDraw, draw_order  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
-from renderer.passes.forward import LAYER_EXTENSION, Environment  # noqa: E402
-from renderer.probes import hidden_from  # noqa: E402
+from renderer.shading.environment import Environment  # noqa: E402
+from renderer.shading.targets import LAYER_EXTENSION  # noqa: E402
+from renderer.probes.selection import hidden_from  # noqa: E402
 
 SHOWCASE = REPO / "service" / "bundled_scenes" / "reflections_showcase.usda"
 # scene -> (time code, probe whose capture is measured: the showcase's mirror sphere's automatic probe)

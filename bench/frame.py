@@ -5,7 +5,7 @@
 For each scene and reflection mode: the median over --repeat frames (after one warm-up frame) of
 frame_ms and of each phase, the ratio of each mode's frame time to `none` on the same scene, and
 the median frame time with every level of detail off (round gprims at 128 segments in frames,
-captures and shadow maps: renderer/cubemap/detail.py), frames of both kinds interleaved. Besides
+captures and shadow maps: renderer/culling/lod.py), frames of both kinds interleaved. Besides
 the bundled scenes, a generated one: --spheres mirror spheres in rings on a floor (0 skips it).
 """
 

@@ -16,11 +16,10 @@ import moderngl
 import numpy as np
 
 from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, pixels_per_unit
-from .cubemap.capture import (STRATEGIES, CaptureDraw, CubeCapture, at_detail, draw_order, is_transparent,
-                              measure_strategies, set_draw_state, strategy_targets)
-from .cubemap.detail import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
-from .cubemap.prefilter import Prefilter
-from .cubemap.shading_rate import may_shade_per_vertex
+from .capture.cube import CaptureDraw, CubeCapture, measure_strategies, strategy_targets
+from .capture.prefilter import Prefilter
+from .culling.lod import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
+from .culling.shading_rate import may_shade_per_vertex
 from .cubemap.sh import radiance_sh9
 from .encode import write_bake
 from .errors import NotFound
@@ -29,15 +28,19 @@ from .gl.framebuffer import CubeTarget, leave_framebuffers
 from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
-from .options import PROBE_MODES, BakeOptions, RenderOptions
+from .options import CAPTURE_STRATEGIES, PROBE_MODES, BakeOptions, RenderOptions
 from .passes.debug import ProbeBoxesPass
-from .passes.forward import (MAX_LIGHTS, MAX_POINT_SHADOWS, SHADER_DEBUG_VIEWS, TARGET_FRAME, DummyTextures,
-                             Environment, ForwardPass, ForwardPrograms, LightLayout, ShadowInfo, gl_matrix,
-                             material_texture_mask, pack_lights)
+from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS, CaptureTarget, DebugView
+from .gl.uniforms import gl_matrix
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
-from .probes import ProbeSystem, composite_sky, shading_probes
+from .probes.selection import is_rough, probes_needing_mips, shading_probes
+from .probes.system import ProbeSystem, composite_sky
+from .shading.draws import at_detail, draw_order, is_transparent, set_draw_state
+from .shading.environment import DummyTextures, Environment, ShadowInfo
+from .shading.lights import LightLayout, pack_lights
+from .shading.programs import ForwardPass, ForwardPrograms, material_texture_mask
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
 
@@ -168,7 +171,7 @@ class RenderEngine:
         self.sky_programs = SkyPrograms(self.ctx)
         self.prefilter = Prefilter(self.ctx)
         self.capture = CubeCapture(self.ctx, self.forward, self.dummy)
-        self.max_sagitta_pixels = MAX_SAGITTA_TEXELS  # frames' round gprims (cubemap/detail.py); 0: full detail
+        self.max_sagitta_pixels = MAX_SAGITTA_TEXELS  # frames' round gprims (culling/lod.py); 0: full detail
         self.shadow = DistantShadowPass(self.ctx)
         self.point_shadows = PointShadowPass(self.ctx, self.capture)
         self.boxes = ProbeBoxesPass(self.ctx)
@@ -312,7 +315,7 @@ class RenderEngine:
         definitions = frame.probes if probes is None else probes
         variants = self._program_variants(loaded, frame, options.reflections, definitions)
         for (textures, probe_count), per_vertex in variants.items():
-            self.forward.get(TARGET_FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
+            self.forward.get(CaptureTarget.FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
                              lights, probe_count)
             if options.reflections in PROBE_MODES:
                 for mode in {"sky", options.reflections}:
@@ -322,7 +325,7 @@ class RenderEngine:
     def _prepare_capture_programs(self, strategy: str, reflections: str, lighting: str, textures: int,
                                   lights: LightLayout, probes: int, per_vertex: bool) -> None:
         """A strategy's capture programs for one variant, at both shading rates when one of its
-        draws may be shaded per vertex (`per_vertex`, cubemap/shading_rate.py)."""
+        draws may be shaded per vertex (`per_vertex`, culling/shading_rate.py)."""
         for program_target in strategy_targets(strategy):
             for vertex_shading in {False, per_vertex}:
                 self.forward.get(program_target, reflections, lighting, textures=textures, lights=lights,
@@ -338,7 +341,7 @@ class RenderEngine:
         for item in frame.items:
             key = (material_texture_mask(item.material, loaded.gpu.texture),
                    len(shading_probes(item, probes)) if reflections in PROBE_MODES else 0)
-            variants[key] = variants.get(key, False) or may_shade_per_vertex(item, loaded.gpu.texture)
+            variants[key] = variants.get(key, False) or may_shade_per_vertex(item, key[0])
         return variants
 
     def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
@@ -361,7 +364,7 @@ class RenderEngine:
         env = self._environment(loaded, frame, position, None)
         draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
         lights = env.packed_lights().layout
-        for strategy in STRATEGIES:
+        for strategy in CAPTURE_STRATEGIES:
             for (textures, _), per_vertex in self._program_variants(loaded, frame, "sky", []).items():
                 self._prepare_capture_programs(strategy, "sky", lighting, textures, lights, 0, per_vertex)
 
@@ -435,7 +438,7 @@ class RenderEngine:
         target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
-        shading = ForwardPass(self.forward, self._environment(loaded, frame, view.eye, shadows), TARGET_FRAME,
+        shading = ForwardPass(self.forward, self._environment(loaded, frame, view.eye, shadows), CaptureTarget.FRAME,
                               options.reflections, options.lighting, shader_debug_view(options))
         shading.set("u_viewProj", gl_matrix(view.view_projection))
         use_probes = options.reflections in PROBE_MODES
@@ -586,18 +589,6 @@ class RenderEngine:
         self.ctx.release()
 
 
-def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> set[str]:
-    """Paths of the probes whose GGX mip chain some surface reads: those shading a rough
-    reflective item. A probe that shades only mirrors is read at level 0."""
-    return {d.path for item in items if item.reflective and is_rough(item.material)
-            for d in shading_probes(item, definitions)}
-
-
-def is_rough(material) -> bool:
-    """Roughness above 0 anywhere on the surface (a constant, or a roughness texture)."""
-    return material.roughness > 0.0 or "roughness" in material.textures
-
-
 def shader_debug_view(options: RenderOptions) -> str | None:
     """The debug view the forward shader draws (weights, coverage); boxes are drawn as lines."""
-    return options.debug if options.debug in SHADER_DEBUG_VIEWS else None
+    return options.debug if DebugView.of(options.debug) != DebugView.NONE else None

@@ -10,8 +10,8 @@ import moderngl
 import numpy as np
 import OpenImageIO as oiio
 
-from .cubemap.clusters import Clusters, build_clusters
-from .cubemap.shading_rate import mean_triangle_area
+from .culling.clusters import Clusters, build_clusters
+from .culling.shading_rate import mean_triangle_area
 from .scene.types import MeshGeometry, SceneFrame, TextureRef
 
 # Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
@@ -30,11 +30,11 @@ class GpuGeometry:
     # bounding sphere in object space, for per-face culling
     centre: np.ndarray
     radius: float
-    triangle_area: float  # mean, object space (cubemap/shading_rate.py)
+    triangle_area: float  # mean, object space (culling/shading_rate.py)
     vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray]]  # by program name
     segments: int = 0  # round implicit gprims: segments around the axis (scene/shapes.py)
     revolution_radius: float = 0.0  # round implicit gprims: largest distance from the axis
-    coarser: list["GpuGeometry"] = field(default_factory=list)  # coarser levels, finest first (cubemap/detail.py)
+    coarser: list["GpuGeometry"] = field(default_factory=list)  # coarser levels, finest first (culling/lod.py)
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         """This geometry's vertex array for `program`; rebuilt when a released program's GL name

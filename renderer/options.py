@@ -10,7 +10,8 @@ from .errors import BadOption
 REFLECTION_MODES = ("none", "sky", "probes", "parallax")
 PROBE_MODES = ("probes", "parallax")  # the reflection modes that read probes
 LIGHTING_MODES = ("lights", "lights+probes")
-STRATEGIES = ("gs", "instanced", "multipass", "auto")
+CAPTURE_STRATEGIES = ("gs", "instanced", "multipass")  # capture/cube.py
+STRATEGIES = CAPTURE_STRATEGIES + ("auto",)  # auto: the fastest, measured per scene
 TONEMAPS = ("none", "aces", "reinhard")
 DEBUG_VIEWS = ("boxes", "weights", "coverage")
 LAYOUTS = ("faces", "cube", "latlong", "cross")

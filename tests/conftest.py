@@ -68,7 +68,7 @@ def _rgba(image: np.ndarray) -> np.ndarray:
 
 def capture_draws(engine, path: str, time: float = 0.0) -> tuple[object, list]:
     """(loaded scene, a CaptureDraw per item of its frame at `time`, no probes), geometry uploaded."""
-    from renderer.cubemap.capture import CaptureDraw
+    from renderer.shading.draws import CaptureDraw
 
     loaded = engine.load(path)
     frame = loaded.stage.evaluate(time)

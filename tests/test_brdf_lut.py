@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.passes.brdf_lut import LUT_SIZE, environment_brdf_table
+from renderer.shading.brdf_lut import LUT_SIZE, environment_brdf_table
 
 
 def directional_albedo(no_v: float, roughness: float, steps: int = 400) -> float:

@@ -1,4 +1,4 @@
-"""Level of detail of round implicit gprims in captures (renderer/cubemap/detail.py): the coarser
+"""Level of detail of round implicit gprims in captures (renderer/culling/lod.py): the coarser
 tessellations, which level a capture picks, and that a capture at those levels matches one at
 full detail."""
 
@@ -15,8 +15,8 @@ from pxr import Gf, Usd, UsdGeom
 from conftest import capture_draws, save_failure_images
 from renderer.camera import camera_view, look_at_inverse, pixels_per_unit
 from probe_scenes import look_at_camera, probe, save, sphere
-from renderer.cubemap.capture import at_capture_detail
-from renderer.cubemap.detail import MAX_SAGITTA_TEXELS, detail_level, sagitta_texels
+from renderer.capture.cube import at_capture_detail
+from renderer.culling.lod import MAX_SAGITTA_TEXELS, detail_level, sagitta_texels
 from renderer.options import BakeOptions, RenderOptions
 from renderer.scene.shapes import COARSER_SEGMENTS, SEGMENTS, build_shape_levels
 from renderer.scene.types import Camera

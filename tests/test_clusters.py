@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from conftest import SCENES
-from renderer.cubemap.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
-from renderer.cubemap.culling import backfacing, normal_transforms, plan_capture, world_spheres
+from renderer.culling.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
+from renderer.culling.bounds import world_spheres
+from renderer.culling.plan import backfacing, normal_transforms, plan_capture
 from renderer.scene.shapes import sphere
 
 
@@ -91,7 +92,7 @@ def test_world_cluster_tables_are_shared_until_a_draw_moves(engine):
     spheres moved with it."""
     from dataclasses import replace
 
-    from renderer.cubemap.capture import CaptureDraw
+    from renderer.shading.draws import CaptureDraw
 
     loaded = engine.load(str(SCENES / "stress.usda"))
     frame = loaded.stage.evaluate(0.0)

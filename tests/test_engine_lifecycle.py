@@ -22,7 +22,7 @@ import pytest
 from renderer.engine import RenderEngine
 from renderer.gl.context import count_live_gl_objects, create_gl_context
 from renderer.options import BakeOptions, RenderOptions
-from renderer.passes.forward import TARGET_INSTANCED
+from renderer.gl.constants import CaptureTarget
 
 pytestmark = pytest.mark.gl
 SCENES = Path(__file__).resolve().parents[1] / "service" / "bundled_scenes"
@@ -69,7 +69,7 @@ def close_counting(engine: RenderEngine) -> dict[str, int]:
     what the context may keep (module docstring), never below 0."""
     context_release = engine.ctx.release
     idle = 1 if "idle_framebuffer" in (engine.ctx.extra or {}) else 0
-    layered = sum(1 for key in engine.forward._programs if key[0] == TARGET_INSTANCED)
+    layered = sum(1 for key in engine.forward._programs if key[0] == CaptureTarget.INSTANCED)
     kept = {"Framebuffer": idle, "Renderbuffer": idle, "Program": layered, "Shader": 2 * layered}
     counted = {}
 

@@ -98,7 +98,7 @@ def test_forward_programs_stay_bounded_and_trimmed_ones_are_rebuilt(engine, monk
     """Variants beyond MAX_PROGRAMS are released between frames; a frame after a full trim
     recompiles its variants and rebuilds the vertex arrays bound to the released ones, pixel for
     pixel the same frame."""
-    import renderer.passes.forward as forward
+    import renderer.shading.programs as forward
 
     showcase = str(SCENES / "reflections_showcase.usda")
     options = RenderOptions(width=64, height=36, probe_size=16)

@@ -9,7 +9,7 @@ import pytest
 
 from renderer.camera import camera_view
 from renderer.options import RenderOptions
-from renderer.passes.forward import debug_color
+from renderer.shading.environment import debug_color
 
 pytestmark = pytest.mark.gl
 ROOM = str(Path(__file__).resolve().parents[1] / "service" / "bundled_scenes" / "mirror_room.usda")

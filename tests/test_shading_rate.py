@@ -1,4 +1,4 @@
-"""Capture shading rate (renderer/cubemap/shading_rate.py): which draws are shaded per vertex, and
+"""Capture shading rate (renderer/culling/shading_rate.py): which draws are shaded per vertex, and
 that a capture so shaded agrees with one shaded per fragment."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import pytest
 
 from conftest import SCENES, capture_draws, save_failure_images
 from probe_scenes import save, sphere
-from renderer.cubemap.capture import vertex_shaded
-from renderer.cubemap.shading_rate import (VERTEX_SHADING_MAX_TEXELS, VERTEX_SHADING_MIN_ROUGHNESS, mean_triangle_area,
+from renderer.capture.cube import vertex_shaded
+from renderer.culling.shading_rate import (VERTEX_SHADING_MAX_TEXELS, VERTEX_SHADING_MIN_ROUGHNESS, mean_triangle_area,
                                            texels_per_triangle)
 from renderer.options import BakeOptions
 from usd_builders import new_stage, preview_material

@@ -1,0 +1,1 @@
+"""GL utilities: the context, framebuffers, the shader loader and the constants it defines, timing, uniform setters."""

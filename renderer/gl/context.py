@@ -139,16 +139,6 @@ class RawGL:
         self.glDeleteFramebuffers(1, ctypes.byref(handle))
 
 
-def set_sampler_units(program: moderngl.Program, name: str, units: list[int]) -> None:
-    """Point a sampler array uniform at texture units with glProgramUniform1iv: moderngl 5 leaves
-    samplerCubeShadow uniforms unset when written through `.value`."""
-    uniform = program.get(name, None)
-    if uniform is not None:
-        count = min(len(units), uniform.array_length)
-        values = (ctypes.c_int * count)(*units[:count])
-        RawGL.get().glProgramUniform1iv(program.glo, uniform.location, count, values)
-
-
 def check_gl(ctx: moderngl.Context, pass_name: str) -> None:
     """Raise GLFailure naming `pass_name` if the driver has an error pending."""
     error = ctx.error

@@ -1,5 +1,6 @@
 """Shader files: `renderer/shaders/<domain>_<name>.<stage>` with `#include "file.glsl"`, injected
-`#define`s and `#line` directives, so a compile error names the file and line it came from.
+`#define`s (the shared constants of constants.py in every program, then the program's own) and
+`#line` directives, so a compile error names the file and line it came from.
 
 Each expanded file is given a source-string number; `#line L N` resets the driver's counter, and
 compile logs ("0:12(3): error" or "ERROR: 3:12") are rewritten back to "file.glsl:12".
@@ -13,6 +14,7 @@ from importlib import resources
 import moderngl
 
 from ..errors import RenderError
+from .constants import shader_defines
 
 SHADER_DIR = resources.files("renderer") / "shaders"  # renderer/shaders/, shipped inside the package
 GLSL_VERSION = "#version 430 core"
@@ -83,13 +85,18 @@ def explain_log(message: str, sources: dict[str, ShaderSource]) -> str:
 def _define_value(value) -> str:
     if isinstance(value, bool):
         return "1" if value else "0"
-    return str(value)
+    return str(int(value)) if isinstance(value, int) else str(value)  # an IntEnum as its number
 
 
 def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None, geometry: str | None = None,
                  defines: dict[str, object] | None = None, extensions: tuple[str, ...] = ()) -> moderngl.Program:
-    """Compile and link a program from shader files; errors name the file and line."""
-    defines = dict(defines or {})
+    """Compile and link a program from shader files, with every shared constant defined; errors
+    name the file and line."""
+    shared = shader_defines()
+    clash = sorted(shared.keys() & (defines or {}).keys())
+    if clash:
+        raise ShaderError(f"program defines redefine shared constants: {', '.join(clash)}")
+    defines = {**shared, **(defines or {})}
     stages = {"vertex_shader": vertex, "fragment_shader": fragment, "geometry_shader": geometry}
     sources = {key: ShaderSource(path, defines, extensions) for key, path in stages.items() if path}
     try:

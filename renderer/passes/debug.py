@@ -9,7 +9,8 @@ import moderngl
 import numpy as np
 
 from ..gl.shaders import load_program
-from .forward import debug_color, gl_matrix
+from ..gl.uniforms import gl_matrix
+from ..shading.environment import debug_color
 
 # the 12 edges of a box as pairs of corner indices (corner k has bit 0 -> x, bit 1 -> y, bit 2 -> z)
 BOX_EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]

@@ -10,10 +10,11 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from ..cubemap.capture import CaptureDraw, CubeCapture
+from ..capture.cube import CubeCapture
+from ..gl.constants import MAX_POINT_SHADOWS
 from ..gl.framebuffer import CubeTarget
 from ..scene.types import Light
-from .forward import MAX_POINT_SHADOWS
+from ..shading.draws import CaptureDraw
 
 POINT_SHADOW_SIZE = 512
 POINT_SHADOW_NEAR = 0.05  # scene units

@@ -1,6 +1,6 @@
 """Shadow map of the first DistantLight: an orthographic depth render of the whole scene along
 the light, fitted to the scene's bounding sphere, round gprims at the coarsest level of detail
-whose outline moves by at most MAX_SAGITTA_TEXELS of its texels (cubemap/detail.py)."""
+whose outline moves by at most MAX_SAGITTA_TEXELS of its texels (culling/lod.py)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ import moderngl
 import numpy as np
 
 from ..camera import look_at_inverse
-from ..cubemap.culling import largest_axis_scales
-from ..cubemap.detail import MAX_SAGITTA_TEXELS, pick_level
+from ..culling.bounds import largest_axis_scales
+from ..culling.lod import MAX_SAGITTA_TEXELS, pick_level
+from ..gl.constants import CaptureTarget
 from ..gl.shaders import load_program
+from ..gl.uniforms import gl_matrix
 from ..scene.types import Light
-from .forward import TARGET_FRAME, gl_matrix
 
 SHADOW_MAP_SIZE = 2048
 
@@ -26,7 +27,7 @@ class DistantShadowPass:
         self.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
-        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": TARGET_FRAME})
+        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""

@@ -7,13 +7,15 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from ..cubemap.prefilter import Prefilter
+from ..capture.prefilter import Prefilter
 from ..cubemap.sh import radiance_sh9
+from ..gl.constants import TextureUnit
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
+from ..gl.uniforms import gl_matrix
 from ..gpu_scene import load_texture_pixels
 from ..scene.types import Sky
-from .forward import LAYER_EXTENSION, gl_matrix
+from ..shading.targets import LAYER_EXTENSION
 
 MIN_CUBE_SIZE, MAX_CUBE_SIZE = 32, 1024
 
@@ -72,8 +74,8 @@ class SkyEnvironment:
 
     def draw_background(self, inverse_view_projection: np.ndarray) -> None:
         program = self.programs.background
-        self.cube.use(5)
-        program["u_skyCube"].value = 5
+        self.cube.use(TextureUnit.SKY)
+        program["u_skyCube"].value = TextureUnit.SKY
         if "u_skyLevels" in program:
             program["u_skyLevels"].value = float(self.levels)
         program["u_inverseViewProj"].value = gl_matrix(inverse_view_projection)

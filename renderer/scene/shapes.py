@@ -6,7 +6,7 @@ segments around, and rings at the same angular step 2 pi / N along a sphere's or
 arcs (N / 2 rings pole to pole). N = 128 keeps a mirror sphere's outline smooth at 1080p (a
 segment of a 1000-pixel-wide sphere spans under 25 pixels and deviates < 0.04% of the radius);
 round shapes are also built at the COARSER_SEGMENTS levels, for captures that see them small
-(cubemap/detail.py).
+(culling/lod.py).
 """
 
 from __future__ import annotations

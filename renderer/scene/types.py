@@ -58,7 +58,7 @@ class MeshGeometry:
 
     A round implicit gprim (scene/shapes.py) is tessellated with `segments` around its axis and
     also carries `coarser` tessellations of itself (halving the segments), which captures draw
-    when they cannot tell them apart (cubemap/detail.py).
+    when they cannot tell them apart (culling/lod.py).
     """
 
     key: str  # unique: the prim path (or the prototype's path for instances)

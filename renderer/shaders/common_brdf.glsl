@@ -25,7 +25,7 @@ vec3 F_Schlick(vec3 F0, float VoH) {
 }
 
 // Split-sum environment BRDF: specular weight = F0 * A + F90 * B with (A, B) from a table
-// integrated once on the CPU (renderer/passes/brdf_lut.py), x = n.v, y = perceptual roughness.
+// integrated once on the CPU (renderer/shading/brdf_lut.py), x = n.v, y = perceptual roughness.
 uniform sampler2D u_brdfLut;
 
 vec3 envBRDF(vec3 F0, float roughness, float NoV) {
@@ -38,7 +38,7 @@ vec3 envBRDF(vec3 F0, float roughness, float NoV) {
 
 // Real SH9 irradiance (Ramamoorthi-Hanrahan): E(n) = sum_l A_l sum_m L_lm Y_lm(n),
 // A0 = pi, A1 = 2pi/3, A2 = pi/4; coefficients ordered l = 0..2, m = -l..l, no Condon-Shortley phase.
-vec3 shIrradiance(vec3 sh[9], vec3 n) {
+vec3 shIrradiance(vec3 sh[SH_COEFFICIENTS], vec3 n) {
     const float A0 = PI, A1 = 2.0 * PI / 3.0, A2 = PI / 4.0;
     return A0 * 0.282095 * sh[0]
          + A1 * 0.488603 * (n.y * sh[1] + n.z * sh[2] + n.x * sh[3])

@@ -23,9 +23,9 @@ void main() {
     if (!gl_FrontFacing) N = -N;
     vec3 P = fs_in.v.worldPos;
     fragColor = shadeSurface(P, N, fs_in.v.uv, fs_in.v.color);
-#if DEBUG_VIEW == 1
+#if DEBUG_VIEW == DEBUG_VIEW_WEIGHTS
     fragColor = vec4(debugProbeWeights(P), 1.0);
-#elif DEBUG_VIEW == 2
+#elif DEBUG_VIEW == DEBUG_VIEW_COVERAGE
     fragColor = vec4(debugProbeCoverage(P, reflect(normalize(P - u_eye), N)), 1.0);
 #endif
 }

@@ -1,14 +1,14 @@
 // Object -> world for every mesh pass. Capture strategies differ only in where the face's
 // view-projection is applied, always as clip = faceViewProj[face] * world, so all three produce
 // the same clip coordinates and therefore the same pixels.
-//   CAPTURE_TARGET 0: frame or six-pass capture (u_viewProj of the frame or the current face)
-//   CAPTURE_TARGET 1: geometry-shader capture (the GS projects and picks gl_Layer); 3 likewise,
-//                     for runs that reach one face
-//   CAPTURE_TARGET 2: instanced capture (instance k draws into the k-th face of the run's mask,
-//                     gl_Layer from here)
+//   CAPTURE_TARGET_FRAME: frame or six-pass capture (u_viewProj of the frame or the current face)
+//   CAPTURE_TARGET_GS: geometry-shader capture (the GS projects and picks gl_Layer);
+//                      CAPTURE_TARGET_GS_ONE_FACE likewise, for runs that reach one face
+//   CAPTURE_TARGET_INSTANCED: instanced capture (instance k draws into the k-th face of the run's
+//                      mask, gl_Layer from here)
 // In layered captures each indirect command's baseInstance is its run's face mask (bit f: face f).
 // With SHADE_PER_VERTEX (captures of draws whose triangles cover a few texels:
-// renderer/cubemap/shading_rate.py) the surface is shaded here, once per vertex, instead of once
+// renderer/culling/shading_rate.py) the surface is shaded here, once per vertex, instead of once
 // per fragment.
 #include "surface_varyings.glsl"
 #if SHADE_PER_VERTEX
@@ -27,12 +27,12 @@ out Surface {
     SurfaceVaryings v;
 } vs_out;
 
-#if CAPTURE_TARGET == 0
+#if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
 uniform mat4 u_viewProj;
-#elif CAPTURE_TARGET == 1 || CAPTURE_TARGET == 3
+#elif CAPTURE_TARGET == CAPTURE_TARGET_GS || CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
 flat out int faceMask;
 #else
-uniform mat4 u_faceViewProj[6];
+uniform mat4 u_faceViewProj[CUBE_FACES];
 
 int nthFace(int mask, int n) {  // the face of the n-th set bit (from 0) of mask
     for (int k = 0; k < n; ++k) mask &= mask - 1;
@@ -50,9 +50,9 @@ void main() {
     vs_out.v.uv = in_uv;
     vs_out.v.color = in_color;
 #endif
-#if CAPTURE_TARGET == 0
+#if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
     gl_Position = u_viewProj * world;
-#elif CAPTURE_TARGET == 1 || CAPTURE_TARGET == 3
+#elif CAPTURE_TARGET == CAPTURE_TARGET_GS || CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
     gl_Position = world;
     faceMask = gl_BaseInstanceARB;
 #else

@@ -1,16 +1,12 @@
-// Environment reflection, one dispatch over the reflection modes (REFLECTION_MODE):
-//   0 none, 1 sky (sky sampled with R), 2 probes (probe cubes sampled with R),
-//   3 parallax (probe cubes sampled with the box-projected R' = hit - capture position).
+// Environment reflection, one dispatch over the reflection modes (REFLECTION_MODE, one of
+// renderer/gl/constants.py ReflectionMode, defined in every program with MAX_DRAW_PROBES):
+//   REFLECTION_NONE, REFLECTION_SKY (sky sampled with R), REFLECTION_PROBES (probe cubes sampled
+//   with R), REFLECTION_PARALLAX (probe cubes sampled with the box-projected R' = hit - capture position).
 // Probe cubes hold premultiplied colour and coverage a; the sky shows only where a probe saw
 // nothing: reflection = sky(R) (1 - a) + probe(R').rgb.
 // Probe weights (SPEC §2): falloff 1 inside the influence box, 0 at its faces over blendDistance;
 // probes arrive sorted by priority (highest first); each priority group takes what is left,
 // shared in proportion when it over-fills; the remainder 1 - sum goes to the sky.
-#define REFLECTION_NONE 0
-#define REFLECTION_SKY 1
-#define REFLECTION_PROBES 2
-#define REFLECTION_PARALLAX 3
-#define MAX_DRAW_PROBES 4
 
 // PROBE_COUNT (0 to MAX_DRAW_PROBES), the probes shading this draw, is compiled in (one program
 // variant per count): every probe loop unrolls with constant indices (llvmpipe pays more for a
@@ -29,7 +25,7 @@ uniform vec3 u_probeInfluenceMin[MAX_DRAW_PROBES];   // influence box, probe-loc
 uniform vec3 u_probeInfluenceMax[MAX_DRAW_PROBES];
 uniform float u_probeBlend[MAX_DRAW_PROBES];
 uniform int u_probePriority[MAX_DRAW_PROBES];
-uniform vec3 u_probeSH[MAX_DRAW_PROBES * 9];
+uniform vec3 u_probeSH[MAX_DRAW_PROBES * SH_COEFFICIENTS];
 uniform vec3 u_probeDebugColor[MAX_DRAW_PROBES];      // debug views: one colour per probe
 
 float probeFalloff(int i, vec3 P) {
@@ -110,12 +106,12 @@ vec3 evaluateReflection(vec3 P, vec3 R, float roughness) {
 // Diffuse irradiance: the probes' SH9 (lighting lights+probes) weighted as above, sky SH for the rest.
 vec3 evaluateIrradiance(vec3 P, vec3 N) {
     vec3 skyE = shIrradiance(u_skySH, N);
-#if LIGHTING_PROBES && REFLECTION_MODE >= REFLECTION_PROBES
+#if LIGHTING_MODE == LIGHTING_LIGHTS_PROBES && REFLECTION_MODE >= REFLECTION_PROBES
     float weights[MAX_DRAW_PROBES];
     float skyWeight = probeWeights(P, weights);
     vec3 E = skyE * skyWeight;
     for (int i = 0; i < PROBE_COUNT; ++i) {
-        vec3 sh[9];
+        vec3 sh[SH_COEFFICIENTS];
         for (int k = 0; k < 9; ++k) sh[k] = u_probeSH[i * 9 + k];
         if (weights[i] > 0.0) E += weights[i] * shIrradiance(sh, N);
     }
@@ -125,7 +121,7 @@ vec3 evaluateIrradiance(vec3 P, vec3 N) {
 #endif
 }
 
-// Debug views (DEBUG_VIEW 1): each probe's weight painted in its colour, the sky's share in grey.
+// Debug view DEBUG_VIEW_WEIGHTS: each probe's weight painted in its colour, the sky's share in grey.
 vec3 debugProbeWeights(vec3 P) {
     float weights[MAX_DRAW_PROBES];
     float skyWeight = probeWeights(P, weights);
@@ -134,7 +130,7 @@ vec3 debugProbeWeights(vec3 P) {
     return color;
 }
 
-// Debug view (DEBUG_VIEW 2): the weighted coverage a that the reflection along R' sees;
+// Debug view DEBUG_VIEW_COVERAGE: the weighted coverage a that the reflection along R' sees;
 // white where a probe saw geometry, black where the sky shows through.
 vec3 debugProbeCoverage(vec3 P, vec3 R) {
     float weights[MAX_DRAW_PROBES];

@@ -4,7 +4,7 @@
 //            widened lobe alpha' = saturate(alpha + r / (2 d)) (Karis' sphere normalisation)
 //   rect:    a one-sided Lambertian emitter approximated at its centre:
 //            E = L w h max(0, cos_emitter) / d^2, emitting along u_lightDir
-// Lights arrive grouped by type (renderer/passes/forward.py pack_lights), shadowed lights first
+// Lights arrive grouped by type (renderer/shading/lights.py pack_lights), shadowed lights first
 // in their group: LIGHTS_DISTANT distant lights from index 0, then LIGHTS_SPHERE sphere lights,
 // then LIGHTS_RECT rect lights. The counts are compiled in (one program variant per layout), so
 // every loop unrolls with constant indices and a type the scene lacks costs nothing: llvmpipe runs
@@ -12,7 +12,7 @@
 // light it shades (measured).
 // The first DISTANT_SHADOWS (0 or 1) distant lights cast a shadow through u_shadowMap (bilinear
 // 2 x 2 PCF); the first POINT_SHADOWS sphere lights through the shadow cubes u_pointShadow[k].
-#define MAX_LIGHTS 16
+// MAX_LIGHTS and MAX_POINT_SHADOWS are defined in every program (renderer/gl/constants.py).
 #define SPHERE_LIGHTS_BEGIN LIGHTS_DISTANT
 #define RECT_LIGHTS_BEGIN (LIGHTS_DISTANT + LIGHTS_SPHERE)
 
@@ -25,13 +25,12 @@ uniform sampler2DShadow u_shadowMap;
 uniform mat4 u_shadowViewProj;
 uniform float u_shadowTexelWorld;          // one shadow texel in world units
 // How far (world units) the drawn surface may lie inside the one the shadows were cast from: a
-// round gprim drawn at a coarser level of detail in a capture (renderer/cubemap/detail.py), 0
+// round gprim drawn at a coarser level of detail in a capture (renderer/culling/lod.py), 0
 // otherwise. Shadow lookups start that much further out along N.
 uniform float u_shadowInset;
 
 // SphereLight shadow cubes (renderer/passes/point_shadow.py), slot k for sphere light k
-// (units set with glProgramUniform1iv: renderer/gl/context.py set_sampler_units)
-#define MAX_POINT_SHADOWS 4
+// (units set with glProgramUniform1iv: renderer/gl/uniforms.py set_sampler_units)
 uniform samplerCubeShadow u_pointShadow[MAX_POINT_SHADOWS];
 uniform vec3 u_pointShadowRange[MAX_POINT_SHADOWS];    // near, far, one texel at unit distance
 

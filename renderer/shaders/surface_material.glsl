@@ -20,7 +20,7 @@ uniform bool u_useSpecularWorkflow;
 uniform bool u_useVertexColor;      // displayColor when no material is bound
 
 // Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
-// variant per set of bound slots, renderer/passes/forward.py ForwardPass), so an unbound slot
+// variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
 // costs no texture fetch even where both sides of a branch run under a mask.
 // 0 diffuseColor, 1 emissiveColor, 2 metallic, 3 roughness, 4 opacity
 uniform sampler2D u_texDiffuse;
@@ -28,16 +28,16 @@ uniform sampler2D u_texEmissive;
 uniform sampler2D u_texMetallic;
 uniform sampler2D u_texRoughness;
 uniform sampler2D u_texOpacity;
-uniform vec4 u_texScale[5];
-uniform vec4 u_texBias[5];
-uniform int u_texChannel[5];        // 0 rgb, 1 r, 2 g, 3 b, 4 a
+uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
+uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
+uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
 
 vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
     // USD's st has v up; GL textures have row 0 at t = 0, and images are uploaded top row first.
     vec4 value = texture(tex, vec2(uv.x, 1.0 - uv.y)) * u_texScale[slot] + u_texBias[slot];
     int channel = u_texChannel[slot];
-    if (channel == 0) return value;
-    float scalar = channel == 1 ? value.r : channel == 2 ? value.g : channel == 3 ? value.b : value.a;
+    if (channel == CHANNEL_RGB) return value;
+    float scalar = channel == CHANNEL_R ? value.r : channel == CHANNEL_G ? value.g : channel == CHANNEL_B ? value.b : value.a;
     return vec4(scalar);
 }
 

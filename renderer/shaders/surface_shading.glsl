@@ -1,7 +1,7 @@
 // The shaded colour of a surface point: UsdPreviewSurface under the direct lights, the sky's (or
 // the probes') irradiance and the reflection mode's environment. Evaluated per fragment, or per
 // vertex in captures of draws whose triangles cover a few texels (SHADE_PER_VERTEX,
-// renderer/cubemap/shading_rate.py); both run this one function.
+// renderer/culling/shading_rate.py); both run this one function.
 #include "common_brdf.glsl"
 #include "surface_material.glsl"
 #include "scene_lights.glsl"

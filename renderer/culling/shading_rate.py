@@ -17,7 +17,7 @@ double-sided surface is seen, a texture fetched per vertex would skip its mip fi
 glossier GGX lobe (alpha = roughness^2 below 0.25 rad) is narrower than the angle between the
 normals of neighbouring vertices, so a highlight or a sharp reflection falling between them would
 be lost (measured: a sun highlight on the stress scene's chrome torus, roughness 0.25). For the
-same reason a round implicit gprim drawn at a coarse level of detail (detail.py) qualifies only
+same reason a round implicit gprim drawn at a coarse level of detail (lod.py) qualifies only
 while its vertex normals, 2 pi / N apart for N segments, are at most VERTEX_SHADING_MAX_NORMAL_STEP
 apart: at 32 segments (11 degrees) the sun's highlight on a rough sphere broke into dots. The rule
 depends on the draws, the capture position and the face size only, so every strategy shades alike.
@@ -26,22 +26,20 @@ depends on the draws, the capture position and the face size only, so every stra
 from __future__ import annotations
 
 import math
-from typing import Callable
-
 import numpy as np
 
-from ..passes.forward import material_texture_mask
 from ..scene.types import DrawItem
-from .culling import largest_axis_scales, world_spheres
+from .bounds import largest_axis_scales, world_spheres
 
 VERTEX_SHADING_MAX_TEXELS = 4.0  # mean texels per triangle, at the face centre
 VERTEX_SHADING_MIN_ROUGHNESS = 0.5  # perceptual roughness
 VERTEX_SHADING_MAX_NORMAL_STEP = math.radians(6.0)  # between neighbouring vertex normals of a round gprim
 
 
-def may_shade_per_vertex(item: DrawItem, textures: Callable) -> bool:
-    """Single-sided, no material texture bound, roughness at least VERTEX_SHADING_MIN_ROUGHNESS."""
-    return (not item.double_sided and material_texture_mask(item.material, textures) == 0
+def may_shade_per_vertex(item: DrawItem, texture_mask: int) -> bool:
+    """Single-sided, no material texture bound (`texture_mask` 0: shading.programs.material_texture_mask),
+    roughness at least VERTEX_SHADING_MIN_ROUGHNESS."""
+    return (not item.double_sided and texture_mask == 0
             and item.material.roughness >= VERTEX_SHADING_MIN_ROUGHNESS)
 
 

@@ -8,11 +8,11 @@ same per-face triangle order):
   instanced  one instanced draw per object, instance k writing the k-th face of its run's mask
              (gl_Layer from the vertex shader);
   multipass  six passes, one per face.
-Every strategy culls per face on the CPU first (culling.py): per object and per cluster of
-triangles (clusters.py: bounding spheres against each face frustum, and back-facing normal
+Every strategy culls per face on the CPU first (culling/plan.py): per object and per cluster of
+triangles (culling/clusters.py: bounding spheres against each face frustum, and back-facing normal
 cones), and submits the surviving runs of triangles as one indirect multi-draw per object (per
 object and face in six passes). Round implicit gprims are drawn at the level of detail the
-capture cannot tell from the finest (detail.py). `culling=False` runs the original single-pass
+capture cannot tell from the finest (culling/lod.py). `culling=False` runs the original single-pass
 scheme instead (every object to every face and, in `gs`, every triangle to all six faces), for
 benchmarks.
 
@@ -25,40 +25,33 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
 from typing import Callable, Iterable
 
 import moderngl
 import numpy as np
 
+from ..cubemap.faces import Face, capture_projection, capture_views
+from ..culling.lod import MAX_SAGITTA_TEXELS
+from ..culling.plan import ClusterTable, cluster_masks, cluster_table, plan_capture
+from ..culling.shading_rate import (VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, normals_close_enough,
+                                    texels_per_triangle)
+from ..gl.constants import CaptureTarget
 from ..gl.context import Submission
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..passes.forward import (GS_TARGETS, TARGET_FRAME, TARGET_GS, TARGET_GS_ONE_FACE, TARGET_INSTANCED, DummyTextures,
-                              Environment, ForwardPass, ForwardPrograms, ProbeBinding, capture_extensions, gl_matrix)
-from ..scene.types import DrawItem
-from .culling import ClusterTable, cluster_masks, cluster_table, largest_axis_scales, plan_capture, world_spheres
-from .detail import MAX_SAGITTA_TEXELS, pick_level
-from .faces import capture_projection, capture_views
-from .shading_rate import VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, normals_close_enough, texels_per_triangle
+from ..gl.uniforms import gl_matrix
+from ..options import CAPTURE_STRATEGIES
+from ..shading.draws import CaptureDraw, at_detail, draw_models, set_draw_state
+from ..shading.environment import DummyTextures, Environment
+from ..shading.programs import ForwardPass, ForwardPrograms, material_texture_mask
+from ..shading.targets import GS_TARGETS, capture_extensions
 
-STRATEGIES = ("gs", "instanced", "multipass")
-STRATEGY_TARGET = {"gs": TARGET_GS, "instanced": TARGET_INSTANCED, "multipass": TARGET_FRAME}
-ALL_FACES = (0, 1, 2, 3, 4, 5)
+STRATEGY_TARGET = {"gs": CaptureTarget.GS, "instanced": CaptureTarget.INSTANCED, "multipass": CaptureTarget.FRAME}
+ALL_FACES = tuple(Face)
 TABLES_KEPT = 8  # world-space cluster tables kept (CubeCapture._cluster_table)
 
 
-@dataclass
-class CaptureDraw:
-    """One object to capture: the item, its GPU geometry and the probes that shade it."""
-
-    item: DrawItem
-    geometry: object  # gpu_scene.GpuGeometry
-    probes: list[ProbeBinding]
-    shadow_inset: float = 0.0  # world units a coarser level lies inside the finest (detail.py)
-
-
-def strategy_targets(strategy: str) -> tuple[int, ...]:
+def strategy_targets(strategy: str) -> tuple[CaptureTarget, ...]:
     """The mesh program targets a strategy draws with (gs: the general and the one-face GS)."""
     return GS_TARGETS if strategy == "gs" else (STRATEGY_TARGET[strategy],)
 
@@ -73,11 +66,6 @@ def raster_fit(size: int) -> tuple[int, np.ndarray]:
     fit[0, 0] = fit[1, 1] = scale
     fit[0, 3] = fit[1, 3] = scale - 1.0
     return side, fit
-
-
-def draw_models(draws: list[CaptureDraw]) -> np.ndarray:
-    """(D, 4, 4) float64 object-to-world matrices."""
-    return np.array([np.asarray(d.item.world, np.float64) for d in draws]).reshape(-1, 4, 4)
 
 
 class CubeCapture:
@@ -104,7 +92,7 @@ class CubeCapture:
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
         per_vertex = vertex_shaded(draws, textures, position, target.size, self.vertex_shading_max_texels)
 
-        def bind(index: int, program_target: int) -> moderngl.Program:
+        def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
             draw = draws[index]
             set_draw_state(self.ctx, draw.item)
             return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, program_target,
@@ -122,14 +110,14 @@ class CubeCapture:
             for program in programs.values():
                 program[name].value = value
 
-        def bind(index: int, program_target: int) -> moderngl.Program:
+        def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
             programs[program_target]["u_model"].value = draws[index].item.gl_world
             return programs[program_target]
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
 
-    def _depth_program(self, target: int) -> moderngl.Program:
+    def _depth_program(self, target: CaptureTarget) -> moderngl.Program:
         if target not in self._depth_programs:
             self._depth_programs[target] = load_program(
                 self.ctx, "mesh_transform.vert", "shadow_depth.frag",
@@ -141,7 +129,7 @@ class CubeCapture:
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
                 backface: bool = True) -> None:
         """set_uniform(name, value) sets a uniform of the pass; bind(index, program_target) readies
-        draws[index] and returns its program for that program target (TARGET_*)."""
+        draws[index] and returns its program for that program target (CaptureTarget)."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
         for f in faces:
@@ -175,7 +163,7 @@ class CubeCapture:
                 target.use(target.faces[face])
                 ctx.viewport = (0, 0, raster_side, raster_side)
                 set_uniform("u_viewProj", gl_matrix(view_projections[face]))
-            program = bind(call.draw, TARGET_GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
+            program = bind(call.draw, CaptureTarget.GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
             draws[call.draw].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
             submission.submitted(call.triangles)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
@@ -218,24 +206,8 @@ class CubeCapture:
         self._tables.clear()
 
 
-def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
-    """Back-face culling unless doubleSided (a mirroring transform, det < 0, turns the front face
-    clockwise); premultiplied blending for opacity < 1."""
-    if item.double_sided:
-        ctx.disable(moderngl.CULL_FACE)
-    else:
-        ctx.enable(moderngl.CULL_FACE)
-        ctx.cull_face = "back"
-    ctx.front_face = "cw" if item.mirrored else "ccw"
-    if is_transparent(item):
-        ctx.enable(moderngl.BLEND)
-        ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
-    else:
-        ctx.disable(moderngl.BLEND)
-
-
 def at_capture_detail(draws: list[CaptureDraw], position, size: int, max_texels: float) -> list[CaptureDraw]:
-    """`draws` with each round implicit gprim's geometry at the level detail.py picks for a capture
+    """`draws` with each round implicit gprim's geometry at the level culling/lod.py picks for a capture
     at `position` with faces of `size` texels (sagittas of at most `max_texels`)."""
 
     def texels_per_unit(centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -246,66 +218,23 @@ def at_capture_detail(draws: list[CaptureDraw], position, size: int, max_texels:
     return at_detail(draws, texels_per_unit, max_texels)
 
 
-def at_detail(draws: list[CaptureDraw], texels_per_unit: Callable, max_texels: float,
-              min_segments: int = 0) -> list[CaptureDraw]:
-    """`draws` with each round implicit gprim's geometry at the level detail.py picks, where
-    texels_per_unit(centres (K, 3), radii (K,)) gives how many texels a world unit spans on each
-    world bounding sphere (inf: the finest level), for sagittas of at most `max_texels` and levels
-    of at least `min_segments`."""
-    rounds = [k for k, d in enumerate(draws) if d.geometry.coarser]
-    if not rounds:
-        return draws
-    geometries = [draws[k].geometry for k in rounds]
-    models = draw_models([draws[k] for k in rounds])
-    centres, world_radii = world_spheres(models, np.array([g.centre for g in geometries], np.float64),
-                                         np.array([g.radius for g in geometries], np.float64))
-    scales = largest_axis_scales(models)
-    detailed = list(draws)
-    for k, geometry, scale, texels in zip(rounds, geometries, scales, texels_per_unit(centres, world_radii)):
-        level, inset = pick_level(geometry, scale, float(texels), max_texels, min_segments)
-        if level is not geometry:
-            detailed[k] = CaptureDraw(draws[k].item, level, draws[k].probes, inset)
-    return detailed
-
-
 def vertex_shaded(draws: list[CaptureDraw], textures: Callable, position, size: int, max_texels: float) -> np.ndarray:
     """(D,) bool: the draws shaded per vertex in a capture at `position` with faces of `size`
-    texels (shading_rate.py): those that may be, whose mean triangle covers at most `max_texels`."""
+    texels (culling/shading_rate.py): those that may be, whose mean triangle covers at most `max_texels`."""
     if not draws:
         return np.zeros(0, bool)
-    eligible = np.array([may_shade_per_vertex(d.item, textures) and normals_close_enough(d.geometry.segments) for d in draws])
+    eligible = np.array([may_shade_per_vertex(d.item, material_texture_mask(d.item.material, textures)) and normals_close_enough(d.geometry.segments) for d in draws])
     texels = texels_per_triangle(draw_models(draws), np.array([d.geometry.triangle_area for d in draws], np.float64),
                                  np.array([d.geometry.centre for d in draws], np.float64),
                                  np.array([d.geometry.radius for d in draws], np.float64), position, size)
     return eligible & (texels <= max_texels)
 
 
-def draw_order(draws: list[CaptureDraw], eye) -> list[CaptureDraw]:
-    """Opaque objects near to far from `eye` (the early depth test then skips shading hidden
-    fragments), then transparent ones far to near, by the nearest point of each world bounding
-    sphere. Deterministic, so every capture strategy draws one order."""
-    if not draws:
-        return []
-    models = draw_models(draws)
-    centres, radii = world_spheres(models, np.array([d.geometry.centre for d in draws], np.float64),
-                                   np.array([d.geometry.radius for d in draws], np.float64))
-    distance = np.linalg.norm(centres - np.asarray(eye, np.float64), axis=1) - radii
-    transparent = [is_transparent(d.item) for d in draws]
-    opaque = sorted((k for k in range(len(draws)) if not transparent[k]), key=lambda k: (distance[k], k))
-    blended = sorted((k for k in range(len(draws)) if transparent[k]), key=lambda k: (-distance[k], k))
-    return [draws[k] for k in opaque + blended]
-
-
-def is_transparent(item: DrawItem) -> bool:
-    """Blended (premultiplied) rather than opaque: opacity below 1 or an opacity texture."""
-    return item.material.opacity < 1.0 or "opacity" in item.material.textures
-
-
 def measure_strategies(run: Callable[[str], None], repeats: int = 3) -> dict[str, float]:
     """Median ms of `run(strategy)` per strategy, interleaved so drift hits all alike."""
-    samples: dict[str, list[float]] = {s: [] for s in STRATEGIES}
+    samples: dict[str, list[float]] = {s: [] for s in CAPTURE_STRATEGIES}
     for _ in range(repeats):
-        for strategy in STRATEGIES:
+        for strategy in CAPTURE_STRATEGIES:
             start = time.perf_counter()
             run(strategy)
             samples[strategy].append((time.perf_counter() - start) * 1e3)

@@ -1,5 +1,5 @@
 """Reflection probes on the GPU: their cube targets, update schedules, capture rounds (bounces),
-prefiltered mips, SH9, and which probes shade which draw item (SPEC §2, §3).
+prefiltered mips and SH9 (SPEC §2); which probes shade which item is selection.py's.
 
 Bounces: round 1 captures every probe with reflective surfaces shaded as in `sky` mode; round k
 uses the probes of round k - 1 (two target sets, ping-pong); the frame uses the last round's.
@@ -12,15 +12,16 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from .cubemap.capture import ALL_FACES, CaptureDraw, CubeCapture, draw_order
-from .cubemap.faces import Face, face_directions
-from .cubemap.layouts import sample_cubemap
-from .cubemap.prefilter import Prefilter
-from .cubemap.sh import radiance_sh9
-from .gl.framebuffer import CubeTarget
-from .passes.forward import MAX_DRAW_PROBES, ProbeBinding, debug_color
-from .scene.types import DrawItem, ProbeDef
-
+from ..capture.cube import ALL_FACES, CubeCapture
+from ..capture.prefilter import Prefilter
+from ..cubemap.faces import Face, face_directions
+from ..cubemap.layouts import sample_cubemap
+from ..cubemap.sh import radiance_sh9
+from ..gl.framebuffer import CubeTarget
+from ..scene.types import DrawItem, ProbeDef
+from ..shading.draws import CaptureDraw, draw_order
+from ..shading.environment import ProbeBinding, debug_color
+from .selection import hidden_from, shading_probes
 
 
 def schedule_faces(probe: ProbeDef, frame_index: int) -> tuple[int, ...]:
@@ -36,18 +37,6 @@ def schedule_faces(probe: ProbeDef, frame_index: int) -> tuple[int, ...]:
     if probe.update == "timeSliced":
         return ((frame_index - 1) % 6,)
     return ALL_FACES
-
-
-def hidden_from(probe: ProbeDef, item: DrawItem) -> bool:
-    """The probe's owner (a gprim, or everything under an owner prim) is hidden from its capture."""
-    owner = probe.owner
-    return owner is not None and (item.path == owner or item.path.startswith(owner + "/") or item.path.startswith(owner + "["))
-
-
-def oriented_box_world_bounds(world: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    points = (np.asarray(world, np.float64) @ corners.T).T[:, :3]
-    return points.min(axis=0), points.max(axis=0)
 
 
 @dataclass
@@ -186,21 +175,3 @@ def composite_sky(faces: np.ndarray, sky_faces: np.ndarray) -> np.ndarray:
     return out
 
 
-def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef]:
-    """The probes that may shade `item`: its automatic probe alone, or the authored probes whose
-    influence reaches its bounds, highest priority first (then nearest), at most MAX_DRAW_PROBES."""
-    for d in definitions:
-        if d.automatic and d.applies_to == item.path:
-            return [d]
-    candidates = []
-    for d in definitions:
-        if d.automatic:
-            continue
-        if d.bounded:
-            lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
-            if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
-                continue
-        distance = float(np.linalg.norm(item.world_center - d.position))
-        candidates.append((-d.priority, distance, d.path, d))
-    candidates.sort(key=lambda c: c[:3])
-    return [d for *_, d in candidates[:MAX_DRAW_PROBES]]

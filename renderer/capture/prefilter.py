@@ -8,7 +8,7 @@ import moderngl
 
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..passes.forward import LAYER_EXTENSION
+from ..shading.targets import LAYER_EXTENSION
 
 SAMPLE_COUNT = 32
 

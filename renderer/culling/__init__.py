@@ -1,0 +1,1 @@
+"""Bounds, per-face culling and levels of detail, in numpy: world spheres, clusters, capture plans, round gprims' levels, shading rates."""

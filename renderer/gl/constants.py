@@ -1,0 +1,99 @@
+"""The constants and enums that GLSL and Python share, defined here once: the shader loader
+(shaders.py) puts every one of them into every program as a `#define` (shader_defines), so the
+GLSL files name them and never type their values (tests/test_shader_constants.py)."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+from ..cubemap.faces import Face
+
+MAX_LIGHTS = 16  # lights a forward program reads (scene_lights.glsl arrays)
+MAX_POINT_SHADOWS = 4  # shadowed SphereLights (shadow cubes) per pass
+MAX_DRAW_PROBES = 4  # probes shading one draw (reflection_probes.glsl arrays)
+CUBE_FACES = len(Face)  # layered captures' face view-projections (u_faceViewProj)
+SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
+TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")  # units 0-4, in order
+
+
+class CaptureTarget(IntEnum):
+    """What a mesh program draws into (CAPTURE_TARGET): a frame or one face of a six-pass capture
+    (u_viewProj), a geometry-shader capture (the GS picks gl_Layer; GS_ONE_FACE for runs that reach
+    a single face), or an instanced capture (instance k writes the k-th face of the run's mask)."""
+
+    FRAME = 0
+    GS = 1
+    INSTANCED = 2
+    GS_ONE_FACE = 3
+
+
+class ReflectionMode(IntEnum):
+    """The reflection modes of options.REFLECTION_MODES, as compiled in (REFLECTION_MODE); ordered: PROBES and above read probes."""
+
+    NONE = 0
+    SKY = 1
+    PROBES = 2
+    PARALLAX = 3
+
+    @classmethod
+    def of(cls, name: str) -> "ReflectionMode":
+        return cls[name.upper()]
+
+
+class LightingMode(IntEnum):
+    """The lighting modes of options.LIGHTING_MODES, as compiled in (LIGHTING_MODE)."""
+
+    LIGHTS = 0
+    LIGHTS_PROBES = 1  # "lights+probes": diffuse from the probes' SH9 as well
+
+    @classmethod
+    def of(cls, name: str) -> "LightingMode":
+        return cls[name.upper().replace("+", "_")]
+
+
+class DebugView(IntEnum):
+    """The debug views the forward shader draws (DEBUG_VIEW); options' "boxes" draws lines instead."""
+
+    NONE = 0
+    WEIGHTS = 1  # each probe's weight in its colour, the sky's share in grey
+    COVERAGE = 2  # the weighted coverage the reflection sees
+
+    @classmethod
+    def of(cls, name: str | None) -> "DebugView":
+        return cls[name.upper()] if name is not None and name.upper() in cls.__members__ else cls.NONE
+
+
+class TextureChannel(IntEnum):
+    """Which output of a UsdUVTexture a material input reads (scene/materials.py TEXTURE_CHANNELS)."""
+
+    RGB = 0
+    R = 1
+    G = 2
+    B = 3
+    A = 4
+
+
+class TextureUnit(IntEnum):
+    """Fixed texture units: MATERIAL + slot (TEXTURE_SLOTS), PROBE + k, POINT_SHADOW + k."""
+
+    MATERIAL = 0
+    SKY = 5
+    SHADOW = 6
+    PROBE = 7
+    POINT_SHADOW = PROBE + MAX_DRAW_PROBES
+    BRDF_LUT = POINT_SHADOW + MAX_POINT_SHADOWS
+
+
+# every enum's members are GLSL names (the options' strings, spelled as identifiers)
+GLSL_ENUMS = {"CAPTURE_TARGET": CaptureTarget, "REFLECTION": ReflectionMode, "LIGHTING": LightingMode,
+              "DEBUG_VIEW": DebugView, "CHANNEL": TextureChannel,
+              "UNIT": TextureUnit}
+
+
+def shader_defines() -> dict[str, int]:
+    """Every shared constant as a GLSL define: MAX_LIGHTS 16, CAPTURE_TARGET_GS 1, UNIT_SKY 5, …"""
+    defines = {"MAX_LIGHTS": MAX_LIGHTS, "MAX_POINT_SHADOWS": MAX_POINT_SHADOWS, "MAX_DRAW_PROBES": MAX_DRAW_PROBES,
+               "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS)}
+    for prefix, enum in GLSL_ENUMS.items():
+        defines.update({f"{prefix}_{member.name}": int(member) for member in enum})
+    return defines

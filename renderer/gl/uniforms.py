@@ -1,0 +1,53 @@
+"""Uniform setters: values written only when they change, arrays padded to their declared length,
+numpy matrices as GL's column-major values, sampler arrays bound to texture units."""
+
+from __future__ import annotations
+
+import ctypes
+
+import moderngl
+import numpy as np
+
+from .context import RawGL
+
+
+def write_uniform(program: moderngl.Program, name: str, uniform: moderngl.Uniform, value) -> None:
+    """Write a uniform unless it already holds `value` (the last value written is kept per
+    program in program.extra: many draws in a row share materials, lights and probes)."""
+    if program.extra is None:
+        program.extra = {}
+    if program.extra.get(name) != value:
+        uniform.value = value
+        program.extra[name] = value
+
+
+def set_uniform(program: moderngl.Program, name: str, value) -> None:
+    """Set a uniform if the compiled program still has it (unused uniforms are optimised away)."""
+    uniform = program.get(name, None)  # a dict lookup; `name in program` walks every member
+    if uniform is not None:
+        write_uniform(program, name, uniform, value)
+
+
+def gl_matrix(matrix: np.ndarray) -> tuple:
+    """A numpy matrix (column-vector convention) as GL's column-major uniform value."""
+    return tuple(np.asarray(matrix, np.float32).T.ravel())
+
+
+def set_uniform_array(program: moderngl.Program, name: str, values: list, length: int, fill) -> None:
+    """Set a uniform array padded to `length`; the driver may report a shorter array when the
+    shader only reads its first elements, and then only those are set."""
+    uniform = program.get(name, None)
+    if uniform is not None:
+        active = min(length, uniform.array_length)
+        padded = list(values) + [fill] * (length - len(values))
+        write_uniform(program, name, uniform, padded[:active] if active > 1 else padded[0])
+
+
+def set_sampler_units(program: moderngl.Program, name: str, units: list[int]) -> None:
+    """Point a sampler array uniform at texture units with glProgramUniform1iv: moderngl 5 leaves
+    samplerCubeShadow uniforms unset when written through `.value`."""
+    uniform = program.get(name, None)
+    if uniform is not None:
+        count = min(len(units), uniform.array_length)
+        values = (ctypes.c_int * count)(*units[:count])
+        RawGL.get().glProgramUniform1iv(program.glo, uniform.location, count, values)

@@ -1,0 +1,1 @@
+"""Reflection probes: their GPU system (targets, schedules, bounces) and selection (which probes shade which item)."""

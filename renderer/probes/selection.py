@@ -1,0 +1,53 @@
+"""Which probes shade which draw item (SPEC §3), which items a probe's capture hides, and which
+probes need their GGX mip chain."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..gl.constants import MAX_DRAW_PROBES
+from ..scene.types import DrawItem, ProbeDef
+
+
+def hidden_from(probe: ProbeDef, item: DrawItem) -> bool:
+    """The probe's owner (a gprim, or everything under an owner prim) is hidden from its capture."""
+    owner = probe.owner
+    return owner is not None and (item.path == owner or item.path.startswith(owner + "/") or item.path.startswith(owner + "["))
+
+
+def oriented_box_world_bounds(world: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    points = (np.asarray(world, np.float64) @ corners.T).T[:, :3]
+    return points.min(axis=0), points.max(axis=0)
+
+
+def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef]:
+    """The probes that may shade `item`: its automatic probe alone, or the authored probes whose
+    influence reaches its bounds, highest priority first (then nearest), at most MAX_DRAW_PROBES."""
+    for d in definitions:
+        if d.automatic and d.applies_to == item.path:
+            return [d]
+    candidates = []
+    for d in definitions:
+        if d.automatic:
+            continue
+        if d.bounded:
+            lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
+            if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
+                continue
+        distance = float(np.linalg.norm(item.world_center - d.position))
+        candidates.append((-d.priority, distance, d.path, d))
+    candidates.sort(key=lambda c: c[:3])
+    return [d for *_, d in candidates[:MAX_DRAW_PROBES]]
+
+
+def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> set[str]:
+    """Paths of the probes whose GGX mip chain some surface reads: those shading a rough
+    reflective item. A probe that shades only mirrors is read at level 0."""
+    return {d.path for item in items if item.reflective and is_rough(item.material)
+            for d in shading_probes(item, definitions)}
+
+
+def is_rough(material) -> bool:
+    """Roughness above 0 anywhere on the surface (a constant, or a roughness texture)."""
+    return material.roughness > 0.0 or "roughness" in material.textures

@@ -1,0 +1,242 @@
+"""Forward shading programs of draw items, shared by frames and probe captures.
+
+Programs are compiled per variant (target, reflection mode, lighting, debug view, material
+textures, light layout, probe count, shading rate) from renderer/shaders/mesh_transform.vert,
+probe_capture.geom (the `gs` targets) and mesh_forward.frag, and cached. Texture units are fixed
+(gl/constants.py TextureUnit): material textures, the sky cube, the shadow map, probes, point
+shadows, the BRDF table.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import moderngl
+import numpy as np
+
+from ..gl.constants import (MAX_DRAW_PROBES, MAX_LIGHTS, MAX_POINT_SHADOWS, SH_COEFFICIENTS, TEXTURE_SLOTS,
+                            CaptureTarget, DebugView, LightingMode, ReflectionMode, TextureChannel, TextureUnit)
+from ..gl.shaders import load_program
+from ..gl.uniforms import gl_matrix, set_sampler_units, set_uniform, set_uniform_array
+from ..options import PROBE_MODES
+from ..scene.types import DrawItem, Material
+from .environment import DummyTextures, Environment, ProbeBinding
+from .lights import LightLayout, PackedLights
+from .targets import GS_TARGETS, capture_extensions
+
+MAX_PROGRAMS = 128  # forward program variants kept per engine (ForwardPrograms.trim)
+SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity")  # TEXTURE_SLOTS
+
+
+class ForwardPrograms:
+    """Lazily compiled forward-shading programs, one per variant. Variants multiply with the scenes
+    seen (light layouts, texture sets, probe counts), so the least recently used beyond
+    MAX_PROGRAMS are released by trim(), which the engine calls between frames, never while a
+    pass holds programs."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self._programs: OrderedDict[tuple, moderngl.Program] = OrderedDict()
+
+    def get(self, target: CaptureTarget, reflections: str, lighting: str, debug: str | None = None,
+            textures: int = 0, lights: LightLayout | None = None, probes: int = 0,
+            vertex_shading: bool = False) -> moderngl.Program:
+        """debug "weights" or "coverage" replaces the shaded colour with that view (frames only);
+        `textures` is the set of material texture slots compiled in (material_texture_mask),
+        `lights` the light layout (pack_lights; None: no lights), `probes` the number of probes
+        shading a draw (probe_variant) and `vertex_shading` shades per vertex (captures only,
+        culling/shading_rate.py)."""
+        lights = lights or LightLayout()
+        probes = probe_variant(reflections, probes)
+        key = (target, reflections, lighting, debug, textures, lights, probes, vertex_shading)
+        if key not in self._programs:
+            defines = {
+                "CAPTURE_TARGET": target,
+                "REFLECTION_MODE": ReflectionMode.of(reflections),
+                "LIGHTING_MODE": LightingMode.of(lighting),
+                "DEBUG_VIEW": DebugView.of(debug),
+                "MATERIAL_TEXTURES": textures,
+                "PROBE_COUNT": probes,
+                "SHADE_PER_VERTEX": vertex_shading,
+                **lights.defines(),
+            }
+            self._programs[key] = load_program(
+                self.ctx, "mesh_transform.vert", "mesh_forward.frag",
+                geometry="probe_capture.geom" if target in GS_TARGETS else None,
+                defines=defines, extensions=capture_extensions(target))
+            self._init_samplers(self._programs[key])
+        self._programs.move_to_end(key)
+        return self._programs[key]
+
+    def trim(self, keep: int | None = None) -> None:
+        """Release the least recently used programs beyond `keep` (default MAX_PROGRAMS)."""
+        keep = MAX_PROGRAMS if keep is None else keep
+        while len(self._programs) > keep:
+            self._programs.popitem(last=False)[1].release()
+
+    def __len__(self) -> int:
+        return len(self._programs)
+
+    def live(self) -> list[moderngl.Program]:
+        return list(self._programs.values())
+
+    @staticmethod
+    def _init_samplers(program: moderngl.Program) -> None:
+        for slot, name in enumerate(SAMPLER_NAMES):
+            set_uniform(program, name, TextureUnit.MATERIAL + slot)
+        set_uniform(program, "u_skyCube", TextureUnit.SKY)
+        set_uniform(program, "u_shadowMap", TextureUnit.SHADOW)
+        set_uniform(program, "u_brdfLut", TextureUnit.BRDF_LUT)
+        set_uniform_array(program, "u_probeCube", [TextureUnit.PROBE + k for k in range(MAX_DRAW_PROBES)], MAX_DRAW_PROBES, 0)
+        set_sampler_units(program, "u_pointShadow", [TextureUnit.POINT_SHADOW + k for k in range(MAX_POINT_SHADOWS)])
+
+    def release(self) -> None:
+        for program in self._programs.values():
+            program.release()
+        self._programs.clear()
+
+
+class ForwardPass:
+    """The forward programs of one pass (target, reflection mode, lighting, debug view): one
+    variant per set of bound material textures (and, in geometry-shader captures, per GS target),
+    each given the pass's environment and uniforms (set) when first used."""
+
+    def __init__(self, programs: ForwardPrograms, env: Environment, target: CaptureTarget, reflections: str, lighting: str,
+                 debug: str | None = None):
+        self._programs = programs
+        self._env = env
+        self._lights = env.packed_lights()
+        self._target = target
+        self._mode = (reflections, lighting, debug)
+        self._uniforms: dict[str, object] = {}
+        self._variants: dict[tuple[int, int, int, bool], moderngl.Program] = {}
+
+    def set(self, name: str, value) -> None:
+        """A uniform for every variant of the pass (a view-projection, a face's matrices)."""
+        self._uniforms[name] = value
+        for program in self._variants.values():
+            set_uniform(program, name, value)
+
+    def program(self, textures: int, target: CaptureTarget | None = None, probes: int = 0,
+                vertex_shading: bool = False) -> moderngl.Program:
+        key = (self._target if target is None else target, textures, probe_variant(self._mode[0], probes), vertex_shading)
+        if key not in self._variants:
+            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights.layout, probes=key[2],
+                                         vertex_shading=vertex_shading)
+            bind_environment(program, self._env, self._lights)
+            for name, value in self._uniforms.items():
+                set_uniform(program, name, value)
+            self._variants[key] = program
+        return self._variants[key]
+
+    def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: DummyTextures,
+             probes: list[ProbeBinding], target: CaptureTarget | None = None, vertex_shading: bool = False,
+             shadow_inset: float = 0.0) -> moderngl.Program:
+        """The item's program, with its model matrix, material and probes set; `shadow_inset`: world
+        units its geometry may lie inside what cast the shadows (scene_lights.glsl)."""
+        program = self.program(material_texture_mask(item.material, textures), target, len(probes), vertex_shading)
+        bind_item(program, item, has_vertex_colors, textures, dummy, probes)
+        set_uniform(program, "u_shadowInset", float(shadow_inset))
+        return program
+
+
+def probe_variant(reflections: str, probes: int) -> int:
+    """The probe count compiled into a program: the draw's (at most MAX_DRAW_PROBES) in the probe
+    reflection modes, 0 in the others, which read no probe."""
+    return min(probes, MAX_DRAW_PROBES) if reflections in PROBE_MODES else 0
+
+
+def material_texture_mask(material: Material, textures) -> int:
+    """Bit k set when texture slot k (TEXTURE_SLOTS) is bound and its image could be read."""
+    return sum(1 << slot for slot, name in enumerate(TEXTURE_SLOTS)
+               if name in material.textures and textures(material.textures[name]) is not None)
+
+
+def bind_environment(program: moderngl.Program, env: Environment, packed: PackedLights) -> None:
+    """Lights (`packed` from env.packed_lights()), sky, shadow and eye: the uniforms that stay
+    fixed for a whole pass."""
+    lights = packed.lights
+    set_uniform_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
+    set_uniform_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightSize", [(l.radius if l.type == "sphere" else l.width, l.height, 0.0) for l in lights],
+               MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightResponse", [(l.diffuse, l.specular) for l in lights], MAX_LIGHTS, (1.0, 1.0))
+    env.dummy.brdf_lut.use(TextureUnit.BRDF_LUT)
+    env.sky_cube.use(TextureUnit.SKY)
+    set_uniform(program, "u_skyLevels", float(env.sky_levels))
+    set_uniform_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], SH_COEFFICIENTS, (0.0, 0.0, 0.0))
+    if packed.shadow_index is not None:
+        env.shadow.texture.use(TextureUnit.SHADOW)
+        set_uniform(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
+        set_uniform(program, "u_shadowTexelWorld", env.shadow.texel_world)
+    else:
+        env.dummy.shadow.use(TextureUnit.SHADOW)
+    by_light = {s.light_index: s for s in env.point_shadows}
+    point_shadows = [by_light[k] for k in packed.point_shadow_indices]
+    for slot in range(MAX_POINT_SHADOWS):
+        cube = point_shadows[slot].cube if slot < len(point_shadows) else env.dummy.shadow_cube
+        cube.use(TextureUnit.POINT_SHADOW + slot)
+    set_uniform_array(program, "u_pointShadowRange", [(s.near, s.far, s.texel_world) for s in point_shadows],
+               MAX_POINT_SHADOWS, (0.05, 1.0, 0.0))
+    set_uniform(program, "u_eye", tuple(float(v) for v in env.eye))
+
+
+def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool, textures,
+              dummy: DummyTextures, probes: list[ProbeBinding]) -> None:
+    """Model matrix, material and the probes that may shade this item."""
+    set_uniform(program, "u_model", item.gl_world)
+    set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
+    bind_material(program, item.material, textures, dummy)
+    set_uniform(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
+    set_uniform(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
+    set_uniform(program, "u_probeSpecular", item.reflective)
+    bind_probes(program, probes, dummy)
+
+
+def bind_material(program: moderngl.Program, material: Material, textures, dummy: DummyTextures) -> None:
+    set_uniform(program, "u_diffuse", tuple(material.diffuse))
+    set_uniform(program, "u_emissive", tuple(material.emissive))
+    set_uniform(program, "u_metallic", float(material.metallic))
+    set_uniform(program, "u_roughness", float(material.roughness))
+    set_uniform(program, "u_opacity", float(material.opacity))
+    set_uniform(program, "u_ior", float(material.ior))
+    set_uniform(program, "u_specularColor", tuple(material.specular_color))
+    set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
+    if not material.textures:  # its variant reads no texture slot
+        return
+    scales, biases, channels = [], [], []
+    for slot, name in enumerate(TEXTURE_SLOTS):
+        ref = material.textures.get(name)
+        texture = textures(ref) if ref is not None else None
+        (texture or dummy.white).use(TextureUnit.MATERIAL + slot)
+        scales.append(tuple(ref.scale) if ref else (1.0, 1.0, 1.0, 1.0))
+        biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
+        channels.append(int(TextureChannel[ref.channel.upper()] if ref else TextureChannel.RGB))
+    set_uniform_array(program, "u_texScale", scales, len(TEXTURE_SLOTS), (1.0, 1.0, 1.0, 1.0))
+    set_uniform_array(program, "u_texBias", biases, len(TEXTURE_SLOTS), (0.0, 0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_texChannel", channels, len(TEXTURE_SLOTS), 0)
+
+
+def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:
+    probes = probes[:MAX_DRAW_PROBES]
+    if not probes:  # its variant (PROBE_COUNT 0) reads no probe uniform
+        return
+    zero3, eye4 = (0.0, 0.0, 0.0), tuple(np.eye(4, dtype=np.float32).ravel())
+    for k in range(MAX_DRAW_PROBES):
+        (probes[k].cube if k < len(probes) else dummy.empty_cube).use(TextureUnit.PROBE + k)
+    set_uniform_array(program, "u_probeLevels", [float(p.levels) for p in probes], MAX_DRAW_PROBES, 1.0)
+    set_uniform_array(program, "u_probeWorldToLocal", [gl_matrix(p.world_to_local) for p in probes], MAX_DRAW_PROBES, eye4)
+    set_uniform_array(program, "u_probeLocalToWorld", [gl_matrix(p.local_to_world) for p in probes], MAX_DRAW_PROBES, eye4)
+    set_uniform_array(program, "u_probePosition", [tuple(p.position) for p in probes], MAX_DRAW_PROBES, zero3)
+    set_uniform_array(program, "u_probeHasBox", [int(p.box is not None) for p in probes], MAX_DRAW_PROBES, 0)
+    set_uniform_array(program, "u_probeBoxMin", [tuple(p.box[0]) if p.box else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    set_uniform_array(program, "u_probeBoxMax", [tuple(p.box[1]) if p.box else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    set_uniform_array(program, "u_probeHasInfluence", [int(p.influence is not None) for p in probes], MAX_DRAW_PROBES, 0)
+    set_uniform_array(program, "u_probeInfluenceMin", [tuple(p.influence[0]) if p.influence else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    set_uniform_array(program, "u_probeInfluenceMax", [tuple(p.influence[1]) if p.influence else zero3 for p in probes], MAX_DRAW_PROBES, zero3)
+    set_uniform_array(program, "u_probeBlend", [float(p.blend) for p in probes], MAX_DRAW_PROBES, 0.0)
+    set_uniform_array(program, "u_probePriority", [int(p.priority) for p in probes], MAX_DRAW_PROBES, 0)
+    set_uniform_array(program, "u_probeDebugColor", [p.debug_color for p in probes], MAX_DRAW_PROBES, (1.0, 1.0, 1.0))
+    sh = [tuple(c) for p in probes for c in p.sh]
+    set_uniform_array(program, "u_probeSH", sh, MAX_DRAW_PROBES * SH_COEFFICIENTS, zero3)

@@ -1,0 +1,15 @@
+"""The mesh program targets each capture strategy draws with, and the GLSL extensions they need."""
+
+from __future__ import annotations
+
+from ..gl.constants import CaptureTarget
+
+GS_TARGETS = (CaptureTarget.GS, CaptureTarget.GS_ONE_FACE)
+LAYER_EXTENSION = ("GL_ARB_shader_viewport_layer_array",)  # gl_Layer in a vertex shader
+DRAW_PARAMETERS_EXTENSION = ("GL_ARB_shader_draw_parameters",)  # gl_BaseInstanceARB: a capture run's face mask
+
+
+def capture_extensions(target: CaptureTarget) -> tuple[str, ...]:
+    """The GLSL extensions a mesh program for `target` needs."""
+    return {CaptureTarget.GS: DRAW_PARAMETERS_EXTENSION, CaptureTarget.GS_ONE_FACE: DRAW_PARAMETERS_EXTENSION,
+            CaptureTarget.INSTANCED: DRAW_PARAMETERS_EXTENSION + LAYER_EXTENSION}.get(target, ())
