@@ -142,19 +142,18 @@ def render_options(args) -> RenderOptions:
                          strategy=args.strategy, exposure=args.exposure, tonemap=args.tonemap, debug=args.debug).validate()
 
 
-def write_frame(path: str, result, options: RenderOptions, scene: str) -> float:
-    """Encode a frame to PNG (tonemapped sRGB) or EXR (linear half float); returns ms."""
-    from .encode import write_exr, write_png
+def write_frame(path: str, result, options: RenderOptions, scene: str) -> None:
+    """Encode a frame to PNG (tonemapped sRGB) or EXR (linear half float), its stats' encode phase timed."""
+    from .encode import atomic_target, encode_frame
 
-    start = time.perf_counter()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    if output_format(path) == "png":
-        write_png(path, result.image, options.exposure, options.tonemap, alpha=False)
-    else:
-        attributes = {"probe:scene": Path(scene).name, "probe:time": float(result.stats["time"]),
-                      "probe:camera": result.stats["camera"]}
-        write_exr(path, result.image, attributes)
-    return (time.perf_counter() - start) * 1e3
+    attributes = {"probe:scene": Path(scene).name, "probe:time": float(result.stats["time"]),
+                  "probe:camera": result.stats["camera"]}
+    data = encode_frame(result.image, result.stats, output_format(path), options.exposure, options.tonemap, attributes,
+                        alpha=False)
+    with atomic_target(path) as temporary:
+        with open(temporary, "xb") as f:
+            f.write(data)
 
 
 def command_render(args) -> None:
@@ -173,13 +172,13 @@ def command_render(args) -> None:
     all_stats = []
     if sequence:
         for index, result in enumerate(engine.render_sequence(scene, times, options)):
-            result.stats["phases_ms"]["encode"] = write_frame(args.out % index, result, options, scene)
+            write_frame(args.out % index, result, options, scene)
             all_stats.append(result.stats)
     else:
         options.time = times[0]
         runs = [engine.render(scene, options) for _ in range(args.repeat)]
         result = runs[-1]
-        result.stats["phases_ms"]["encode"] = write_frame(args.out, result, options, scene)
+        write_frame(args.out, result, options, scene)
         stats = result.stats
         if args.repeat > 1:
             stats = median_stats([r.stats for r in runs], result.stats["phases_ms"]["encode"])
@@ -190,10 +189,12 @@ def command_render(args) -> None:
 
 def median_stats(runs: list[dict], encode_ms: float) -> dict:
     """The last run's stats with every time replaced by the median over the runs."""
+    from .gl.timing import RENDER_PHASES
+
     stats = dict(runs[-1])
     stats["repeat"] = len(runs)
     stats["frame_ms"] = statistics.median(r["frame_ms"] for r in runs)
-    stats["phases_ms"] = {k: statistics.median(r["phases_ms"][k] for r in runs) for k in runs[-1]["phases_ms"]}
+    stats["phases_ms"] = {k: statistics.median(r["phases_ms"][k] for r in runs) for k in RENDER_PHASES}
     stats["phases_ms"]["encode"] = encode_ms
     stats["gpu_ms"] = {k: statistics.median(r["gpu_ms"].get(k, 0.0) for r in runs) for k in runs[-1]["gpu_ms"]}
     return stats

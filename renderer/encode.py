@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import struct
 import tempfile
+import time
 import uuid
 import zlib
 from contextlib import contextmanager
@@ -382,3 +383,22 @@ def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pix
         image, mips = _layout_levels(make_layout, levels)
         emit(f"{layout}.exr", write_exr, image, attributes, pixel_type, envmap=envmap, mips=mips)
     return names
+
+
+# ---------------------------------------------------------------------------- frames
+
+
+def encode_frame(image: np.ndarray, stats: dict, fmt: str, exposure: float = 0.0, tonemap: str = "aces",
+                 attributes: dict | None = None, alpha: bool = True) -> bytes:
+    """A rendered frame's file bytes, the one path every caller takes: PNG (exposure, tone map,
+    sRGB, alpha or not) or EXR (linear half RGBA with `attributes`); its time, ms, is written
+    into stats["phases_ms"]["encode"]."""
+    start = time.perf_counter()
+    if fmt == "png":
+        data = encode_png(image, exposure, tonemap, alpha)
+    elif fmt == "exr":
+        data = encode_exr(image, attributes, pixel_type="half")
+    else:
+        raise BadOption(f"frame format must be png or exr (got {fmt!r})")
+    stats.setdefault("phases_ms", {})["encode"] = (time.perf_counter() - start) * 1e3
+    return data

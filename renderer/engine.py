@@ -5,29 +5,27 @@ from __future__ import annotations
 
 import functools
 import os
-import tempfile
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+from importlib import resources
 from pathlib import Path
 from typing import Iterator
 
 import moderngl
 import numpy as np
 
+from .bake import read_probe_levels, write_probe_bake
 from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, pixels_per_unit
 from .capture.cube import CaptureDraw, CubeCapture, measure_strategies, strategy_targets
 from .capture.prefilter import Prefilter
 from .culling.lod import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
 from .culling.shading_rate import may_shade_per_vertex
-from .cubemap.sh import radiance_sh9
-from .encode import write_bake
 from .errors import NotFound
 from .gl.context import Submission, check_gl, collect_garbage, count_live_gl_objects, create_gl_context
 from .gl.framebuffer import CubeTarget, leave_framebuffers
-from .gl.timing import PhaseTimer, QueryPool
+from .gl.timing import RENDER_PHASES, PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
-from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import CAPTURE_STRATEGIES, PROBE_MODES, BakeOptions, RenderOptions
 from .passes.debug import ProbeBoxesPass
 from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS, CaptureTarget, DebugView
@@ -36,7 +34,7 @@ from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes.selection import is_rough, probes_needing_mips, shading_probes
-from .probes.system import ProbeSystem, composite_sky
+from .probes.system import ProbeSystem
 from .shading.draws import at_detail, draw_order, is_transparent, set_draw_state
 from .shading.environment import DummyTextures, Environment, ShadowInfo
 from .shading.lights import LightLayout, pack_lights
@@ -46,48 +44,7 @@ from .scene.types import ProbeDef, SceneFrame
 
 AUTO_MEASURE_FACE_SIZE = 64
 DEFAULT_SCENE_CACHE_BYTES = 2 << 30
-WARM_UP_SCENE = """#usda 1.0
-(
-    upAxis = "Y"
-)
-def Xform "World"
-{
-    def Sphere "Mirror" (prepend apiSchemas = ["MaterialBindingAPI"])
-    {
-        double radius = 0.5
-        rel material:binding = </World/Chrome>
-    }
-    def Mesh "Floor"
-    {
-        int[] faceVertexCounts = [4]
-        int[] faceVertexIndices = [0, 1, 2, 3]
-        point3f[] points = [(-2, -0.5, 2), (2, -0.5, 2), (2, -0.5, -2), (-2, -0.5, -2)]
-        color3f[] primvars:displayColor = [(0.5, 0.5, 0.5)]
-    }
-    def Material "Chrome"
-    {
-        token outputs:surface.connect = </World/Chrome/Surface.outputs:surface>
-        def Shader "Surface"
-        {
-            uniform token info:id = "UsdPreviewSurface"
-            color3f inputs:diffuseColor = (0.9, 0.9, 0.9)
-            float inputs:metallic = 1
-            float inputs:roughness = 0
-            token outputs:surface
-        }
-    }
-    def DistantLight "Sun"
-    {
-        float inputs:intensity = 2
-        float3 xformOp:rotateXYZ = (-50, 30, 0)
-        uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
-    }
-    def DomeLight "Sky"
-    {
-        color3f inputs:color = (0.4, 0.6, 1.0)
-    }
-}
-"""
+WARM_UP_SCENE = resources.files("renderer") / "scenes" / "warm_up.usda"  # a mirror sphere, floor, sun, sky
 
 
 @dataclass
@@ -268,8 +225,7 @@ class RenderEngine:
             raw = target.resolved.read(alignment=1)
             image = np.frombuffer(raw, np.float16).reshape(options.height, options.width, 4)[::-1].astype(np.float32)
         gpu_ms = timer.finish()
-        phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in ("load", "animate", "capture", "shade", "readback")}
-        phases["encode"] = 0.0
+        phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in RENDER_PHASES}
         stats = {
             "frame_ms": round(sum(v for k, v in phases.items() if k != "load"), 3),
             "phases_ms": phases,
@@ -499,34 +455,10 @@ class RenderEngine:
             frame_for_capture = replace(frame, probes=others)
             self._capture_probes(loaded, frame_for_capture, render, strategy, shadows, extra_probes=extra,
                                  mips_also={probe.path} if options.mips else ())
-        gpu = loaded.probes.probes[probe.path]
         with timer.phase("readback"):
-            levels = self._read_probe_levels(loaded, gpu, options.mips)
-        sh9 = radiance_sh9(levels[0])
-        out_dir = Path(out_dir)
-        stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))
-        position_stage = (stage_from_world @ np.append(np.asarray(probe.position, np.float64), 1.0))[:3]
-        prov = provenance(self.gl_renderer)
-        attributes = {"probe:scene": Path(scene_path).name, "probe:time": float(frame.time),
-                      "probe:prim": probe.path, **provenance_attributes(prov)}
-        encode_start = time.perf_counter()
-        files = write_bake(out_dir, levels, options.layout, options.format,
-                           "float" if options.float32 else "half", attributes,
-                           exposure=render.exposure, tonemap=render.tonemap)
-        timer.add("encode", (time.perf_counter() - encode_start) * 1e3)
-        timer.finish()
-        boxes = (probe.box_min, probe.box_max) if probe.box_min is not None else None
-        influence = (probe.influence_min, probe.influence_max) if probe.bounded else None
-        manifest = build_manifest(
-            scene=Path(scene_path).stem, time_code=frame.time, probe_path=None if probe.path.startswith("<") else probe.path,
-            position=position_stage, face_size=size, layout=options.layout,
-            pixel_type="float" if options.float32 else "half", sh9=sh9, files=files + ["manifest.json"],
-            proxy_box=boxes, influence_box=influence,
-            box_transform=(stage_from_world @ np.asarray(probe.world, np.float64)).T.ravel(),
-            stage_up_axis=loaded.stage.up_axis, mip_count=len(levels),
-            phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items()},
-            options={**options.as_dict(), "strategy_used": strategy}, provenance_info=prov)
-        write_manifest(out_dir, manifest)
+            levels = read_probe_levels(loaded.probes, probe.path, loaded.sky.filtered, options.mips)
+        manifest = write_probe_bake(Path(out_dir), levels, options, probe, frame, Path(scene_path), size,
+                                    loaded.stage.up_axis, strategy, timer, self.gl_renderer)
         if options.probe is None:
             loaded.probes.forget(probe.path)
         self.forward.trim()
@@ -544,25 +476,10 @@ class RenderEngine:
         placement[:3, 3] = world[:3]
         return ProbeDef(path="<position>", position=world[:3].astype(np.float32), world=placement, resolution=256)
 
-    def _read_probe_levels(self, loaded: LoadedScene, gpu, mips: bool) -> list[np.ndarray]:
-        """Sky-composited faces per mip level (level 0 only without mips)."""
-        index = loaded.probes.current
-        if not mips:
-            return [composite_sky(gpu.targets[index].read_faces(), loaded.probes.sky_faces)]
-        filtered = gpu.filtered[index]
-        sky = loaded.sky.filtered
-        levels = []
-        for level in range(filtered.levels):
-            sky_level = min(level * (sky.levels - 1) // max(1, filtered.levels - 1), sky.levels - 1)
-            levels.append(composite_sky(filtered.read_level(level), sky.read_level(sky_level)))
-        return levels
-
     def warm_up(self) -> FrameResult:
         """Compile the default programs and render one small frame of a built-in scene (a mirror
         sphere with its automatic probe, a floor, a sun and a sky), then forget the scene."""
-        with tempfile.TemporaryDirectory(prefix="probe-warm-up-") as folder:
-            path = Path(folder) / "warm_up.usda"
-            path.write_text(WARM_UP_SCENE)
+        with resources.as_file(WARM_UP_SCENE) as path:
             result = self.render(str(path), RenderOptions(width=64, height=36, probe_size=16))
             self.evict(str(path))
         return result

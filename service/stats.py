@@ -7,7 +7,8 @@ from collections import deque
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
-FRAME_PHASES = ("load", "animate", "capture", "shade", "readback", "encode")
+from renderer.gl.timing import FRAME_PHASES
+
 # seconds; from a tiny frame on a GPU to a large llvmpipe bake
 PHASE_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 120.0)
 

@@ -46,26 +46,20 @@ class JobRunner:
     the least recently used past its byte budget); uploads are checked without being cached."""
 
     def __init__(self, engine, config: WorkerConfig):
-        from renderer.encode import encode_exr, encode_png
+        from renderer.encode import encode_frame
 
         self.engine = engine
         self.config = config
-        self._encode_png, self._encode_exr = encode_png, encode_exr
+        self._encode_frame = encode_frame
 
     def render(self, payload: dict) -> dict:
         options = payload["options"]
         result = self.engine.render(payload["scene_path"], options, asset_root=payload["asset_root"])
-        started = time.perf_counter()
-        if payload["format"] == "png":
-            body = self._encode_png(result.image, exposure=options.exposure, tonemap=options.tonemap)
-        else:
-            attributes = {"probe:scene": payload["scene"], "probe:time": float(result.stats.get("time") or 0.0),
-                          "probe:gl_renderer": self.engine.gl_renderer}
-            body = self._encode_exr(result.image, attributes, pixel_type="half")
-        stats = dict(result.stats)
-        stats["phases_ms"] = dict(stats.get("phases_ms", {}))
-        stats["phases_ms"]["encode"] = (time.perf_counter() - started) * 1000.0
-        return {"body": body, "stats": stats}
+        attributes = {"probe:scene": payload["scene"], "probe:time": float(result.stats.get("time") or 0.0),
+                      "probe:gl_renderer": self.engine.gl_renderer}
+        body = self._encode_frame(result.image, result.stats, payload["format"], options.exposure, options.tonemap,
+                                  attributes)
+        return {"body": body, "stats": result.stats}
 
     def bake(self, payload: dict) -> dict:
         options = payload["options"]

@@ -9,6 +9,9 @@ import moderngl
 
 from .context import check_gl
 
+RENDER_PHASES = ("load", "animate", "capture", "shade", "readback")  # a frame's, timed by the engine
+FRAME_PHASES = RENDER_PHASES + ("encode",)  # and its encoding (encode.py encode_frame), in report order
+
 
 class QueryPool:
     """Timer queries reused frame after frame (moderngl queries cannot be released one by one)."""

@@ -9,6 +9,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 
+from renderer.gl.timing import FRAME_PHASES
 from renderer.options import RenderOptions
 
 from ..deps import ClientGone, RequestId, Services, ServicesDep
@@ -19,7 +20,6 @@ from ..settings import Settings
 router = APIRouter(tags=["frames"])
 
 MEDIA_TYPES = {"png": "image/png", "exr": "image/x-exr"}
-TIMING_PHASES = ("load", "animate", "capture", "shade", "readback", "encode")
 IMAGE_RESPONSE = {
     200: {"content": {"image/png": {}, "image/x-exr": {}},
           "description": "the frame: PNG (tone-mapped 8-bit sRGB) or EXR (linear half RGBA); "
@@ -47,7 +47,7 @@ def server_timing(queue_wait_ms: float, stats: dict, worker_ms: float, total_ms:
     """`queue;dur=0.4, load;dur=2.1, …, capture;dur=5.0;desc="gs", …, worker;dur=14, total;dur=15`."""
     phases = stats.get("phases_ms", {})
     entries = [f"queue;dur={queue_wait_ms:.2f}"]
-    for phase in TIMING_PHASES:
+    for phase in FRAME_PHASES:
         if isinstance(phases.get(phase), (int, float)):
             entry = f"{phase};dur={phases[phase]:.2f}"
             if phase == "capture" and stats.get("strategy"):
