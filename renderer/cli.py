@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 from .errors import BadOption, RenderError
-from .options import (BAKE_FORMATS, DEBUG_VIEWS, LAYOUTS, LIGHTING_MODES, REFLECTION_MODES, STRATEGIES,
-                      TONEMAPS, BakeOptions, RenderOptions)
+from .options import (BAKE_FORMATS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, REFLECTION_MODES,
+                      STRATEGIES, TONEMAPS, BakeOptions, RenderOptions)
 
 EXIT_USAGE = 2
 
@@ -53,6 +53,12 @@ def parse_position(text: str) -> tuple[float, float, float]:
     return tuple(parse_number(p, "--position") for p in parts)
 
 
+def add_scene_options(parser: argparse.ArgumentParser) -> None:
+    """The options every command takes (SPEC §5)."""
+    parser.add_argument("--fallback-light", choices=FALLBACK_LIGHTS, default="auto",
+                        help="light a stage that has no light with a camera light and a neutral environment (auto)")
+
+
 def build_parser() -> OneLineParser:
     parser = OneLineParser(prog="python -m renderer", description="Headless renderer of USD scenes with dynamic reflection probes.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
@@ -74,6 +80,7 @@ def build_parser() -> OneLineParser:
     render.add_argument("--repeat", type=int, default=1, help="render K times, report the median (benchmarks)")
     render.add_argument("--stats", help="write timing stats as JSON")
     render.add_argument("--out", required=True, help="FILE.png or FILE.exr")
+    add_scene_options(render)
 
     bake = commands.add_parser("bake", help="bake a probe's cubemap")
     bake.add_argument("scene")
@@ -94,9 +101,11 @@ def build_parser() -> OneLineParser:
     bake.add_argument("--tonemap", choices=TONEMAPS, default="aces", help="PNG only")
     bake.add_argument("--stats", help="write timing stats as JSON")
     bake.add_argument("--out", required=True, help="output folder")
+    add_scene_options(bake)
 
     info = commands.add_parser("info", help="print what a scene holds, as JSON")
     info.add_argument("scene")
+    add_scene_options(info)
 
     batch = commands.add_parser("batch", help="render a sequence (or bake probes over time) on local workers or Ray")
     batch.add_argument("scene")
@@ -120,6 +129,7 @@ def build_parser() -> OneLineParser:
     batch.add_argument("--layout", choices=LAYOUTS, default="faces")
     batch.add_argument("--strategy", choices=STRATEGIES, default="auto")
     batch.add_argument("--out", required=True, help="output folder: frame_%%04d.exr, or <probe-name>/t<time>/ per bake")
+    add_scene_options(batch)
     return parser
 
 
@@ -139,7 +149,8 @@ def output_format(path: str) -> str:
 def render_options(args) -> RenderOptions:
     return RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
                          lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
-                         strategy=args.strategy, exposure=args.exposure, tonemap=args.tonemap, debug=args.debug).validate()
+                         strategy=args.strategy, exposure=args.exposure, tonemap=args.tonemap, debug=args.debug,
+                         fallback_light=args.fallback_light).validate()
 
 
 def write_frame(path: str, result, options: RenderOptions, scene: str) -> float:
@@ -204,7 +215,7 @@ def command_bake(args) -> None:
 
     scene = scene_file(args.scene)
     render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces,
-                           exposure=args.exposure, tonemap=args.tonemap)
+                           exposure=args.exposure, tonemap=args.tonemap, fallback_light=args.fallback_light)
     options = BakeOptions(probe=args.probe, position=parse_position(args.position) if args.position else None,
                           time=None if args.time is None else parse_number(args.time, "--time"), size=args.size,
                           layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
@@ -213,13 +224,14 @@ def command_bake(args) -> None:
     manifest = engine.bake(scene, options, Path(args.out))
     if args.stats:
         write_json(args.stats, {"phases_ms": manifest["phases_ms"], "strategy": manifest["options"]["strategy_used"],
-                                "gl_renderer": engine.gl_renderer, "files": manifest["files"]})
+                                "gl_renderer": engine.gl_renderer, "files": manifest["files"],
+                                "fallback_light": manifest["options"]["fallback_light_used"]})
 
 
 def command_info(args) -> None:
     from .scene.stage import open_scene
 
-    print(json.dumps(open_scene(scene_file(args.scene)).info(), indent=2))
+    print(json.dumps(open_scene(scene_file(args.scene)).info(args.fallback_light), indent=2))
 
 
 def write_json(path: str, data) -> None:
@@ -234,7 +246,7 @@ def command_batch(args) -> None:
     times = parse_time_range(args.time)
     render = RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
                            lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
-                           strategy=args.strategy).validate()
+                           strategy=args.strategy, fallback_light=args.fallback_light).validate()
     if args.probe:
         bake = BakeOptions(probe=args.probe[0], size=args.size, layout=args.layout, strategy=args.strategy,
                            render=render).validate()

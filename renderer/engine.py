@@ -38,6 +38,7 @@ from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes import ProbeSystem, composite_sky, shading_probes
+from .scene.lights import FALLBACK_SKY, camera_light
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
 
@@ -101,19 +102,30 @@ class LoadedScene:
     stage: StageScene
     mtime: float
     gpu: GpuScene
-    sky: SkyEnvironment
+    own_sky: SkyEnvironment  # the stage's DomeLight (black without one)
     probes: ProbeSystem
     auto_strategy: str | None = None
     auto_timings: dict = field(default_factory=dict)
     frame_index: int = 0
+    fallback_sky: SkyEnvironment | None = None  # SPEC §2's neutral environment, made when first used
+    fallback: bool = False  # whether the frame being rendered uses the fallback lights
+
+    @property
+    def sky(self) -> SkyEnvironment:
+        return self.fallback_sky if self.fallback else self.own_sky
+
+    @property
+    def skies(self) -> list[SkyEnvironment]:
+        return [self.own_sky] + ([self.fallback_sky] if self.fallback_sky is not None else [])
 
     @property
     def nbytes(self) -> int:
-        return self.gpu.nbytes + self.sky.nbytes + sum(p.nbytes for p in self.probes.probes.values())
+        return self.gpu.nbytes + sum(s.nbytes for s in self.skies) + sum(p.nbytes for p in self.probes.probes.values())
 
     def release(self) -> None:
         self.probes.release()
-        self.sky.release()
+        for sky in self.skies:
+            sky.release()
         self.gpu.release()
 
 
@@ -197,7 +209,7 @@ class RenderEngine:
                            max_triangles=self.max_triangles)
         first = stage.evaluate(None)
         sky = SkyEnvironment(self.ctx, first.sky, self.sky_programs)
-        probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.base.read_faces())
+        probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.faces)
         loaded = LoadedScene(stage, mtime, GpuScene(self.ctx), sky, probes)
         self.scenes[path] = loaded
         if first.probes:
@@ -208,8 +220,8 @@ class RenderEngine:
         return loaded
 
     @on_own_context
-    def info(self, scene_path: str, asset_root: str | None = None) -> dict:
-        return self.load(scene_path, asset_root).stage.info()
+    def info(self, scene_path: str, asset_root: str | None = None, fallback_light: str = "auto") -> dict:
+        return self.load(scene_path, asset_root).stage.info(fallback_light)
 
     @on_own_context
     def evict(self, scene_path: str) -> None:
@@ -250,6 +262,7 @@ class RenderEngine:
             loaded.gpu.sync(frame)
         camera = self._camera(frame, options.camera)
         view = camera_view(camera, options.width, options.height)
+        frame = self._lit(loaded, frame, camera, options.fallback_light)
         strategy = self._strategy(loaded, frame, options)
         self._prepare_programs(loaded, frame, options, strategy)
         self._prefilter_sky_if_needed(loaded, frame, options.reflections)
@@ -279,6 +292,7 @@ class RenderEngine:
             "time": frame.time,
             "time_held": frame.time_held,
             "camera": camera.path,
+            "fallback_light": loaded.fallback,
             "triangles": frame.triangle_count,
             "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
             # GPU memory the textures and buffers need, bytes: probes (colour + depth cubes, mips)
@@ -287,6 +301,18 @@ class RenderEngine:
         }
         self.forward.trim()  # between frames: no pass holds a program
         return FrameResult(image=image, stats=stats, frame=frame)
+
+    def _lit(self, loaded: LoadedScene, frame: SceneFrame, camera, fallback_light: str) -> SceneFrame:
+        """The frame with SPEC §2's fallback lights (a camera light along `camera`'s view and the
+        neutral environment) when the stage has no light and `fallback_light` is auto; the sky
+        that frames, captures and bakes of the scene use follows."""
+        loaded.fallback = loaded.stage.uses_fallback_light(fallback_light)
+        if loaded.fallback and loaded.fallback_sky is None:
+            loaded.fallback_sky = SkyEnvironment(self.ctx, FALLBACK_SKY, self.sky_programs)
+        loaded.probes.sky_faces = loaded.sky.faces
+        if not loaded.fallback:
+            return frame
+        return replace(frame, lights=[camera_light(camera.world)], sky=FALLBACK_SKY)
 
     def _prefilter_sky_if_needed(self, loaded: LoadedScene, frame: SceneFrame, reflections: str, force: bool = False) -> None:
         """The sky's GGX mip chain, built once per scene, when a rough surface reflects the sky (or
@@ -388,7 +414,7 @@ class RenderEngine:
         if not frame.items:
             return None, []
         lights = list(enumerate(frame.lights[:MAX_LIGHTS]))
-        distant = next((k for k, light in lights if light.type == "distant"), None)
+        distant = next((k for k, light in lights if light.type == "distant" and light.shadow), None)
         return distant, [k for k, light in lights if light.type == "sphere"][:MAX_POINT_SHADOWS]
 
     def _shadows(self, frame: SceneFrame, loaded: LoadedScene, strategy: str) -> FrameShadows:
@@ -482,6 +508,8 @@ class RenderEngine:
         with timer.phase("animate"):
             frame = loaded.stage.evaluate(options.time)
             loaded.gpu.sync(frame)
+        camera = self._camera(frame, render.camera)
+        frame = self._lit(loaded, frame, camera, render.fallback_light)
         probe = self._bake_probe(frame, options)
         strategy = self._strategy(loaded, frame, render)
         size = options.size or (probe.resolution if options.probe is not None else 256)
@@ -522,7 +550,8 @@ class RenderEngine:
             box_transform=(stage_from_world @ np.asarray(probe.world, np.float64)).T.ravel(),
             stage_up_axis=loaded.stage.up_axis, mip_count=len(levels),
             phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items()},
-            options={**options.as_dict(), "strategy_used": strategy}, provenance_info=prov)
+            options={**options.as_dict(), "strategy_used": strategy, "fallback_light_used": loaded.fallback},
+            provenance_info=prov)
         write_manifest(out_dir, manifest)
         if options.probe is None:
             loaded.probes.forget(probe.path)

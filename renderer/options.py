@@ -15,6 +15,7 @@ TONEMAPS = ("none", "aces", "reinhard")
 DEBUG_VIEWS = ("boxes", "weights", "coverage")
 LAYOUTS = ("faces", "cube", "latlong", "cross")
 BAKE_FORMATS = ("exr", "png")
+FALLBACK_LIGHTS = ("auto", "none")  # SPEC §2: auto lights a stage that has no UsdLux light
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
@@ -59,6 +60,7 @@ class RenderOptions:
     tonemap: str = "aces"
     debug: str | None = None
     msaa: int = 4
+    fallback_light: str = "auto"
 
     def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
         self.time = check_time(self.time)
@@ -77,6 +79,7 @@ class RenderOptions:
         _choice("tonemap", self.tonemap, TONEMAPS)
         if self.debug is not None:
             _choice("debug", self.debug, DEBUG_VIEWS)
+        _choice("fallback_light", self.fallback_light, FALLBACK_LIGHTS)
         if self.msaa not in (1, 2, 4, 8):
             raise BadOption(f"msaa must be 1, 2, 4 or 8 (got {self.msaa!r})")
         return self
@@ -121,5 +124,5 @@ class BakeOptions:
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        d["render"] = {k: d["render"][k] for k in ("reflections", "lighting", "bounces")}
+        d["render"] = {k: d["render"][k] for k in ("reflections", "lighting", "bounces", "fallback_light")}
         return d

@@ -8,7 +8,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from renderer.options import BAKE_FORMATS, DEBUG_VIEWS, LAYOUTS, LIGHTING_MODES, MAX_BOUNCES, REFLECTION_MODES, STRATEGIES, TONEMAPS
+from renderer.options import (BAKE_FORMATS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, MAX_BOUNCES,
+                              REFLECTION_MODES, STRATEGIES, TONEMAPS)
 
 Reflections = Literal[REFLECTION_MODES]
 Lighting = Literal[LIGHTING_MODES]
@@ -19,6 +20,8 @@ Layout = Literal[LAYOUTS]
 BakeFormat = Literal[BAKE_FORMATS]
 FrameFormat = Literal["png", "exr"]
 FaceName = Literal["px", "nx", "py", "ny", "pz", "nz"]
+FallbackLight = Literal[FALLBACK_LIGHTS]
+FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neutral environment; none: unlit"
 
 
 class RenderParameters(BaseModel):
@@ -38,6 +41,7 @@ class RenderParameters(BaseModel):
     exposure: float = Field(0.0, description="EV, PNG only: pixel · 2^exposure before the tonemap")
     tonemap: Tonemap = Field("aces", description="PNG only; EXR is linear radiance")
     debug: DebugView | None = Field(None, description="a debug view instead of the shaded frame")
+    fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
 
 
 class RenderRequest(RenderParameters):
@@ -72,6 +76,7 @@ class BakeRequest(BaseModel):
     reflections: Reflections = "parallax"
     lighting: Lighting = "lights"
     bounces: int = Field(1, ge=1, le=MAX_BOUNCES)
+    fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
 
 
 # ---- responses -----------------------------------------------------------------------------------
@@ -105,6 +110,7 @@ class SceneInfo(BaseModel):
     probes: list[ProbeInfo] = Field(default_factory=list)
     reflective: list[str] = Field(default_factory=list, examples=[["/World/MirrorSphere"]])
     triangles: int | None = Field(None, examples=[4096])
+    fallback_light: bool | None = Field(None, description="whether renders add the fallback lights (the stage has no light)")
 
 
 class SceneEntry(SceneInfo):

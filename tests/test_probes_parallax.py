@@ -76,7 +76,8 @@ def test_reflected_marker_lands_where_a_ray_box_intersection_predicts(engine, mi
     sphere = camera.sphere_pixels(SPHERE["centre"], SPHERE["radius"], SIZE, SIZE, inset=0.0)
     where = {}
     for mode in ("parallax", "probes"):
-        image = engine.render(path, RenderOptions(width=SIZE, height=SIZE, reflections=mode, strategy="gs")).image
+        image = engine.render(path, RenderOptions(width=SIZE, height=SIZE, reflections=mode, strategy="gs",
+                                                  fallback_light="none")).image
         seen = marker_pixels(image) & sphere
         assert seen.sum() >= 6, f"{mode}: no marker in the mirror"
         where[mode] = centroid(seen)
@@ -98,7 +99,8 @@ def test_at_the_capture_position_nothing_shifts(engine, tmp_path):
     room_probe(stage, "/World/FloorProbe", capture, owner="/World/MirrorFloor")
     camera = ps.look_at_camera(stage, "/World/Camera", (0.0, 2.2, 3.5), capture, focal=30.0)
     path = ps.save(stage)
-    images = {mode: engine.render(path, RenderOptions(width=SIZE, height=SIZE, reflections=mode, strategy="gs")).image
+    images = {mode: engine.render(path, RenderOptions(width=SIZE, height=SIZE, reflections=mode, strategy="gs",
+                                                      fallback_light="none")).image
               for mode in ("probes", "parallax")}
     difference = np.abs(images["parallax"] - images["probes"])[..., :3].max(axis=-1)
     column, row = (int(v) for v in camera.project(capture, SIZE, SIZE))

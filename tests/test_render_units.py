@@ -37,7 +37,7 @@ def test_emissive_quad_on_black_sky_renders_its_emission_exactly(engine, tmp_pat
     bind(plane, preview_material(stage, "/World/Emit", diffuseColor=(0.0, 0.0, 0.0), emissiveColor=(2.0, 0.5, 0.25), ior=1.0))
     camera(stage, "/World/Camera", (0.0, 0.0, 3.0))
     stage.Save()
-    result = engine.render(str(tmp_path / "emit.usda"), RenderOptions(width=160, height=90, reflections="sky"))
+    result = engine.render(str(tmp_path / "emit.usda"), RenderOptions(width=160, height=90, reflections="sky", fallback_light="none"))
     interior = result.image[35:55, 70:90]
     assert np.array_equal(interior[..., :3], np.broadcast_to([2.0, 0.5, 0.25], interior[..., :3].shape))
     assert np.all(result.image[0:5, 0:5, :3] == 0.0), "the sky is black where nothing is authored"
@@ -52,7 +52,8 @@ def test_world_point_projects_to_the_pixel_the_usd_camera_model_predicts(engine,
     bind(marker, preview_material(stage, "/World/Emit", diffuseColor=(0.0, 0.0, 0.0), emissiveColor=(1.0, 1.0, 1.0)))
     camera(stage, "/World/Camera", (0.0, 0.0, 0.0), focal=focal, aperture=aperture)
     stage.Save()
-    result = engine.render(str(tmp_path / "project.usda"), RenderOptions(width=width, height=height, reflections="none"))
+    result = engine.render(str(tmp_path / "project.usda"), RenderOptions(width=width, height=height, reflections="none",
+                                                                              fallback_light="none"))
     x, y, z = point
     scale = 2.0 * focal / aperture
     x_ndc, y_ndc = x / -z * scale, y / -z * scale * width / height

@@ -52,8 +52,9 @@ class SkyEnvironment:
         programs.to_cube_vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
         if latlong is not None:
             latlong.release()
+        self.faces = self.base.read_faces()  # (6, n, n, 4) radiance
         # the dome's diffuse lighting, scaled by its inputs:diffuse
-        self.sh = radiance_sh9(self.base.read_faces()) * (sky.diffuse if sky else 1.0)
+        self.sh = radiance_sh9(self.faces) * (sky.diffuse if sky else 1.0)
         self.filtered: CubeTarget | None = None
 
     @property

@@ -19,6 +19,9 @@ from .xform import axis_scales, transform_direction, transform_points
 
 LIGHT_TYPES = {"DistantLight": "distant", "SphereLight": "sphere", "RectLight": "rect", "DomeLight": "dome", "DomeLight_1": "dome"}
 
+# SPEC §2 fallback lighting of a stage with no UsdLux light: a uniform environment of radiance 0.25
+FALLBACK_SKY = Sky(path="<fallback environment>", radiance=(0.25, 0.25, 0.25))
+
 # lat-long texture pole +Y -> dome-local +Z, for a DomeLight_1 whose pole axis is Z: rotation of +90° about X
 _POLE_Y_TO_Z = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=np.float64)
 
@@ -30,6 +33,14 @@ def light_type(prim: Usd.Prim) -> str | None:
 
 def is_light(prim: Usd.Prim) -> bool:
     return prim.HasAPI(UsdLux.LightAPI)
+
+
+def camera_light(camera_world: np.ndarray) -> Light:
+    """SPEC §2 fallback camera light: a DistantLight along the camera's view direction (its -Z),
+    irradiance 1 on a surface facing it, casting no shadow."""
+    direction = transform_direction(camera_world, (0.0, 0.0, -1.0))
+    return Light(path="<camera light>", type="distant", radiance=(1.0, 1.0, 1.0),
+                 direction=tuple(float(c) for c in direction), angle=0.0, shadow=False)
 
 
 def _radiance(light: UsdLux.LightAPI, time) -> np.ndarray:

@@ -15,7 +15,7 @@ from ..errors import InvalidScene, NotFound
 from ..options import check_time
 from .assets import TextureCatalog, asset_paths, confine
 from .frame import FrameBuilder, GeometryStore
-from .lights import dome_texture, light_type
+from .lights import dome_texture, is_light, light_type
 from .materials import MaterialReader
 from .probes import probe_info
 from .traversal import StageScanner
@@ -139,6 +139,8 @@ class StageScene:
         self._materials = MaterialReader(self._textures, self.problems)
         self._geometries = GeometryStore(self.problems, self.max_triangles)
         self._top = StageScanner(self._materials, self.problems).scan(self._stage.GetPseudoRoot())
+        # any UsdLux light, rendered or not, turns SPEC §2's fallback lighting off
+        self.has_lights = any(is_light(prim) for prim in self._stage.Traverse(Usd.TraverseInstanceProxies()))
         self._check_textures()
         self._default_frame = self.evaluate(None)
 
@@ -232,7 +234,11 @@ class StageScene:
         with self._unreadable_values():
             return builder.build(self._top, time_held)
 
-    def info(self) -> dict:
+    def uses_fallback_light(self, fallback_light: str) -> bool:
+        """SPEC §2: the fallback lights are added when the option is `auto` and the stage has no light."""
+        return fallback_light == "auto" and not self.has_lights
+
+    def info(self, fallback_light: str = "auto") -> dict:
         """SPEC §5 `info`, positions and boxes in stage coordinates, at the start time."""
         frame = self._default_frame
         world_to_stage = np.linalg.inv(self.stage_to_world)
@@ -248,4 +254,5 @@ class StageScene:
             "probes": [probe_info(p, world_to_stage) for p in frame.probes],
             "reflective": [item.path for item in frame.items if item.reflective],
             "triangles": frame.triangle_count,
+            "fallback_light": self.uses_fallback_light(fallback_light),
         }

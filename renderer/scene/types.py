@@ -143,6 +143,7 @@ class Light:
     diffuse: float = 1.0  # UsdLux inputs:diffuse / inputs:specular multipliers
     specular: float = 1.0
     world: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+    shadow: bool = True  # False for the fallback camera light
 
 
 @dataclass
