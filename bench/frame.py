@@ -58,6 +58,7 @@ def spheres_scene(folder: Path, count: int) -> Path:
         UsdShade.MaterialBindingAPI.Apply(ball.GetPrim()).Bind(material)
     sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
     sun.CreateIntensityAttr(3.0)
+    sun.CreateNormalizeAttr(True)
     UsdGeom.XformCommonAPI(sun).SetRotate(Gf.Vec3f(-45.0, 30.0, 0.0))
     UsdLux.DomeLight.Define(stage, "/World/Sky").CreateColorAttr(Gf.Vec3f(0.4, 0.6, 1.0))
     camera = UsdGeom.Camera.Define(stage, "/World/Camera")

@@ -77,6 +77,7 @@ def Xform "World"
     def DistantLight "Sun"
     {
         float inputs:intensity = 2
+        bool inputs:normalize = 1
         float3 xformOp:rotateXYZ = (-50, 30, 0)
         uniform token[] xformOpOrder = ["xformOp:rotateXYZ"]
     }

@@ -63,8 +63,10 @@ def camera(stage: Usd.Stage, path: str, position, rotate_xyz=(0.0, 0.0, 0.0), fo
 
 
 def distant_light(stage: Usd.Stage, path: str, rotate_xyz, intensity: float = 1.0) -> UsdLux.DistantLight:
+    """Normalized: its irradiance is `intensity`, whatever its angle."""
     light = UsdLux.DistantLight.Define(stage, path)
     light.CreateIntensityAttr(intensity)
+    light.CreateNormalizeAttr(True)
     UsdGeom.XformCommonAPI(light).SetRotate(Gf.Vec3f(*rotate_xyz))
     return light
 

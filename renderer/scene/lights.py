@@ -2,8 +2,10 @@
 
 Units: radiance = color · intensity · 2^exposure. With `inputs:normalize` on, a SphereLight's
 radiance is divided by its world surface area 4πr² and a RectLight's by its world area w·h, so
-that its emitted power no longer depends on its size. A DistantLight's value is already an
-irradiance and a DomeLight's a radiance per direction: normalize leaves both unchanged.
+that its emitted power no longer depends on its size. A DistantLight's radiance fills its cone of
+`inputs:angle` (degrees): its irradiance on a surface facing it is radiance · 2π(1 − cos(angle/2)),
+or the radiance itself with normalize on or an angle of 0 (a delta light), as Storm draws it. A
+DomeLight's value is a radiance per direction: normalize leaves it unchanged.
 """
 
 from __future__ import annotations
@@ -48,6 +50,11 @@ def _radiance(light: UsdLux.LightAPI, time) -> np.ndarray:
     intensity = light.GetIntensityAttr().Get(time)
     exposure = light.GetExposureAttr().Get(time)
     return color * intensity * 2.0**exposure
+
+
+def cone_solid_angle(angle_deg: float) -> float:
+    """Solid angle (sr) of a cone of angular diameter `angle_deg`: 2π(1 − cos(angle/2))."""
+    return 2.0 * math.pi * (1.0 - math.cos(math.radians(angle_deg) / 2.0))
 
 
 def _rotation(world: np.ndarray) -> np.ndarray:
@@ -114,6 +121,8 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
     else:
         light.angle = float(UsdLux.DistantLight(prim).GetAngleAttr().Get(time))
         area = 1.0
+        if not normalize and light.angle > 0:
+            radiance = radiance * cone_solid_angle(light.angle)  # -> irradiance
     if normalize and area > 0:
         radiance = radiance / area
     light.radiance = tuple(float(c) for c in radiance)

@@ -416,6 +416,7 @@ def build_reflections_showcase(out: Path) -> None:
         "sunDiscRadiusDegrees": SUN_DISC_RADIUS_DEG})
     sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
     sun.CreateIntensityAttr(3.0)
+    sun.CreateNormalizeAttr(True)  # irradiance 3, whatever the disc's angle
     sun.CreateColorAttr(Gf.Vec3f(1.0, 0.95, 0.85))
     sun.CreateAngleAttr(2.0 * SUN_DISC_RADIUS_DEG)
     sun.AddRotateXYZOp().Set(aim_rotation_xyz(sun_direction()))  # light travels along −Z = −sunDirection
@@ -603,6 +604,7 @@ def build_stress(out: Path) -> None:
     dome.CreateIntensityAttr(0.8)
     sun = UsdLux.DistantLight.Define(stage, "/World/Sun")
     sun.CreateIntensityAttr(2.0)
+    sun.CreateNormalizeAttr(True)  # irradiance 2
     sun.AddRotateXYZOp().Set(aim_rotation_xyz((0.4, 0.8, 0.45)))
     define_camera(stage, "/World/Camera", eye=(3.0, 9.5, 3.5), target=STRESS_PROBE_POSITION, focal_length=16.0)
     stage.GetRootLayer().Save()
