@@ -10,6 +10,7 @@ import numpy as np
 from .scene.types import Camera
 
 DEFAULT_FOV_X_DEG = 54.4  # a 35 mm lens on a 36 mm aperture
+DEFAULT_SIZE = (1280, 720)
 
 
 @dataclass
@@ -25,21 +26,46 @@ class ViewSetup:
         return (self.projection.astype(np.float64) @ self.view.astype(np.float64)).astype(np.float32)
 
 
-def camera_view(camera: Camera, width: int, height: int) -> ViewSetup:
-    """USD camera model: the horizontal aperture fits the image width, so
-    tan(fov_x / 2) = aperture_h / (2 focal) and tan(fov_y / 2) = tan(fov_x / 2) * height / width;
+def frame_size(camera: Camera, width: int | None, height: int | None) -> tuple[int, int]:
+    """SPEC §2: the image size as given; with only one side, the other from the camera's aspect
+    A_h / A_v; with neither, DEFAULT_SIZE."""
+    if width is None and height is None:
+        return DEFAULT_SIZE
+    aspect = camera.horizontal_aperture / camera.vertical_aperture
+    if height is None:
+        return width, max(1, round(width / aspect))
+    if width is None:
+        return max(1, round(height * aspect)), height
+    return width, height
+
+
+def conformed_aperture(camera: Camera, aspect: float, conform: str) -> float:
+    """The horizontal aperture an image of `aspect` = W / H shows, by CameraUtil's conform policies:
+    `horizontal` keeps A_h, `vertical` keeps A_v (A_h' = A_v * aspect), `fit` shows the whole
+    aperture (vertical when the image is wider than A_h / A_v), `crop` fills the image with it
+    (vertical when the image is narrower). Equal aspects keep A_h."""
+    camera_aspect = camera.horizontal_aperture / camera.vertical_aperture
+    if conform == "vertical" or (conform == "fit" and aspect > camera_aspect) or (conform == "crop" and aspect < camera_aspect):
+        return camera.vertical_aperture * aspect
+    return camera.horizontal_aperture
+
+
+def camera_view(camera: Camera, width: int, height: int, conform: str = "fit") -> ViewSetup:
+    """USD camera model: the conformed horizontal aperture A (conformed_aperture) fits the image
+    width, so tan(fov_x / 2) = A / (2 focal) and tan(fov_y / 2) = tan(fov_x / 2) * height / width;
     apertures and offsets share units (tenths of a scene unit for orthographic extents)."""
     world = np.asarray(camera.world, np.float64)
     view = np.linalg.inv(world)
     aspect = width / height
     near, far = float(camera.near), float(camera.far)
-    half_w_over_focal = camera.horizontal_aperture / (2.0 * camera.focal_length)
-    # offsets shift the image centre: in NDC, 2 * offset / aperture (horizontal aperture for both axes after fit)
-    shift_x = 2.0 * camera.horizontal_offset / camera.horizontal_aperture
-    shift_y = 2.0 * camera.vertical_offset / (camera.horizontal_aperture / aspect)
+    aperture = conformed_aperture(camera, aspect, conform)
+    half_w_over_focal = aperture / (2.0 * camera.focal_length)
+    # offsets shift the image centre: in NDC, 2 * offset / aperture (the conformed apertures A and A / aspect)
+    shift_x = 2.0 * camera.horizontal_offset / aperture
+    shift_y = 2.0 * camera.vertical_offset / (aperture / aspect)
     projection = np.zeros((4, 4), np.float64)
     if camera.projection == "orthographic":
-        half_width = camera.horizontal_aperture * 0.1 / 2.0
+        half_width = aperture * 0.1 / 2.0
         half_height = half_width / aspect
         projection[0, 0] = 1.0 / half_width
         projection[1, 1] = 1.0 / half_height

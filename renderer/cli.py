@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from .errors import BadOption, RenderError
-from .options import (BAKE_FORMATS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, REFLECTION_MODES,
+from .options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, REFLECTION_MODES,
                       STRATEGIES, TONEMAPS, BakeOptions, RenderOptions)
 
 EXIT_USAGE = 2
@@ -57,6 +57,8 @@ def add_scene_options(parser: argparse.ArgumentParser) -> None:
     """The options every command takes (SPEC §5)."""
     parser.add_argument("--fallback-light", choices=FALLBACK_LIGHTS, default="auto",
                         help="light a stage that has no light with a camera light and a neutral environment (auto)")
+    parser.add_argument("--conform", choices=CONFORMS, default="fit",
+                        help="how the camera's aperture meets the image's aspect (CameraUtil's policies; fit shows all of it)")
 
 
 def build_parser() -> OneLineParser:
@@ -67,8 +69,8 @@ def build_parser() -> OneLineParser:
     render.add_argument("scene")
     render.add_argument("--time", help="a time code, or A:B:STEP for a sequence (with --out pattern_%%04d.exr)")
     render.add_argument("--camera")
-    render.add_argument("--width", type=int, default=1280)
-    render.add_argument("--height", type=int, default=720)
+    render.add_argument("--width", type=int, help="default 1280, or from --height and the camera's aspect")
+    render.add_argument("--height", type=int, help="default 720, or from --width and the camera's aspect")
     render.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
     render.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
     render.add_argument("--bounces", type=int, default=1)
@@ -118,8 +120,8 @@ def build_parser() -> OneLineParser:
                             "$RAY_AUTH_TOKEN_PATH, ~/.ray/auth_token)")
     batch.add_argument("--workers", type=int, help="local worker processes (default 1) or Ray actors (default one per GPU, else per CPU)")
     batch.add_argument("--max-chunk", type=int, help="at most this many items per chunk")
-    batch.add_argument("--width", type=int, default=1280)
-    batch.add_argument("--height", type=int, default=720)
+    batch.add_argument("--width", type=int, help="default 1280, or from --height and the camera's aspect")
+    batch.add_argument("--height", type=int, help="default 720, or from --width and the camera's aspect")
     batch.add_argument("--camera")
     batch.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
     batch.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
@@ -150,7 +152,7 @@ def render_options(args) -> RenderOptions:
     return RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
                          lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
                          strategy=args.strategy, exposure=args.exposure, tonemap=args.tonemap, debug=args.debug,
-                         fallback_light=args.fallback_light).validate()
+                         fallback_light=args.fallback_light, conform=args.conform).validate()
 
 
 def write_frame(path: str, result, options: RenderOptions, scene: str) -> float:
@@ -215,7 +217,8 @@ def command_bake(args) -> None:
 
     scene = scene_file(args.scene)
     render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces,
-                           exposure=args.exposure, tonemap=args.tonemap, fallback_light=args.fallback_light)
+                           exposure=args.exposure, tonemap=args.tonemap, fallback_light=args.fallback_light,
+                           conform=args.conform)
     options = BakeOptions(probe=args.probe, position=parse_position(args.position) if args.position else None,
                           time=None if args.time is None else parse_number(args.time, "--time"), size=args.size,
                           layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
@@ -246,7 +249,7 @@ def command_batch(args) -> None:
     times = parse_time_range(args.time)
     render = RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
                            lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
-                           strategy=args.strategy, fallback_light=args.fallback_light).validate()
+                           strategy=args.strategy, fallback_light=args.fallback_light, conform=args.conform).validate()
     if args.probe:
         bake = BakeOptions(probe=args.probe[0], size=args.size, layout=args.layout, strategy=args.strategy,
                            render=render).validate()

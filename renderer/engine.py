@@ -15,7 +15,7 @@ from typing import Iterator
 import moderngl
 import numpy as np
 
-from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, pixels_per_unit
+from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, frame_size, pixels_per_unit
 from .cubemap.capture import (STRATEGIES, CaptureDraw, CubeCapture, at_detail, draw_order, is_transparent,
                               measure_strategies, set_draw_state, strategy_targets)
 from .cubemap.detail import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
@@ -262,7 +262,8 @@ class RenderEngine:
             frame = loaded.stage.evaluate(time_code)
             loaded.gpu.sync(frame)
         camera = self._camera(frame, options.camera)
-        view = camera_view(camera, options.width, options.height)
+        width, height = frame_size(camera, options.width, options.height)
+        view = camera_view(camera, width, height, options.conform)
         frame = self._lit(loaded, frame, camera, options.fallback_light)
         strategy = self._strategy(loaded, frame, options)
         self._prepare_programs(loaded, frame, options, strategy)
@@ -273,11 +274,11 @@ class RenderEngine:
             if options.reflections in PROBE_MODES and frame.probes:
                 captured = self._capture_probes(loaded, frame, options, strategy, shadows)
         with timer.phase("shade"):
-            target = self._target(options.width, options.height, options.msaa)
+            target = self._target(width, height, options.msaa)
             self._shade(loaded, frame, view, options, shadows, target)
         with timer.phase("readback"):
             raw = target.resolved.read(alignment=1)
-            image = np.frombuffer(raw, np.float16).reshape(options.height, options.width, 4)[::-1].astype(np.float32)
+            image = np.frombuffer(raw, np.float16).reshape(height, width, 4)[::-1].astype(np.float32)
         gpu_ms = timer.finish()
         phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in ("load", "animate", "capture", "shade", "readback")}
         phases["encode"] = 0.0

@@ -15,7 +15,8 @@ TONEMAPS = ("none", "aces", "reinhard")
 DEBUG_VIEWS = ("boxes", "weights", "coverage")
 LAYOUTS = ("faces", "cube", "latlong", "cross")
 BAKE_FORMATS = ("exr", "png")
-FALLBACK_LIGHTS = ("auto", "none")  # SPEC §2: auto lights a stage that has no UsdLux light
+FALLBACK_LIGHTS = ("auto", "none")
+CONFORMS = ("fit", "crop", "horizontal", "vertical")  # CameraUtil's conform policies (SPEC §2)  # SPEC §2: auto lights a stage that has no UsdLux light
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
@@ -49,8 +50,8 @@ def check_time(value) -> float | None:
 class RenderOptions:
     time: float | None = None  # None: the stage's startTimeCode
     camera: str | None = None  # None: the first camera, or a default framing the bounds
-    width: int = 1280
-    height: int = 720
+    width: int | None = None  # None: from the height and the camera's aspect (neither: 1280 x 720)
+    height: int | None = None
     reflections: str = "parallax"
     lighting: str = "lights"
     bounces: int = 1
@@ -61,11 +62,14 @@ class RenderOptions:
     debug: str | None = None
     msaa: int = 4
     fallback_light: str = "auto"
+    conform: str = "fit"
 
     def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
         self.time = check_time(self.time)
-        _int_range("width", self.width, 1, max_side)
-        _int_range("height", self.height, 1, max_side)
+        for name in ("width", "height"):
+            if getattr(self, name) is not None:
+                _int_range(name, getattr(self, name), 1, max_side)
+        _choice("conform", self.conform, CONFORMS)
         _choice("reflections", self.reflections, REFLECTION_MODES)
         _choice("lighting", self.lighting, LIGHTING_MODES)
         _int_range("bounces", self.bounces, 1, MAX_BOUNCES)

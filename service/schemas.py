@@ -8,7 +8,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from renderer.options import (BAKE_FORMATS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, MAX_BOUNCES,
+from renderer.options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, MAX_BOUNCES,
                               REFLECTION_MODES, STRATEGIES, TONEMAPS)
 
 Reflections = Literal[REFLECTION_MODES]
@@ -21,6 +21,8 @@ BakeFormat = Literal[BAKE_FORMATS]
 FrameFormat = Literal["png", "exr"]
 FaceName = Literal["px", "nx", "py", "ny", "pz", "nz"]
 FallbackLight = Literal[FALLBACK_LIGHTS]
+Conform = Literal[CONFORMS]
+CONFORM_HELP = "how the camera's aperture meets the image's aspect: fit shows all of it (CameraUtil's policies)"
 FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neutral environment; none: unlit"
 
 
@@ -31,8 +33,10 @@ class RenderParameters(BaseModel):
 
     time: float | None = Field(None, description="time code; default the stage's startTimeCode", examples=[12.0])
     camera: str | None = Field(None, description="camera prim path; default the first camera", examples=["/World/Camera"])
-    width: int = Field(1280, ge=1, description="pixels (the server's max_width applies: 413 above it)")
-    height: int = Field(720, ge=1, description="pixels (the server's max_height applies: 413 above it)")
+    width: int | None = Field(None, ge=1, description="pixels (the server's max_width applies: 413 above it); "
+                                                     "default 1280, or from the height and the camera's aspect")
+    height: int | None = Field(None, ge=1, description="pixels (the server's max_height applies: 413 above it); "
+                                                      "default 720, or from the width and the camera's aspect")
     reflections: Reflections = "parallax"
     lighting: Lighting = "lights"
     bounces: int = Field(1, ge=1, le=MAX_BOUNCES, description="probe capture rounds before the frame")
@@ -42,6 +46,7 @@ class RenderParameters(BaseModel):
     tonemap: Tonemap = Field("aces", description="PNG only; EXR is linear radiance")
     debug: DebugView | None = Field(None, description="a debug view instead of the shaded frame")
     fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
+    conform: Conform = Field("fit", description=CONFORM_HELP)
 
 
 class RenderRequest(RenderParameters):
@@ -77,6 +82,7 @@ class BakeRequest(BaseModel):
     lighting: Lighting = "lights"
     bounces: int = Field(1, ge=1, le=MAX_BOUNCES)
     fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
+    conform: Conform = Field("fit", description="the camera a frame would use, for the fallback camera light")
 
 
 # ---- responses -----------------------------------------------------------------------------------

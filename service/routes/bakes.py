@@ -33,7 +33,7 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
         raise ApiError(400, f"bounces must be between 1 and {settings.max_bounces} on this server (got {body.bounces})",
                        code="bad_option")
     render = RenderOptions(reflections=body.reflections, lighting=body.lighting, bounces=body.bounces,
-                           fallback_light=body.fallback_light)
+                           fallback_light=body.fallback_light, conform=body.conform)
     options = BakeOptions(probe=body.probe, position=tuple(body.position) if body.position is not None else None,
                           time=body.time, size=body.size, layout=body.layout, format=body.format, mips=body.mips,
                           strategy=body.strategy, float32=body.float32, render=render)

@@ -30,7 +30,7 @@ FRAME_ERRORS = error_responses(400, 401, 404, 413, 422, 429, 503, 504)
 
 def render_options(params: RenderParameters, settings: Settings) -> RenderOptions:
     """Request fields → validated RenderOptions, with the server's limits: 413 for sizes over them."""
-    if params.width > settings.max_width or params.height > settings.max_height:
+    if (params.width or 0) > settings.max_width or (params.height or 0) > settings.max_height:
         raise ApiError(413, f"image {params.width}×{params.height} is larger than the limit "
                             f"{settings.max_width}×{settings.max_height}")
     if params.probe_size is not None and params.probe_size > settings.max_probe_size:

@@ -111,7 +111,8 @@ async def job_plan(body: JobRequest, services, request_id: str) -> dict:
                             f"more than the limit of {settings.jobs_max_items}")
     template = BakeRequest(scene=body.scene, probe=chosen[0], size=body.size, layout=body.layout, format=body.format,
                            mips=body.mips, strategy=body.strategy, float32=body.float32, reflections=body.reflections,
-                           lighting=body.lighting, bounces=body.bounces, fallback_light=body.fallback_light)
+                           lighting=body.lighting, bounces=body.bounces, fallback_light=body.fallback_light,
+                           conform=body.conform)
     bake = bake_options(template, settings)
     return make_plan("bakes", info.id, times, bake.render, bake, chosen)
 
