@@ -1,0 +1,65 @@
+"""Every entry that ../shared/usd-corpus/README.md lists (real public USD assets, usdview's
+screenshots beside them) renders: not black, not one flat colour, wherever it draws anything."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer.errors import InvalidScene
+from renderer.options import RenderOptions
+
+CORPUS = Path(__file__).resolve().parents[1].parent / "shared" / "usd-corpus"
+SCENE_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+# entries usd-core itself refuses to open (the asset tests a value USD rejects): the field USD names
+UNREADABLE_BY_USD = {
+    "test_assets/foundation/stage_configuration/framesPerSecond/framesPerSecond_-1.usda": "framesPerSecond",
+    "test_assets/foundation/stage_configuration/framesPerSecond/framesPerSecond_0.usda": "framesPerSecond",
+}
+
+
+def corpus_entries() -> list[str]:
+    """The entry files of the README's table, relative to CORPUS: a path ending in `…` stands for
+    every scene file under that folder (layers named `_*` are parts of others), `.usdz` after a
+    path for the same path as usdz, and a relative name for a file beside (or above) the row's first."""
+    entries = []
+    for line in (CORPUS / "README.md").read_text().splitlines():
+        if not line.startswith("| `"):
+            continue
+        first = None
+        for name in re.findall(r"`([^`]+)`", line.split("|")[1]):
+            if name.startswith("."):
+                entries.append(str(Path(entries[-1]).with_suffix(name)))
+            elif name.endswith("…"):
+                folder = CORPUS / name.rstrip("…/")
+                entries += [str(p.relative_to(CORPUS)) for p in sorted(folder.rglob("*"))
+                            if p.suffix in SCENE_SUFFIXES and not p.name.startswith("_")]
+            elif first is None:
+                first = Path(name)
+                entries.append(name)
+            else:
+                beside = next(folder / name for folder in first.parents if (CORPUS / folder / name).exists())
+                entries.append(str(beside))
+    return entries
+
+
+pytestmark = [pytest.mark.gl,
+              pytest.mark.skipif(not CORPUS.is_dir(), reason=f"no USD corpus at {CORPUS}")]
+
+
+@pytest.mark.parametrize("entry", corpus_entries() if CORPUS.is_dir() else [])
+def test_corpus_entry_is_neither_black_nor_flat(engine, entry):
+    scene = str(CORPUS / entry)
+    if entry in UNREADABLE_BY_USD:
+        with pytest.raises(InvalidScene, match=UNREADABLE_BY_USD[entry]):
+            engine.render(scene, RenderOptions(width=160, height=90))
+        return
+    result = engine.render(scene, RenderOptions(width=160, height=90, reflections="none", msaa=1))
+    engine.evict(scene)
+    rgb = result.image[..., :3]
+    assert rgb.max() > 0.0, f"{entry} is black"
+    if result.stats["triangles"]:
+        assert np.ptp(rgb) > 1e-3, f"{entry} is one flat colour {rgb[0, 0]}"
