@@ -34,10 +34,11 @@ def read_probe_levels(probes: ProbeSystem, path: str, sky_filtered: CubeTarget |
 
 
 def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptions, probe: ProbeDef, frame: SceneFrame,
-                     scene_path: Path, size: int, stage_up_axis: str, strategy: str, timer: PhaseTimer,
+                     scene_path: Path, size: int, stage_up_axis: str, used: dict, timer: PhaseTimer,
                      gl_renderer: str) -> dict:
     """Write the layout's files (the encode phase of `timer`) and manifest.json into `out_dir`,
-    positions and boxes in stage coordinates; returns the manifest."""
+    positions and boxes in stage coordinates; returns the manifest. `used`: what the bake chose where
+    the options left it open (`strategy_used`, `fallback_light_used`), recorded beside the options."""
     render = options.render
     pixel_type = "float" if options.float32 else "half"
     stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))
@@ -59,6 +60,6 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
         box_transform=(stage_from_world @ np.asarray(probe.world, np.float64)).T.ravel(),
         stage_up_axis=stage_up_axis, mip_count=len(levels),
         phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items()},
-        options={**options.as_dict(), "strategy_used": strategy}, provenance_info=prov)
+        options={**options.as_dict(), **used}, provenance_info=prov)
     write_manifest(out_dir, manifest)
     return manifest

@@ -16,7 +16,7 @@ import moderngl
 import numpy as np
 
 from .bake import read_probe_levels, write_probe_bake
-from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, pixels_per_unit
+from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, frame_size, pixels_per_unit
 from .capture.cube import CaptureDraw, CubeCapture, measure_strategies, strategy_targets
 from .capture.prefilter import Prefilter
 from .culling.lod import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
@@ -35,6 +35,7 @@ from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes.selection import is_rough, probes_needing_mips, shading_probes
 from .probes.system import ProbeSystem
+from .scene.lights import FALLBACK_SKY, camera_light
 from .shading.draws import at_detail, draw_order, is_transparent, set_draw_state
 from .shading.environment import DummyTextures, Environment, ShadowInfo
 from .shading.lights import LightLayout, pack_lights
@@ -61,19 +62,30 @@ class LoadedScene:
     stage: StageScene
     mtime: float
     gpu: GpuScene
-    sky: SkyEnvironment
+    own_sky: SkyEnvironment  # the stage's DomeLight (black without one)
     probes: ProbeSystem
     auto_strategy: str | None = None
     auto_timings: dict = field(default_factory=dict)
     frame_index: int = 0
+    fallback_sky: SkyEnvironment | None = None  # SPEC §2's neutral environment, made when first used
+    fallback: bool = False  # whether the frame being rendered uses the fallback lights
+
+    @property
+    def sky(self) -> SkyEnvironment:
+        return self.fallback_sky if self.fallback else self.own_sky
+
+    @property
+    def skies(self) -> list[SkyEnvironment]:
+        return [self.own_sky] + ([self.fallback_sky] if self.fallback_sky is not None else [])
 
     @property
     def nbytes(self) -> int:
-        return self.gpu.nbytes + self.sky.nbytes + sum(p.nbytes for p in self.probes.probes.values())
+        return self.gpu.nbytes + sum(s.nbytes for s in self.skies) + sum(p.nbytes for p in self.probes.probes.values())
 
     def release(self) -> None:
         self.probes.release()
-        self.sky.release()
+        for sky in self.skies:
+            sky.release()
         self.gpu.release()
 
 
@@ -157,7 +169,7 @@ class RenderEngine:
                            max_triangles=self.max_triangles)
         first = stage.evaluate(None)
         sky = SkyEnvironment(self.ctx, first.sky, self.sky_programs)
-        probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.base.read_faces())
+        probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.faces)
         loaded = LoadedScene(stage, mtime, GpuScene(self.ctx), sky, probes)
         self.scenes[path] = loaded
         if first.probes:
@@ -168,8 +180,8 @@ class RenderEngine:
         return loaded
 
     @on_own_context
-    def info(self, scene_path: str, asset_root: str | None = None) -> dict:
-        return self.load(scene_path, asset_root).stage.info()
+    def info(self, scene_path: str, asset_root: str | None = None, fallback_light: str = "auto") -> dict:
+        return self.load(scene_path, asset_root).stage.info(fallback_light)
 
     @on_own_context
     def evict(self, scene_path: str) -> None:
@@ -209,7 +221,9 @@ class RenderEngine:
             frame = loaded.stage.evaluate(time_code)
             loaded.gpu.sync(frame)
         camera = self._camera(frame, options.camera)
-        view = camera_view(camera, options.width, options.height)
+        width, height = frame_size(camera, options.width, options.height)
+        view = camera_view(camera, width, height, options.conform)
+        frame = self._lit(loaded, frame, camera, options.fallback_light)
         strategy = self._strategy(loaded, frame, options)
         self._prepare_programs(loaded, frame, options, strategy)
         self._prefilter_sky_if_needed(loaded, frame, options.reflections)
@@ -219,11 +233,11 @@ class RenderEngine:
             if options.reflections in PROBE_MODES and frame.probes:
                 captured = self._capture_probes(loaded, frame, options, strategy, shadows)
         with timer.phase("shade"):
-            target = self._target(options.width, options.height, options.msaa)
+            target = self._target(width, height, options.msaa)
             self._shade(loaded, frame, view, options, shadows, target)
         with timer.phase("readback"):
             raw = target.resolved.read(alignment=1)
-            image = np.frombuffer(raw, np.float16).reshape(options.height, options.width, 4)[::-1].astype(np.float32)
+            image = np.frombuffer(raw, np.float16).reshape(height, width, 4)[::-1].astype(np.float32)
         gpu_ms = timer.finish()
         phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in RENDER_PHASES}
         stats = {
@@ -238,6 +252,7 @@ class RenderEngine:
             "time": frame.time,
             "time_held": frame.time_held,
             "camera": camera.path,
+            "fallback_light": loaded.fallback,
             "triangles": frame.triangle_count,
             "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
             # GPU memory the textures and buffers need, bytes: probes (colour + depth cubes, mips)
@@ -246,6 +261,18 @@ class RenderEngine:
         }
         self.forward.trim()  # between frames: no pass holds a program
         return FrameResult(image=image, stats=stats, frame=frame)
+
+    def _lit(self, loaded: LoadedScene, frame: SceneFrame, camera, fallback_light: str) -> SceneFrame:
+        """The frame with SPEC §2's fallback lights (a camera light along `camera`'s view and the
+        neutral environment) when the stage has no light and `fallback_light` is auto; the sky
+        that frames, captures and bakes of the scene use follows."""
+        loaded.fallback = loaded.stage.uses_fallback_light(fallback_light)
+        if loaded.fallback and loaded.fallback_sky is None:
+            loaded.fallback_sky = SkyEnvironment(self.ctx, FALLBACK_SKY, self.sky_programs)
+        loaded.probes.sky_faces = loaded.sky.faces
+        if not loaded.fallback:
+            return frame
+        return replace(frame, lights=[camera_light(camera.world)], sky=FALLBACK_SKY)
 
     def _prefilter_sky_if_needed(self, loaded: LoadedScene, frame: SceneFrame, reflections: str, force: bool = False) -> None:
         """The sky's GGX mip chain, built once per scene, when a rough surface reflects the sky (or
@@ -347,7 +374,7 @@ class RenderEngine:
         if not frame.items:
             return None, []
         lights = list(enumerate(frame.lights[:MAX_LIGHTS]))
-        distant = next((k for k, light in lights if light.type == "distant"), None)
+        distant = next((k for k, light in lights if light.type == "distant" and light.shadow), None)
         return distant, [k for k, light in lights if light.type == "sphere"][:MAX_POINT_SHADOWS]
 
     def _shadows(self, frame: SceneFrame, loaded: LoadedScene, strategy: str) -> FrameShadows:
@@ -441,6 +468,8 @@ class RenderEngine:
         with timer.phase("animate"):
             frame = loaded.stage.evaluate(options.time)
             loaded.gpu.sync(frame)
+        camera = self._camera(frame, render.camera)
+        frame = self._lit(loaded, frame, camera, render.fallback_light)
         probe = self._bake_probe(frame, options)
         strategy = self._strategy(loaded, frame, render)
         size = options.size or (probe.resolution if options.probe is not None else 256)
@@ -457,8 +486,9 @@ class RenderEngine:
                                  mips_also={probe.path} if options.mips else ())
         with timer.phase("readback"):
             levels = read_probe_levels(loaded.probes, probe.path, loaded.sky.filtered, options.mips)
+        used = {"strategy_used": strategy, "fallback_light_used": loaded.fallback}
         manifest = write_probe_bake(Path(out_dir), levels, options, probe, frame, Path(scene_path), size,
-                                    loaded.stage.up_axis, strategy, timer, self.gl_renderer)
+                                    loaded.stage.up_axis, used, timer, self.gl_renderer)
         if options.probe is None:
             loaded.probes.forget(probe.path)
         self.forward.trim()

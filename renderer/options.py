@@ -16,6 +16,8 @@ TONEMAPS = ("none", "aces", "reinhard")
 DEBUG_VIEWS = ("boxes", "weights", "coverage")
 LAYOUTS = ("faces", "cube", "latlong", "cross")
 BAKE_FORMATS = ("exr", "png")
+FALLBACK_LIGHTS = ("auto", "none")
+CONFORMS = ("fit", "crop", "horizontal", "vertical")  # CameraUtil's conform policies (SPEC §2)  # SPEC §2: auto lights a stage that has no UsdLux light
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
@@ -49,8 +51,8 @@ def check_time(value) -> float | None:
 class RenderOptions:
     time: float | None = None  # None: the stage's startTimeCode
     camera: str | None = None  # None: the first camera, or a default framing the bounds
-    width: int = 1280
-    height: int = 720
+    width: int | None = None  # None: from the height and the camera's aspect (neither: 1280 x 720)
+    height: int | None = None
     reflections: str = "parallax"
     lighting: str = "lights"
     bounces: int = 1
@@ -60,11 +62,15 @@ class RenderOptions:
     tonemap: str = "aces"
     debug: str | None = None
     msaa: int = 4
+    fallback_light: str = "auto"
+    conform: str = "fit"
 
     def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
         self.time = check_time(self.time)
-        _int_range("width", self.width, 1, max_side)
-        _int_range("height", self.height, 1, max_side)
+        for name in ("width", "height"):
+            if getattr(self, name) is not None:
+                _int_range(name, getattr(self, name), 1, max_side)
+        _choice("conform", self.conform, CONFORMS)
         _choice("reflections", self.reflections, REFLECTION_MODES)
         _choice("lighting", self.lighting, LIGHTING_MODES)
         _int_range("bounces", self.bounces, 1, MAX_BOUNCES)
@@ -78,6 +84,7 @@ class RenderOptions:
         _choice("tonemap", self.tonemap, TONEMAPS)
         if self.debug is not None:
             _choice("debug", self.debug, DEBUG_VIEWS)
+        _choice("fallback_light", self.fallback_light, FALLBACK_LIGHTS)
         if self.msaa not in (1, 2, 4, 8):
             raise BadOption(f"msaa must be 1, 2, 4 or 8 (got {self.msaa!r})")
         return self
@@ -122,5 +129,5 @@ class BakeOptions:
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        d["render"] = {k: d["render"][k] for k in ("reflections", "lighting", "bounces")}
+        d["render"] = {k: d["render"][k] for k in ("reflections", "lighting", "bounces", "fallback_light")}
         return d

@@ -2,8 +2,10 @@
 
 Units: radiance = color · intensity · 2^exposure. With `inputs:normalize` on, a SphereLight's
 radiance is divided by its world surface area 4πr² and a RectLight's by its world area w·h, so
-that its emitted power no longer depends on its size. A DistantLight's value is already an
-irradiance and a DomeLight's a radiance per direction: normalize leaves both unchanged.
+that its emitted power no longer depends on its size. A DistantLight's radiance fills its cone of
+`inputs:angle` (degrees): its irradiance on a surface facing it is radiance · 2π(1 − cos(angle/2)),
+or the radiance itself with normalize on or an angle of 0 (a delta light), as Storm draws it. A
+DomeLight's value is a radiance per direction: normalize leaves it unchanged.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from .xform import axis_scales, transform_direction, transform_points
 
 LIGHT_TYPES = {"DistantLight": "distant", "SphereLight": "sphere", "RectLight": "rect", "DomeLight": "dome", "DomeLight_1": "dome"}
 
+# SPEC §2 fallback lighting of a stage with no UsdLux light: a uniform environment of radiance 0.25
+FALLBACK_SKY = Sky(path="<fallback environment>", radiance=(0.25, 0.25, 0.25))
+
 # lat-long texture pole +Y -> dome-local +Z, for a DomeLight_1 whose pole axis is Z: rotation of +90° about X
 _POLE_Y_TO_Z = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=np.float64)
 
@@ -32,11 +37,24 @@ def is_light(prim: Usd.Prim) -> bool:
     return prim.HasAPI(UsdLux.LightAPI)
 
 
+def camera_light(camera_world: np.ndarray) -> Light:
+    """SPEC §2 fallback camera light: a DistantLight along the camera's view direction (its -Z),
+    irradiance 1 on a surface facing it, casting no shadow."""
+    direction = transform_direction(camera_world, (0.0, 0.0, -1.0))
+    return Light(path="<camera light>", type="distant", radiance=(1.0, 1.0, 1.0),
+                 direction=tuple(float(c) for c in direction), angle=0.0, shadow=False)
+
+
 def _radiance(light: UsdLux.LightAPI, time) -> np.ndarray:
     color = np.asarray(light.GetColorAttr().Get(time), dtype=np.float64)
     intensity = light.GetIntensityAttr().Get(time)
     exposure = light.GetExposureAttr().Get(time)
     return color * intensity * 2.0**exposure
+
+
+def cone_solid_angle(angle_deg: float) -> float:
+    """Solid angle (sr) of a cone of angular diameter `angle_deg`: 2π(1 − cos(angle/2))."""
+    return 2.0 * math.pi * (1.0 - math.cos(math.radians(angle_deg) / 2.0))
 
 
 def _rotation(world: np.ndarray) -> np.ndarray:
@@ -103,6 +121,8 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
     else:
         light.angle = float(UsdLux.DistantLight(prim).GetAngleAttr().Get(time))
         area = 1.0
+        if not normalize and light.angle > 0:
+            radiance = radiance * cone_solid_angle(light.angle)  # -> irradiance
     if normalize and area > 0:
         radiance = radiance / area
     light.radiance = tuple(float(c) for c in radiance)
