@@ -72,6 +72,15 @@ vec3 boxProjectedDirection(int i, vec3 P, vec3 R) {
     return hitWorld - u_probePosition[i];
 }
 
+// The direction probe i is read along: R' in `parallax`, R itself in `probes`.
+vec3 probeLookupDirection(int i, vec3 P, vec3 R) {
+#if REFLECTION_MODE == REFLECTION_PARALLAX
+    return boxProjectedDirection(i, P, R);
+#else
+    return R;
+#endif
+}
+
 vec4 sampleProbe(int i, vec3 dir, float roughness) {
     float lod = roughness * (u_probeLevels[i] - 1.0);
     return textureLod(u_probeCube[i], dir, lod);  // i: a constant once the probe loops unroll
@@ -90,11 +99,7 @@ vec3 evaluateReflection(vec3 P, vec3 R, float roughness) {
     vec3 result = sky * skyWeight;
     if (!u_probeSpecular) return result;
     for (int i = 0; i < PROBE_COUNT; ++i) {
-#if REFLECTION_MODE == REFLECTION_PARALLAX
-        vec3 dir = boxProjectedDirection(i, P, R);
-#else
-        vec3 dir = R;
-#endif
+        vec3 dir = probeLookupDirection(i, P, R);
         vec4 probe = sampleProbe(i, dir, roughness);
         if (weights[i] > 0.0) result += weights[i] * (probe.rgb + sky * (1.0 - probe.a));
     }
@@ -137,11 +142,7 @@ vec3 debugProbeCoverage(vec3 P, vec3 R) {
     probeWeights(P, weights);
     float coverage = 0.0;
     for (int i = 0; i < PROBE_COUNT; ++i) {
-#if REFLECTION_MODE == REFLECTION_PARALLAX
-        vec3 dir = boxProjectedDirection(i, P, R);
-#else
-        vec3 dir = R;
-#endif
+        vec3 dir = probeLookupDirection(i, P, R);
         coverage += weights[i] * sampleProbe(i, dir, 0.0).a;
     }
     return vec3(coverage);
