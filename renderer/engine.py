@@ -12,34 +12,32 @@ from importlib import resources
 from pathlib import Path
 from typing import Iterator
 
-import moderngl
 import numpy as np
 
 from .bake import read_probe_levels, write_probe_bake
-from .camera import ViewSetup, boxes_in_view, camera_view, default_camera, frame_size, pixels_per_unit
+from .camera import camera_view, default_camera, frame_size
 from .capture.cube import CaptureDraw, CubeCapture, measure_strategies, strategy_targets
 from .capture.prefilter import Prefilter
-from .culling.lod import FRAME_MIN_SEGMENTS, MAX_SAGITTA_TEXELS
+from .culling.lod import MAX_SAGITTA_TEXELS
 from .culling.shading_rate import may_shade_per_vertex
 from .errors import NotFound
-from .gl.context import Submission, check_gl, collect_garbage, count_live_gl_objects, create_gl_context
-from .gl.framebuffer import CubeTarget, leave_framebuffers
+from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
+from .gl.framebuffer import CubeTarget
 from .gl.timing import RENDER_PHASES, PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
 from .options import CAPTURE_STRATEGIES, PROBE_MODES, BakeOptions, RenderOptions
-from .passes.debug import ProbeBoxesPass
-from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS, CaptureTarget, DebugView
-from .gl.uniforms import gl_matrix
+from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
+from .passes.frame import FramePass
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes.selection import is_rough, probes_needing_mips, shading_probes
 from .probes.system import ProbeSystem
 from .scene.lights import FALLBACK_SKY, camera_light
-from .shading.draws import at_detail, draw_order, is_transparent, set_draw_state
+from .shading.draws import draw_order
 from .shading.environment import DummyTextures, Environment, ShadowInfo
 from .shading.lights import LightLayout, pack_lights
-from .shading.programs import ForwardPass, ForwardPrograms, material_texture_mask
+from .shading.programs import ForwardPrograms, material_texture_mask
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
 
@@ -95,24 +93,6 @@ class FrameShadows:
     points: list[PointShadow] = field(default_factory=list)
 
 
-class FrameTarget:
-    """Multisampled RGBA16F colour + depth, resolved into a single-sample RGBA16F texture."""
-
-    def __init__(self, ctx: moderngl.Context, width: int, height: int, samples: int):
-        self.size = (width, height)
-        self.samples = samples
-        self.color = ctx.renderbuffer((width, height), 4, samples=samples, dtype="f2")
-        self.depth = ctx.depth_renderbuffer((width, height), samples=samples)
-        self.fbo = ctx.framebuffer([self.color], self.depth)
-        self.resolved = ctx.texture((width, height), 4, dtype="f2")
-        self.resolve_fbo = ctx.framebuffer([self.resolved])
-
-    def release(self) -> None:
-        leave_framebuffers(self.fbo.ctx, [self.fbo, self.resolve_fbo])
-        for obj in (self.fbo, self.resolve_fbo, self.color, self.depth, self.resolved):
-            obj.release()
-
-
 def on_own_context(method):
     """Make the engine's context current before an engine method runs: a process may hold several
     engines, and GL calls go to whichever context was made current last. The context stays
@@ -143,10 +123,9 @@ class RenderEngine:
         self.max_sagitta_pixels = MAX_SAGITTA_TEXELS  # frames' round gprims (culling/lod.py); 0: full detail
         self.shadow = DistantShadowPass(self.ctx)
         self.point_shadows = PointShadowPass(self.ctx, self.capture)
-        self.boxes = ProbeBoxesPass(self.ctx)
+        self.frame_pass = FramePass(self.ctx, self.forward, self.dummy)
         self.queries = QueryPool(self.ctx)
         self.scenes: OrderedDict[str, LoadedScene] = OrderedDict()
-        self._frame_target: FrameTarget | None = None
         check_gl(self.ctx, "engine start-up")
 
     # -- scenes ---------------------------------------------------------------------------------
@@ -233,11 +212,11 @@ class RenderEngine:
             if options.reflections in PROBE_MODES and frame.probes:
                 captured = self._capture_probes(loaded, frame, options, strategy, shadows)
         with timer.phase("shade"):
-            target = self._target(width, height, options.msaa)
-            self._shade(loaded, frame, view, options, shadows, target)
+            target = self.frame_pass.render(frame, view, width, height, options, loaded.gpu,
+                                            self._environment(loaded, frame, view.eye, shadows), loaded.sky,
+                                            loaded.probes.bindings_for, self.max_sagitta_pixels)
         with timer.phase("readback"):
-            raw = target.resolved.read(alignment=1)
-            image = np.frombuffer(raw, np.float16).reshape(height, width, 4)[::-1].astype(np.float32)
+            image = target.read()
         gpu_ms = timer.finish()
         phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in RENDER_PHASES}
         stats = {
@@ -297,10 +276,9 @@ class RenderEngine:
         lights = pack_lights(frame.lights, *self._shadowed_lights(frame)).layout
         definitions = frame.probes if probes is None else probes
         variants = self._program_variants(loaded, frame, options.reflections, definitions)
-        for (textures, probe_count), per_vertex in variants.items():
-            self.forward.get(CaptureTarget.FRAME, options.reflections, options.lighting, shader_debug_view(options), textures,
-                             lights, probe_count)
-            if options.reflections in PROBE_MODES:
+        self.frame_pass.prepare_programs(options, lights, variants)
+        if options.reflections in PROBE_MODES:
+            for (textures, probe_count), per_vertex in variants.items():
                 for mode in {"sky", options.reflections}:
                     self._prepare_capture_programs(strategy, mode, options.lighting, textures, lights, probe_count,
                                                    per_vertex)
@@ -405,54 +383,6 @@ class RenderEngine:
                           loaded.frame_index, need_sh=need_sh or options.lighting == "lights+probes",
                           mips_for=probes_needing_mips(frame.items, definitions) | set(mips_also))
 
-    def _target(self, width: int, height: int, samples: int) -> FrameTarget:
-        target = self._frame_target
-        if target is None or target.size != (width, height) or target.samples != samples:
-            if target is not None:
-                target.release()
-            self._frame_target = target = FrameTarget(self.ctx, width, height, samples)
-        return target
-
-    def _shade(self, loaded: LoadedScene, frame: SceneFrame, view: ViewSetup, options: RenderOptions,
-               shadows: FrameShadows | None, target: FrameTarget) -> None:
-        ctx = self.ctx
-        target.fbo.use()
-        ctx.viewport = (0, 0, *target.size)
-        target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.front_face = "ccw"
-        shading = ForwardPass(self.forward, self._environment(loaded, frame, view.eye, shadows), CaptureTarget.FRAME,
-                              options.reflections, options.lighting, shader_debug_view(options))
-        shading.set("u_viewProj", gl_matrix(view.view_projection))
-        use_probes = options.reflections in PROBE_MODES
-        in_view = boxes_in_view(view.view_projection, [i.world_bounds_min for i in frame.items],
-                                [i.world_bounds_max for i in frame.items]) if frame.items else []
-        draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key],
-                                        loaded.probes.bindings_for(item) if use_probes else [])
-                            for item, seen in zip(frame.items, in_view) if seen], view.eye)
-        draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, target.size[1], centres, radii),
-                          self.max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-        opaque = [d for d in draws if not is_transparent(d.item)]
-        submission = Submission()
-
-        def render(draw: CaptureDraw) -> None:
-            set_draw_state(ctx, draw.item)
-            program = shading.bind(draw.item, draw.geometry.has_colors, loaded.gpu.texture, self.dummy, draw.probes,
-                                   shadow_inset=draw.shadow_inset)
-            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
-            submission.submitted(draw.geometry.triangle_count)
-
-        for draw in opaque:
-            render(draw)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        loaded.sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
-        for draw in draws[len(opaque):]:
-            render(draw)
-        if options.debug == "boxes":
-            self.boxes.draw(frame.probes, view.view_projection)
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
-
     # -- bakes ----------------------------------------------------------------------------------
 
     @on_own_context
@@ -527,15 +457,9 @@ class RenderEngine:
         self.ctx.__enter__()
         for path in list(self.scenes):
             self.evict(path)
-        if self._frame_target is not None:
-            self._frame_target.release()
-        for owner in (self.point_shadows, self.capture, self.boxes, self.shadow, self.prefilter,
+        for owner in (self.frame_pass, self.point_shadows, self.capture, self.shadow, self.prefilter,
                       self.sky_programs, self.forward, self.dummy):
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()
 
-
-def shader_debug_view(options: RenderOptions) -> str | None:
-    """The debug view the forward shader draws (weights, coverage); boxes are drawn as lines."""
-    return options.debug if DebugView.of(options.debug) != DebugView.NONE else None
