@@ -16,17 +16,15 @@ import numpy as np
 
 from .bake import read_probe_levels, write_probe_bake
 from .camera import camera_view, default_camera, frame_size
-from .capture.cube import CaptureDraw, CubeCapture, measure_strategies, strategy_targets
+from .capture.cube import CubeCapture, program_variants
 from .capture.prefilter import Prefilter
 from .culling.lod import MAX_SAGITTA_TEXELS
-from .culling.shading_rate import may_shade_per_vertex
 from .errors import NotFound
+from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
-from .gl.framebuffer import CubeTarget
 from .gl.timing import RENDER_PHASES, PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
-from .options import CAPTURE_STRATEGIES, PROBE_MODES, BakeOptions, RenderOptions
-from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
+from .options import PROBE_MODES, BakeOptions, RenderOptions
 from .passes.frame import FramePass
 from .passes.point_shadow import PointShadow, PointShadowPass
 from .passes.shadow import DistantShadowPass
@@ -34,14 +32,13 @@ from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes.selection import is_rough, probes_needing_mips, shading_probes
 from .probes.system import ProbeSystem
 from .scene.lights import FALLBACK_SKY, camera_light
-from .shading.draws import draw_order
+from .shading.draws import CaptureDraw
 from .shading.environment import DummyTextures, Environment, ShadowInfo
-from .shading.lights import LightLayout, pack_lights
-from .shading.programs import ForwardPrograms, material_texture_mask
+from .shading.lights import pack_lights
+from .shading.programs import ForwardPrograms
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
 
-AUTO_MEASURE_FACE_SIZE = 64
 DEFAULT_SCENE_CACHE_BYTES = 2 << 30
 WARM_UP_SCENE = resources.files("renderer") / "scenes" / "warm_up.usda"  # a mirror sphere, floor, sun, sky
 
@@ -275,35 +272,13 @@ class RenderEngine:
         items (`probes`: the probe definitions, default the frame's), for its lights and shadows."""
         lights = pack_lights(frame.lights, *self._shadowed_lights(frame)).layout
         definitions = frame.probes if probes is None else probes
-        variants = self._program_variants(loaded, frame, options.reflections, definitions)
+        use_probes = options.reflections in PROBE_MODES
+        variants = program_variants(frame.items, loaded.gpu.texture,
+                                    (lambda item: len(shading_probes(item, definitions))) if use_probes else None)
         self.frame_pass.prepare_programs(options, lights, variants)
-        if options.reflections in PROBE_MODES:
-            for (textures, probe_count), per_vertex in variants.items():
-                for mode in {"sky", options.reflections}:
-                    self._prepare_capture_programs(strategy, mode, options.lighting, textures, lights, probe_count,
-                                                   per_vertex)
-
-    def _prepare_capture_programs(self, strategy: str, reflections: str, lighting: str, textures: int,
-                                  lights: LightLayout, probes: int, per_vertex: bool) -> None:
-        """A strategy's capture programs for one variant, at both shading rates when one of its
-        draws may be shaded per vertex (`per_vertex`, culling/shading_rate.py)."""
-        for program_target in strategy_targets(strategy):
-            for vertex_shading in {False, per_vertex}:
-                self.forward.get(program_target, reflections, lighting, textures=textures, lights=lights,
-                                 probes=probes, vertex_shading=vertex_shading)
-
-    @staticmethod
-    def _program_variants(loaded: LoadedScene, frame: SceneFrame, reflections: str,
-                          probes: list) -> dict[tuple[int, int], bool]:
-        """(material texture set, number of shading probes) of each of the frame's items, the
-        probes chosen among the definitions `probes` in the reflection modes that read them; each
-        with whether one of its items may be shaded per vertex in a capture."""
-        variants: dict[tuple[int, int], bool] = {}
-        for item in frame.items:
-            key = (material_texture_mask(item.material, loaded.gpu.texture),
-                   len(shading_probes(item, probes)) if reflections in PROBE_MODES else 0)
-            variants[key] = variants.get(key, False) or may_shade_per_vertex(item, key[0])
-        return variants
+        if use_probes:
+            for mode in {"sky", options.reflections}:
+                self.capture.prepare_programs(strategy, mode, options.lighting, lights, variants)
 
     def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
         if options.strategy != "auto":
@@ -313,31 +288,11 @@ class RenderEngine:
         return loaded.auto_strategy
 
     def _choose_auto_strategy(self, loaded: LoadedScene, frame: SceneFrame) -> None:
-        loaded.auto_timings = self._measure_strategies(loaded, frame)
-        loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.get)
-
-    def _measure_strategies(self, loaded: LoadedScene, frame: SceneFrame, lighting: str = "lights") -> dict[str, float]:
-        """Capture the scene around its first probe (or its centre) at a small face size with each
-        strategy, interleaved, and keep the medians (ms)."""
+        """`auto`: the strategy whose capture of the scene measured fastest (CubeCapture.measure)."""
         loaded.gpu.sync(frame)
-        position = frame.probes[0].position if frame.probes else 0.5 * (frame.bounds_min + frame.bounds_max)
-        target = CubeTarget(self.ctx, AUTO_MEASURE_FACE_SIZE, "auto-strategy")
-        env = self._environment(loaded, frame, position, None)
-        draws = draw_order([CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items], position)
-        lights = env.packed_lights().layout
-        for strategy in CAPTURE_STRATEGIES:
-            for (textures, _), per_vertex in self._program_variants(loaded, frame, "sky", []).items():
-                self._prepare_capture_programs(strategy, "sky", lighting, textures, lights, 0, per_vertex)
-
-        def run(strategy: str) -> None:
-            self.capture.capture(strategy, target, position, 0.05, 1000.0, draws, env, loaded.gpu.texture, "sky", lighting)
-            self.ctx.finish()
-
-        try:
-            run("multipass")  # warm caches before measuring
-            return measure_strategies(run)
-        finally:
-            target.release()
+        loaded.auto_timings = self.capture.measure(frame, loaded.gpu,
+                                                   lambda position: self._environment(loaded, frame, position, None))
+        loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.get)
 
     def _environment(self, loaded: LoadedScene, frame: SceneFrame, eye, shadows: FrameShadows | None) -> Environment:
         shadows = shadows or FrameShadows()

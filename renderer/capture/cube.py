@@ -14,7 +14,8 @@ cones), and submits the surviving runs of triangles as one indirect multi-draw p
 object and face in six passes). Round implicit gprims are drawn at the level of detail the
 capture cannot tell from the finest (culling/lod.py). `culling=False` runs the original single-pass
 scheme instead (every object to every face and, in `gs`, every triangle to all six faces), for
-benchmarks.
+benchmarks. CubeCapture compiles a strategy's programs for a frame's variants (program_variants)
+before the frame's clock runs, and measures the strategies for `auto`.
 
 The viewport is always a power of two (raster_fit): llvmpipe applies the viewport transform with
 fused multiply-adds in its JIT vertex path but unfused in its C path after a geometry shader, and
@@ -40,15 +41,19 @@ from ..gl.context import Submission
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix
+from ..gpu_scene import GpuScene
 from ..options import CAPTURE_STRATEGIES
-from ..shading.draws import CaptureDraw, at_detail, draw_models, set_draw_state
+from ..scene.types import DrawItem, SceneFrame
+from ..shading.draws import CaptureDraw, at_detail, draw_models, draw_order, set_draw_state
 from ..shading.environment import DummyTextures, Environment
+from ..shading.lights import LightLayout
 from ..shading.programs import ForwardPass, ForwardPrograms, material_texture_mask
 from ..shading.targets import GS_TARGETS, capture_extensions
 
 STRATEGY_TARGET = {"gs": CaptureTarget.GS, "instanced": CaptureTarget.INSTANCED, "multipass": CaptureTarget.FRAME}
 ALL_FACES = tuple(Face)
 TABLES_KEPT = 8  # world-space cluster tables kept (CubeCapture._cluster_table)
+AUTO_MEASURE_FACE_SIZE = 64  # texels per face of the captures that time the strategies for `auto`
 
 
 def strategy_targets(strategy: str) -> tuple[CaptureTarget, ...]:
@@ -116,6 +121,40 @@ class CubeCapture:
             return programs[program_target]
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
+
+    def prepare_programs(self, strategy: str, reflections: str, lighting: str, lights: LightLayout,
+                         variants: dict[tuple[int, int], bool]) -> None:
+        """Compile a strategy's shaded capture programs for each of `variants` (program_variants),
+        at both shading rates where one of the variant's draws may be shaded per vertex."""
+        for (textures, probes), per_vertex in variants.items():
+            for program_target in strategy_targets(strategy):
+                for vertex_shading in {False, per_vertex}:
+                    self.programs.get(program_target, reflections, lighting, textures=textures, lights=lights,
+                                      probes=probes, vertex_shading=vertex_shading)
+
+    def measure(self, frame: SceneFrame, gpu: GpuScene, environment: Callable[[np.ndarray], Environment],
+                lighting: str = "lights") -> dict[str, float]:
+        """Median ms of each strategy capturing `frame` (its buffers synced into `gpu`) around its
+        first probe (or its centre) at AUTO_MEASURE_FACE_SIZE, sky reflections, programs compiled
+        first; `environment(position)` shades the captures."""
+        position = frame.probes[0].position if frame.probes else 0.5 * (frame.bounds_min + frame.bounds_max)
+        target = CubeTarget(self.ctx, AUTO_MEASURE_FACE_SIZE, "auto-strategy")
+        env = environment(position)
+        draws = draw_order([CaptureDraw(item, gpu.geometries[item.geometry_key], []) for item in frame.items], position)
+        lights = env.packed_lights().layout
+        variants = program_variants(frame.items, gpu.texture)
+        for strategy in CAPTURE_STRATEGIES:
+            self.prepare_programs(strategy, "sky", lighting, lights, variants)
+
+        def run(strategy: str) -> None:
+            self.capture(strategy, target, position, 0.05, 1000.0, draws, env, gpu.texture, "sky", lighting)
+            self.ctx.finish()
+
+        try:
+            run("multipass")  # warm caches before measuring
+            return measure_strategies(run)
+        finally:
+            target.release()
 
     def _depth_program(self, target: CaptureTarget) -> moderngl.Program:
         if target not in self._depth_programs:
@@ -228,6 +267,18 @@ def vertex_shaded(draws: list[CaptureDraw], textures: Callable, position, size: 
                                  np.array([d.geometry.centre for d in draws], np.float64),
                                  np.array([d.geometry.radius for d in draws], np.float64), position, size)
     return eligible & (texels <= max_texels)
+
+
+def program_variants(items: list[DrawItem], textures: Callable,
+                     probe_count: Callable[[DrawItem], int] | None = None) -> dict[tuple[int, int], bool]:
+    """The program variants drawing `items`: (material texture set, number of shading probes, by
+    `probe_count`, none without it) of each item, with whether one of its items may be shaded
+    per vertex in a capture (culling/shading_rate.py)."""
+    variants: dict[tuple[int, int], bool] = {}
+    for item in items:
+        key = (material_texture_mask(item.material, textures), probe_count(item) if probe_count is not None else 0)
+        variants[key] = variants.get(key, False) or may_shade_per_vertex(item, key[0])
+    return variants
 
 
 def measure_strategies(run: Callable[[str], None], repeats: int = 3) -> dict[str, float]:
