@@ -43,6 +43,8 @@ def test_no_glsl_file_defines_a_shared_constant():
     r"REFLECTION_MODE\s*[=!<>]=?\s*\d",
     r"LIGHTING_PROBES",  # the old boolean stand-in for LIGHTING_MODE
     r"channel\s*==\s*\d",  # texture channels by number
+    r"hasTexture\(\s*\d",  # texture slots by number
+    r"sampleSlot\(\s*\w+\s*,\s*\d",
     r"uniform\s+\w+\s+\w+\s*\[\s*\d",  # a uniform array sized with a bare number
     r"sh\[\s*9\s*\]",
 ])
@@ -79,10 +81,21 @@ def test_the_enums_are_the_options_and_the_units_do_not_overlap():
     assert len(set(units)) == len(units), "texture units overlap"
 
 
+def test_each_material_slot_is_tested_and_sampled_by_its_name_with_its_sampler():
+    """surface_material.glsl names slot k (TEXTURE_SLOTS[k], bit k of MATERIAL_TEXTURES) by its
+    SLOT_ define and samples it with SAMPLER_NAMES[k], the sampler on unit MATERIAL + k."""
+    slots = {value: name for name, value in shader_defines().items() if name.startswith("SLOT_")}
+    assert sorted(slots) == list(range(len(TEXTURE_SLOTS)))
+    text = code(GLSL["surface_material.glsl"])
+    for k, sampler in enumerate(SAMPLER_NAMES):
+        assert f"hasTexture({slots[k]})" in text and f"sampleSlot({sampler}, {slots[k]}," in text, TEXTURE_SLOTS[k]
+
+
 @pytest.mark.gl
 def test_every_program_is_given_the_shared_defines(engine, tmp_path, monkeypatch):
     (tmp_path / "use.vert").write_text("void main() { gl_Position = vec4(float(MAX_LIGHTS + CAPTURE_TARGET_GS_ONE_FACE"
-                                       " + REFLECTION_PARALLAX + DEBUG_VIEW_COVERAGE + UNIT_SKY + CHANNEL_A)); }\n")
+                                       " + REFLECTION_PARALLAX + DEBUG_VIEW_COVERAGE + UNIT_SKY + CHANNEL_A"
+                                       " + SLOT_OPACITY)); }\n")
     monkeypatch.setattr(shaders, "SHADER_DIR", tmp_path)
     load_program(engine.ctx, "use.vert").release()
     with pytest.raises(ShaderError, match="MAX_LIGHTS"):

@@ -4,6 +4,7 @@ GLSL files name them and never type their values (tests/test_shader_constants.py
 
 from __future__ import annotations
 
+import re
 from enum import IntEnum
 
 from ..cubemap.faces import Face
@@ -13,7 +14,7 @@ MAX_POINT_SHADOWS = 4  # shadowed SphereLights (shadow cubes) per pass
 MAX_DRAW_PROBES = 4  # probes shading one draw (reflection_probes.glsl arrays)
 CUBE_FACES = len(Face)  # layered captures' face view-projections (u_faceViewProj)
 SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
-TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")  # units 0-4, in order
+TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")  # units 0-4, in order; GLSL SLOT_*
 
 
 class CaptureTarget(IntEnum):
@@ -96,4 +97,10 @@ def shader_defines() -> dict[str, int]:
                "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS)}
     for prefix, enum in GLSL_ENUMS.items():
         defines.update({f"{prefix}_{member.name}": int(member) for member in enum})
+    defines.update({f"SLOT_{glsl_name(slot)}": k for k, slot in enumerate(TEXTURE_SLOTS)})
     return defines
+
+
+def glsl_name(name: str) -> str:
+    """A camelCase name as a GLSL constant's: diffuseColor -> DIFFUSE_COLOR."""
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).upper()

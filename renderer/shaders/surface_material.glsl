@@ -22,7 +22,7 @@ uniform bool u_useVertexColor;      // displayColor when no material is bound
 // Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
 // variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
 // costs no texture fetch even where both sides of a branch run under a mask.
-// 0 diffuseColor, 1 emissiveColor, 2 metallic, 3 roughness, 4 opacity
+// SLOT_DIFFUSE_COLOR, SLOT_EMISSIVE_COLOR, SLOT_METALLIC, SLOT_ROUGHNESS, SLOT_OPACITY (TEXTURE_SLOTS)
 uniform sampler2D u_texDiffuse;
 uniform sampler2D u_texEmissive;
 uniform sampler2D u_texMetallic;
@@ -46,11 +46,11 @@ bool hasTexture(int slot) { return (MATERIAL_TEXTURES & (1 << slot)) != 0; }
 SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
     SurfaceMaterial m;
     m.diffuse = u_useVertexColor ? vertexColor : u_diffuse;
-    if (hasTexture(0)) m.diffuse = sampleSlot(u_texDiffuse, 0, uv).rgb;
-    m.emissive = hasTexture(1) ? sampleSlot(u_texEmissive, 1, uv).rgb : u_emissive;
-    m.metallic = saturate(hasTexture(2) ? sampleSlot(u_texMetallic, 2, uv).r : u_metallic);
-    m.roughness = saturate(hasTexture(3) ? sampleSlot(u_texRoughness, 3, uv).r : u_roughness);
-    m.opacity = saturate(hasTexture(4) ? sampleSlot(u_texOpacity, 4, uv).r : u_opacity);
+    if (hasTexture(SLOT_DIFFUSE_COLOR)) m.diffuse = sampleSlot(u_texDiffuse, SLOT_DIFFUSE_COLOR, uv).rgb;
+    m.emissive = hasTexture(SLOT_EMISSIVE_COLOR) ? sampleSlot(u_texEmissive, SLOT_EMISSIVE_COLOR, uv).rgb : u_emissive;
+    m.metallic = saturate(hasTexture(SLOT_METALLIC) ? sampleSlot(u_texMetallic, SLOT_METALLIC, uv).r : u_metallic);
+    m.roughness = saturate(hasTexture(SLOT_ROUGHNESS) ? sampleSlot(u_texRoughness, SLOT_ROUGHNESS, uv).r : u_roughness);
+    m.opacity = saturate(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r : u_opacity);
     if (u_useSpecularWorkflow) {
         m.F0 = u_specularColor;
         m.albedo = m.diffuse;
