@@ -36,6 +36,9 @@ def assert_error(answer, status: int, code: str | None = None, mentions: str | N
     (b'{"scene": "mirror_room", "time": NaN}', "time"),
     (b'{"scene": "mirror_room", "time": Infinity}', "time"),
     (b'{"scene": "mirror_room", "width": 0}', "width"),
+    (b'{"scene": "mirror_room", "purposes": ["default", "hidden"]}', "purposes"),
+    (b'{"scene": "mirror_room", "purposes": []}', "purposes"),
+    (b'{"scene": "mirror_room", "purposes": "default"}', "purposes"),
 ])
 def test_bad_render_bodies_answer_400(api, raw, mentions):
     answer = api.post("/v1/render", content=raw, headers={"Content-Type": "application/json"})
@@ -44,7 +47,7 @@ def test_bad_render_bodies_answer_400(api, raw, mentions):
 
 @pytest.mark.parametrize("query, mentions", [
     ("width=abc", "width"), ("time=nan", "time"), ("time=inf", "time"), ("bounces=0", "bounces"),
-    ("tonemap=filmic", "tonemap"), ("colour=red", "colour"),
+    ("tonemap=filmic", "tonemap"), ("colour=red", "colour"), ("purposes=hidden", "purposes"),
 ])
 def test_bad_frame_queries_answer_400(api, query, mentions):
     assert_error(api.get(f"/v1/scenes/mirror_room/frame.png?{query}"), 400, mentions=mentions)
@@ -61,6 +64,17 @@ def test_bad_frame_extension_answers_400(api):
 ])
 def test_huge_sizes_answer_413(api, fields, status, mentions):
     assert_error(api.render("mirror_room", **{**TINY, **fields}), status, "too_large", mentions)
+
+
+def test_side_from_the_cameras_aspect_over_the_limit_answers_413(api):
+    # mirror_room's camera is 16:9: a height of 2400 takes a width of 4267, over the default max_width 4096
+    assert_error(api.render("mirror_room", height=2400, probe_size=8), 413, "too_large", "4267×2400")
+    assert_error(api.get("/v1/scenes/mirror_room/frame.png", params={"height": 2400}), 413, "too_large", "limit")
+
+
+def test_bad_bake_purposes_answer_400(api):
+    answer = api.post("/v1/bakes", json={"scene": "cubemap_markers", "position": [0, 1, 0], "purposes": ["hidden"]})
+    assert_error(answer, 400, mentions="purposes")
 
 
 def test_huge_bake_size_answers_413(api):

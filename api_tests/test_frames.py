@@ -118,3 +118,13 @@ def test_get_and_post_render_the_same_pixels(api):
     fetched = api.get(f"/v1/scenes/mirror_room/frame.exr?{query}")
     assert posted.status_code == fetched.status_code == 200
     assert np.array_equal(decode(posted.content, ".exr").pixels, decode(fetched.content, ".exr").pixels)
+
+
+def test_purposes_are_a_render_option(api):
+    default = api.get("/v1/scenes/mirror_room/frame.png", params={"width": 32, "height": 18, "probe_size": 8})
+    chosen = api.get("/v1/scenes/mirror_room/frame.png",
+                     params={"width": 32, "height": 18, "probe_size": 8, "purposes": ["default", "render", "proxy"]})
+    assert default.status_code == chosen.status_code == 200, chosen.text
+    assert default.headers["etag"] != chosen.headers["etag"]
+    posted = api.render("mirror_room", width=32, height=18, probe_size=8, purposes=["default", "render", "proxy"])
+    assert posted.status_code == 200 and posted.content == chosen.content

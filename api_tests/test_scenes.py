@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import re
 import uuid
+from pathlib import Path
 
 import pytest
 
@@ -113,3 +114,34 @@ def test_bundled_scenes_cannot_be_deleted(api):
     answer = api.delete("/v1/scenes/mirror_room")
     assert answer.status_code == 400 and answer.json()["error"] == "read_only"
     assert api.get("/v1/scenes/mirror_room").status_code == 200
+
+
+SKIPPED = Path(__file__).parent / "scenes" / "skipped_features.usda"
+SKIPPED_FEATURES = {"asset", "light", "subdivision", "skinning", "geom-subset", "shader-input", "shader", "prim-type",
+                    "draw-mode", "normals"}
+
+
+def test_upload_answer_and_scene_info_list_the_warnings(api):
+    content = SKIPPED.read_text().replace("\n", f"\n# upload {uuid.uuid4().hex}\n", 1).encode()
+    answer = upload(api, content)
+    assert answer.status_code == 201, answer.text
+    warnings = answer.json()["warnings"]
+    assert {w["feature"] for w in warnings} == SKIPPED_FEATURES and len(warnings) == 11
+    assert {"prim": "/World/Subdivided", "feature": "subdivision", "detail": "catmullClark drawn as its cage"} in warnings
+    for warning in warnings:
+        assert_no_server_paths(warning["detail"])
+    scene_id = answer.json()["id"]
+    assert api.get(f"/v1/scenes/{scene_id}").json()["warnings"] == warnings
+
+    frame = api.render(scene_id, width=32, height=18, reflections="none")
+    assert frame.status_code == 200 and frame.headers["x-scene-warnings"] == "11"
+    cached = api.get(f"/v1/scenes/{scene_id}/frame.png", params={"width": 32, "height": 18})
+    assert cached.status_code == 200 and cached.headers["x-scene-warnings"] == "11"
+    bake = api.post("/v1/bakes", json={"scene": scene_id, "position": [0, 0, 1], "size": 4})
+    assert bake.status_code == 201, bake.text
+    assert bake.headers["x-scene-warnings"] == "11"
+    api.delete(f"/v1/scenes/{scene_id}")
+
+
+def test_bundled_scene_without_skipped_features_has_no_warnings(api):
+    assert api.get("/v1/scenes/mirror_room").json()["warnings"] == []

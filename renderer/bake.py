@@ -38,7 +38,8 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
                      gl_renderer: str) -> dict:
     """Write the layout's files (the encode phase of `timer`) and manifest.json into `out_dir`,
     positions and boxes in stage coordinates; returns the manifest. `used`: what the bake chose where
-    the options left it open (`strategy_used`, `fallback_light_used`), recorded beside the options."""
+    the options left it open (`strategy_used`, `fallback_light_used`) and the scene's warning count
+    (`scene_warnings`), recorded beside the options."""
     render = options.render
     pixel_type = "float" if options.float32 else "half"
     stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))

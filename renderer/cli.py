@@ -1,5 +1,6 @@
 """`python -m renderer render | bake | info | batch` (SPEC §5). Every error ends in exit code 2 and
-one line on stderr naming the problem, never a traceback."""
+one line on stderr naming the problem, never a traceback; each warning of the scene is one
+`warning: PRIM: FEATURE: DETAIL` line on stderr unless --quiet."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import time
 from pathlib import Path
 
 from .errors import BadOption, RenderError
-from .options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, REFLECTION_MODES,
-                      STRATEGIES, TONEMAPS, BakeOptions, RenderOptions)
+from .options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES,
+                      PURPOSES, REFLECTION_MODES, STRATEGIES, TONEMAPS, BakeOptions, RenderOptions, check_purposes)
 
 EXIT_USAGE = 2
 
@@ -53,12 +54,20 @@ def parse_position(text: str) -> tuple[float, float, float]:
     return tuple(parse_number(p, "--position") for p in parts)
 
 
+def parse_purposes(text: str) -> tuple[str, ...]:
+    """default,render -> ("default", "render"); BadOption for anything but PURPOSES."""
+    return check_purposes([part.strip() for part in text.split(",")])
+
+
 def add_scene_options(parser: argparse.ArgumentParser) -> None:
     """The options every command takes (SPEC §5)."""
     parser.add_argument("--fallback-light", choices=FALLBACK_LIGHTS, default="auto",
                         help="light a stage that has no light with a camera light and a neutral environment (auto)")
     parser.add_argument("--conform", choices=CONFORMS, default="fit",
                         help="how the camera's aperture meets the image's aspect (CameraUtil's policies; fit shows all of it)")
+    parser.add_argument("--purposes", default=",".join(DEFAULT_PURPOSES),
+                        help=f"the UsdGeom purposes drawn, a comma list of {', '.join(PURPOSES)} (default,render)")
+    parser.add_argument("--quiet", action="store_true", help="no warning lines on stderr")
 
 
 def build_parser() -> OneLineParser:
@@ -152,7 +161,15 @@ def render_options(args) -> RenderOptions:
     return RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
                          lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
                          strategy=args.strategy, exposure=args.exposure, tonemap=args.tonemap, debug=args.debug,
-                         fallback_light=args.fallback_light, conform=args.conform).validate()
+                         fallback_light=args.fallback_light, conform=args.conform,
+                         purposes=parse_purposes(args.purposes)).validate()
+
+
+def print_warnings(args, warnings: list[dict]) -> None:
+    """SPEC §2: one stderr line per warning of the scene, unless --quiet."""
+    if not args.quiet:
+        for warning in warnings:
+            print(f"warning: {warning['prim']}: {warning['feature']}: {warning['detail']}", file=sys.stderr)
 
 
 def write_frame(path: str, result, options: RenderOptions, scene: str) -> None:
@@ -196,6 +213,7 @@ def command_render(args) -> None:
         if args.repeat > 1:
             stats = median_stats([r.stats for r in runs], result.stats["phases_ms"]["encode"])
         all_stats.append(stats)
+    print_warnings(args, engine.info(scene, purposes=options.purposes)["warnings"])
     if args.stats:
         write_json(args.stats, all_stats if sequence else all_stats[0])
 
@@ -219,23 +237,27 @@ def command_bake(args) -> None:
     scene = scene_file(args.scene)
     render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces,
                            exposure=args.exposure, tonemap=args.tonemap, fallback_light=args.fallback_light,
-                           conform=args.conform)
+                           conform=args.conform, purposes=parse_purposes(args.purposes))
     options = BakeOptions(probe=args.probe, position=parse_position(args.position) if args.position else None,
                           time=None if args.time is None else parse_number(args.time, "--time"), size=args.size,
                           layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
                           float32=args.float, render=render).validate()
     engine = RenderEngine()
     manifest = engine.bake(scene, options, Path(args.out))
+    print_warnings(args, engine.info(scene, purposes=render.purposes)["warnings"])
     if args.stats:
         write_json(args.stats, {"phases_ms": manifest["phases_ms"], "strategy": manifest["options"]["strategy_used"],
                                 "gl_renderer": engine.gl_renderer, "files": manifest["files"],
-                                "fallback_light": manifest["options"]["fallback_light_used"]})
+                                "fallback_light": manifest["options"]["fallback_light_used"],
+                                "warnings": manifest["options"]["scene_warnings"]})
 
 
 def command_info(args) -> None:
     from .scene.stage import open_scene
 
-    print(json.dumps(open_scene(scene_file(args.scene)).info(args.fallback_light), indent=2))
+    info = open_scene(scene_file(args.scene)).info(args.fallback_light, parse_purposes(args.purposes))
+    print_warnings(args, info["warnings"])
+    print(json.dumps(info, indent=2))
 
 
 def write_json(path: str, data) -> None:
@@ -250,7 +272,8 @@ def command_batch(args) -> None:
     times = parse_time_range(args.time)
     render = RenderOptions(camera=args.camera, width=args.width, height=args.height, reflections=args.reflections,
                            lighting=args.lighting, bounces=args.bounces, probe_size=args.probe_size,
-                           strategy=args.strategy, fallback_light=args.fallback_light, conform=args.conform).validate()
+                           strategy=args.strategy, fallback_light=args.fallback_light, conform=args.conform,
+                           purposes=parse_purposes(args.purposes)).validate()
     if args.probe:
         bake = BakeOptions(probe=args.probe[0], size=args.size, layout=args.layout, strategy=args.strategy,
                            render=render).validate()
@@ -264,6 +287,10 @@ def command_batch(args) -> None:
     report = run_batch(spec, args.out, executor, args.max_chunk, on_item=progress.advance if progress else None)
     if progress:
         progress.finish()
+    if not args.quiet:
+        from .scene.stage import open_scene
+
+        print_warnings(args, open_scene(scene).info(render.fallback_light, render.purposes)["warnings"])
     if report.failed:
         index, error = min(report.failed.items())
         raise RenderError(f"{len(report.failed)} of {spec.total} items failed; item {index}: {error['message']}")

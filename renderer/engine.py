@@ -26,7 +26,8 @@ from .gl.context import Submission, check_gl, collect_garbage, count_live_gl_obj
 from .gl.framebuffer import CubeTarget, leave_framebuffers
 from .gl.timing import RENDER_PHASES, PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
-from .options import CAPTURE_STRATEGIES, PROBE_MODES, BakeOptions, RenderOptions
+from .options import (CAPTURE_STRATEGIES, DEFAULT_PURPOSES, MAX_IMAGE_SIDE, PROBE_MODES, BakeOptions, RenderOptions,
+                      check_image_size)
 from .passes.debug import ProbeBoxesPass
 from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS, CaptureTarget, DebugView
 from .gl.uniforms import gl_matrix
@@ -128,13 +129,15 @@ def on_own_context(method):
 
 class RenderEngine:
     def __init__(self, device_index: int | None = None, scene_cache_bytes: int = DEFAULT_SCENE_CACHE_BYTES,
-                 max_texture_size: int = 8192, max_triangles: int | None = None):
+                 max_texture_size: int = 8192, max_triangles: int | None = None, max_width: int = MAX_IMAGE_SIDE,
+                 max_height: int = MAX_IMAGE_SIDE):
         self.ctx = create_gl_context(device_index)
         self.gl_renderer = self.ctx.info["GL_RENDERER"]
         self.gl_vendor = self.ctx.info["GL_VENDOR"]
         self.scene_cache_bytes = scene_cache_bytes
         self.max_texture_size = max_texture_size
         self.max_triangles = max_triangles
+        self.max_width, self.max_height = max_width, max_height  # frame sides, given or from the camera's aspect
         self.dummy = DummyTextures(self.ctx)
         self.forward = ForwardPrograms(self.ctx)
         self.sky_programs = SkyPrograms(self.ctx)
@@ -180,8 +183,9 @@ class RenderEngine:
         return loaded
 
     @on_own_context
-    def info(self, scene_path: str, asset_root: str | None = None, fallback_light: str = "auto") -> dict:
-        return self.load(scene_path, asset_root).stage.info(fallback_light)
+    def info(self, scene_path: str, asset_root: str | None = None, fallback_light: str = "auto",
+             purposes: tuple[str, ...] = DEFAULT_PURPOSES) -> dict:
+        return self.load(scene_path, asset_root).stage.info(fallback_light, purposes)
 
     @on_own_context
     def evict(self, scene_path: str) -> None:
@@ -218,10 +222,11 @@ class RenderEngine:
         timer = PhaseTimer(ctx, self.queries)
         timer.add("load", load_ms)
         with timer.phase("animate"):
-            frame = loaded.stage.evaluate(time_code)
+            frame = loaded.stage.evaluate(time_code, options.purposes)
             loaded.gpu.sync(frame)
         camera = self._camera(frame, options.camera)
         width, height = frame_size(camera, options.width, options.height)
+        check_image_size(width, height, self.max_width, self.max_height)
         view = camera_view(camera, width, height, options.conform)
         frame = self._lit(loaded, frame, camera, options.fallback_light)
         strategy = self._strategy(loaded, frame, options)
@@ -254,6 +259,7 @@ class RenderEngine:
             "camera": camera.path,
             "fallback_light": loaded.fallback,
             "triangles": frame.triangle_count,
+            "warnings": len(loaded.stage.warnings),
             "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
             # GPU memory the textures and buffers need, bytes: probes (colour + depth cubes, mips)
             "gpu_bytes": {"scene": loaded.gpu.nbytes + loaded.sky.nbytes,
@@ -466,7 +472,7 @@ class RenderEngine:
         with timer.phase("load", gl_pass=False):
             loaded = self.load(scene_path, asset_root)
         with timer.phase("animate"):
-            frame = loaded.stage.evaluate(options.time)
+            frame = loaded.stage.evaluate(options.time, render.purposes)
             loaded.gpu.sync(frame)
         camera = self._camera(frame, render.camera)
         frame = self._lit(loaded, frame, camera, render.fallback_light)
@@ -486,7 +492,8 @@ class RenderEngine:
                                  mips_also={probe.path} if options.mips else ())
         with timer.phase("readback"):
             levels = read_probe_levels(loaded.probes, probe.path, loaded.sky.filtered, options.mips)
-        used = {"strategy_used": strategy, "fallback_light_used": loaded.fallback}
+        used = {"strategy_used": strategy, "fallback_light_used": loaded.fallback,
+                "scene_warnings": len(loaded.stage.warnings)}
         manifest = write_probe_bake(Path(out_dir), levels, options, probe, frame, Path(scene_path), size,
                                     loaded.stage.up_axis, used, timer, self.gl_renderer)
         if options.probe is None:

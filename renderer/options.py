@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-from .errors import BadOption
+from .errors import BadOption, TooLarge
 
 REFLECTION_MODES = ("none", "sky", "probes", "parallax")
 PROBE_MODES = ("probes", "parallax")  # the reflection modes that read probes
@@ -18,6 +18,8 @@ LAYOUTS = ("faces", "cube", "latlong", "cross")
 BAKE_FORMATS = ("exr", "png")
 FALLBACK_LIGHTS = ("auto", "none")
 CONFORMS = ("fit", "crop", "horizontal", "vertical")  # CameraUtil's conform policies (SPEC §2)  # SPEC §2: auto lights a stage that has no UsdLux light
+PURPOSES = ("default", "render", "proxy", "guide")  # UsdGeom purposes, in this order in options
+DEFAULT_PURPOSES = ("default", "render")  # SPEC §2: final quality
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
@@ -34,6 +36,21 @@ def _int_range(name: str, value, low: int, high: int) -> None:
         raise BadOption(f"{name} must be an integer (got {value!r})")
     if not low <= value <= high:
         raise BadOption(f"{name} must be between {low} and {high} (got {value})")
+
+
+def check_image_size(width: int | None, height: int | None, max_width: int, max_height: int) -> None:
+    """TooLarge when a side is over its limit (a side left out: None)."""
+    if (width or 0) > max_width or (height or 0) > max_height:
+        raise TooLarge(f"image {width}×{height} is larger than the limit {max_width}×{max_height}")
+
+
+def check_purposes(value) -> tuple[str, ...]:
+    """A non-empty list of UsdGeom purposes, in PURPOSES order without repeats."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value:
+        raise BadOption(f"purposes must be a non-empty list of {', '.join(PURPOSES)} (got {value!r})")
+    for purpose in value:
+        _choice("purposes", purpose, PURPOSES)
+    return tuple(p for p in PURPOSES if p in value)
 
 
 def check_time(value) -> float | None:
@@ -64,6 +81,7 @@ class RenderOptions:
     msaa: int = 4
     fallback_light: str = "auto"
     conform: str = "fit"
+    purposes: tuple[str, ...] = DEFAULT_PURPOSES  # the UsdGeom purposes drawn
 
     def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
         self.time = check_time(self.time)
@@ -85,12 +103,14 @@ class RenderOptions:
         if self.debug is not None:
             _choice("debug", self.debug, DEBUG_VIEWS)
         _choice("fallback_light", self.fallback_light, FALLBACK_LIGHTS)
+        self.purposes = check_purposes(self.purposes)
         if self.msaa not in (1, 2, 4, 8):
             raise BadOption(f"msaa must be 1, 2, 4 or 8 (got {self.msaa!r})")
         return self
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """JSON values: purposes as a list."""
+        return {**asdict(self), "purposes": list(self.purposes)}
 
 
 @dataclass
@@ -129,5 +149,6 @@ class BakeOptions:
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        d["render"] = {k: d["render"][k] for k in ("reflections", "lighting", "bounces", "fallback_light")}
+        render = self.render.as_dict()
+        d["render"] = {k: render[k] for k in ("reflections", "lighting", "bounces", "fallback_light", "purposes")}
         return d

@@ -300,7 +300,8 @@ class WorkerPool:
         config = WorkerConfig(index=slot.index, device=slot.device, log_level=self.settings.log_level,
                               max_triangles=self.settings.max_triangles,
                               max_texture_size=self.settings.max_texture_size,
-                              scene_cache_bytes=self.settings.scene_cache_bytes)
+                              scene_cache_bytes=self.settings.scene_cache_bytes,
+                              max_width=self.settings.max_width, max_height=self.settings.max_height)
         worker = WorkerProcess(worker_main, config, name=f"render-worker-{slot.index}")
         await loop.run_in_executor(self._executor, worker.start)
         slot.worker, slot.pid, slot.resources = worker, worker.pid, None

@@ -8,8 +8,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from renderer.options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES, MAX_BOUNCES,
-                              REFLECTION_MODES, STRATEGIES, TONEMAPS)
+from renderer.options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS, LAYOUTS,
+                              LIGHTING_MODES, MAX_BOUNCES, PURPOSES, REFLECTION_MODES, STRATEGIES, TONEMAPS)
 
 Reflections = Literal[REFLECTION_MODES]
 Lighting = Literal[LIGHTING_MODES]
@@ -22,8 +22,10 @@ FrameFormat = Literal["png", "exr"]
 FaceName = Literal["px", "nx", "py", "ny", "pz", "nz"]
 FallbackLight = Literal[FALLBACK_LIGHTS]
 Conform = Literal[CONFORMS]
+Purpose = Literal[PURPOSES]
 CONFORM_HELP = "how the camera's aperture meets the image's aspect: fit shows all of it (CameraUtil's policies)"
 FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neutral environment; none: unlit"
+PURPOSES_HELP = "the UsdGeom purposes drawn (in a query string: one purposes= per purpose)"
 
 
 class RenderParameters(BaseModel):
@@ -47,6 +49,7 @@ class RenderParameters(BaseModel):
     debug: DebugView | None = Field(None, description="a debug view instead of the shaded frame")
     fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
     conform: Conform = Field("fit", description=CONFORM_HELP)
+    purposes: list[Purpose] = Field(list(DEFAULT_PURPOSES), min_length=1, description=PURPOSES_HELP)
 
 
 class RenderRequest(RenderParameters):
@@ -83,6 +86,7 @@ class BakeRequest(BaseModel):
     bounces: int = Field(1, ge=1, le=MAX_BOUNCES)
     fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
     conform: Conform = Field("fit", description="the camera a frame would use, for the fallback camera light")
+    purposes: list[Purpose] = Field(list(DEFAULT_PURPOSES), min_length=1, description=PURPOSES_HELP)
 
 
 # ---- responses -----------------------------------------------------------------------------------
@@ -104,6 +108,14 @@ class ProbeInfo(BaseModel):
     automatic: bool = False
 
 
+class WarningInfo(BaseModel):
+    """SPEC §2: a prim, input or value the loader skipped or approximated."""
+
+    prim: str = Field(examples=["/World/Mesh"])
+    feature: str = Field(examples=["subdivision"])
+    detail: str = Field(examples=["catmullClark drawn as its cage"])
+
+
 class SceneInfo(BaseModel):
     """What `python -m renderer info` prints."""
 
@@ -116,6 +128,7 @@ class SceneInfo(BaseModel):
     probes: list[ProbeInfo] = Field(default_factory=list)
     reflective: list[str] = Field(default_factory=list, examples=[["/World/MirrorSphere"]])
     triangles: int | None = Field(None, examples=[4096])
+    warnings: list[WarningInfo] = Field(default_factory=list, description="what the loader skipped or approximated")
     fallback_light: bool | None = Field(None, description="whether renders add the fallback lights (the stage has no light)")
 
 

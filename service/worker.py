@@ -46,6 +46,8 @@ class WorkerConfig:
     max_triangles: int
     max_texture_size: int
     scene_cache_bytes: int
+    max_width: int
+    max_height: int
 
 
 class JobRunner:
@@ -182,7 +184,8 @@ def open_runner(config: WorkerConfig) -> JobRunner:
     from renderer.engine import RenderEngine
 
     engine = RenderEngine(device_index=config.device, scene_cache_bytes=config.scene_cache_bytes,
-                          max_texture_size=config.max_texture_size, max_triangles=config.max_triangles)
+                          max_texture_size=config.max_texture_size, max_triangles=config.max_triangles,
+                          max_width=config.max_width, max_height=config.max_height)
     engine.warm_up()
     return JobRunner(engine, config)
 

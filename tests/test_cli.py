@@ -57,6 +57,9 @@ def bad_files(tmp_path_factory):
     (("bake", str(ROOM), "--position", "1,2", "--out", "OUTDIR"), ("position",)),
     (("bake", str(ROOM), "--layout", "latlong", "--format", "png", "--probe", "/World/RoomProbe", "--out", "OUTDIR"), ("EXR only",)),
     (("info", "/no/such.usda"), ("not found",)),
+    (("info", str(ROOM), "--purposes", "default,hidden"), ("purposes", "hidden")),
+    (("render", str(ROOM), "--purposes", "", "--out", "OUT.png"), ("purposes",)),
+    (("render", str(ROOM), "--height", "10000", "--out", "OUT.png"), ("17778×10000", "larger than the limit")),
     (("frobnicate",), ("invalid choice",)),
 ])
 def test_bad_arguments_exit_2_with_one_line(args, words, tmp_path):
@@ -110,3 +113,29 @@ def test_info_prints_the_scene_as_json():
     info = json.loads(result.stdout)
     assert {"time_range", "fps", "up_axis", "cameras", "lights", "probes", "reflective", "triangles"} <= set(info)
     assert [p["path"] for p in info["probes"]] == ["/World/RoomProbe"]
+
+
+SKIPPED = REPO / "api_tests" / "scenes" / "skipped_features.usda"
+
+
+def test_warnings_are_listed_by_info_and_printed_on_stderr_unless_quiet(tmp_path):
+    result = run_cli("info", str(SKIPPED))
+    assert result.returncode == 0, result.stderr
+    warnings = json.loads(result.stdout)["warnings"]
+    assert {"prim": "/World/Subdivided", "feature": "subdivision", "detail": "catmullClark drawn as its cage"} in warnings
+    lines = result.stderr.strip().splitlines()
+    assert lines == [f"warning: {w['prim']}: {w['feature']}: {w['detail']}" for w in warnings]
+    assert "warning: /World/Subdivided: subdivision: catmullClark drawn as its cage" in lines
+    quiet = run_cli("info", str(SKIPPED), "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == "" and json.loads(quiet.stdout)["warnings"] == warnings
+
+    stats = tmp_path / "stats.json"
+    rendered = run_cli("render", str(SKIPPED), "--width", "32", "--height", "18", "--reflections", "none",
+                       "--stats", str(stats), "--out", str(tmp_path / "frame.png"))
+    assert rendered.returncode == 0, rendered.stderr
+    assert rendered.stderr.strip().splitlines() == lines
+    assert json.loads(stats.read_text())["warnings"] == len(warnings)
+    baked = run_cli("bake", str(SKIPPED), "--position", "0,0,1", "--size", "4", "--quiet", "--stats", str(stats),
+                    "--out", str(tmp_path / "bake"))
+    assert baked.returncode == 0 and baked.stderr == "", baked.stderr
+    assert json.loads(stats.read_text())["warnings"] == len(warnings)

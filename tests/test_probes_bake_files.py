@@ -91,7 +91,7 @@ def test_manifest_has_the_spec_fields(engine, tmp_path):
     assert sh.shape == (9, 3) and np.all(sh[0] > 0)
     assert set(manifest["phases_ms"]) >= {"load", "capture", "readback", "encode"}
     assert manifest["options"]["render"] == {"reflections": "parallax", "lighting": "lights", "bounces": 1,
-                                                "fallback_light": "auto"}
+                                                "fallback_light": "auto", "purposes": ["default", "render"]}
     assert set(manifest["provenance"]) == {"renderer", "usd_core", "openimageio", "gl_renderer"}
     assert manifest["provenance"]["gl_renderer"] == engine.gl_renderer
     assert_rgba(tmp_path / "cross.exr", 4 * N, 3 * N, oiio.HALF)

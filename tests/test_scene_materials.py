@@ -107,7 +107,7 @@ def test_preview_surface_inputs_and_texture_refs(tmp_path):
     assert set(material.textures) == {"diffuseColor", "metallic"}
     # the primvar reader's varname picks primvars:uv as the mesh's texture coordinates
     assert frame.geometries["/M"].uvs.tolist() == [[0, 0], [3, 0], [3, 3], [0, 3]]
-    assert scene.problems == []
+    assert scene.problems == [] and [w.line for w in scene.warnings] == ["/Mat/Tex: texture-wrap: wrapT mirror drawn as repeat"]
 
 
 def test_texture_defaults(tmp_path):
@@ -122,7 +122,7 @@ def test_texture_defaults(tmp_path):
 def test_texture_over_the_size_limit_is_refused(tmp_path):
     texture = write_image(tmp_path / "tex" / "albedo.png", 8, 4)
     path = write(tmp_path, TEXTURED)
-    assert open_scene(path, max_texture_size=8).problems == []
+    assert [w.feature for w in open_scene(path, max_texture_size=8).warnings] == ["texture-wrap"]
     with pytest.raises(InvalidScene) as caught:
         open_scene(path, max_texture_size=4)
     assert caught.value.message == f"texture {texture} is 8x4, over the limit of 4 texels a side"
@@ -146,7 +146,7 @@ def test_missing_texture_is_a_problem_and_renders_without_it(tmp_path):
     material = scene.evaluate(0).items[0].material
     assert material.textures == {} and material.emissive == (1, 2, 3)
     missing = str(tmp_path / "tex" / "albedo.png")
-    assert f"/Mat.diffuseColor: texture {missing} not found; rendered without it" in scene.problems
+    assert f"/Mat/Tex: asset: texture {missing} not found; rendered without it" in [w.line for w in scene.warnings]
 
 
 def test_texture_outside_the_asset_root_is_refused(tmp_path):
@@ -190,7 +190,7 @@ def test_material_without_preview_surface_gets_defaults_and_a_problem(tmp_path):
                  'def Material "Empty"\n{\n}\n')
     scene = open_scene(path)
     assert scene.evaluate(0).items[0].material.roughness == 0.5
-    assert "/Empty: no UsdPreviewSurface surface shader; default material used" in scene.problems
+    assert "/Empty: shader: no surface shader is not UsdPreviewSurface; default material used" in [w.line for w in scene.warnings]
 
 
 # -- lights ----------------------------------------------------------------------------------------
@@ -252,7 +252,7 @@ def test_light_radiance_exposure_and_normalize(tmp_path):
     sun = lights["/Sun"]
     assert sun.type == "distant" and sun.radiance == pytest.approx((1.5,) * 3)  # normalize leaves irradiance alone
     assert sun.direction == pytest.approx((0, -1, 0), abs=1e-6) and sun.angle == 1
-    assert "/Disk: DiskLight lights are not rendered" in scene.problems
+    assert "/Disk: light: DiskLight lights are not rendered" in [w.line for w in scene.warnings]
     assert scene.info()["lights"] == [{"path": p, "type": lights[p].type} for p in lights]
 
 
@@ -277,7 +277,7 @@ def DomeLight "Second"
     assert sky.path == "/Sky" and sky.radiance == pytest.approx((2, 4, 4)) and sky.texture_file == texture
     # rotateY(90°) sends local +X to world -Z; world_to_local undoes it
     assert np.allclose(sky.world_to_local @ [0, 0, -1], [1, 0, 0], atol=1e-6)
-    assert "/Second: a second DomeLight; /Sky is the sky" in scene.problems
+    assert "/Second: light: a second DomeLight; /Sky is the sky" in [w.line for w in scene.warnings]
     assert scene.info()["lights"] == [{"path": "/Sky", "type": "dome"}]
 
 
@@ -335,7 +335,7 @@ def test_texture_inside_a_usdz_package_is_copied_out(tmp_path):
     image = oiio.ImageInput.open(texture.file)
     assert (image.spec().width, image.spec().height) == (8, 4)
     image.close()
-    assert scene.problems == []
+    assert scene.problems == [] and [w.line for w in scene.warnings] == ["/Mat/Tex: texture-wrap: wrapT mirror drawn as repeat"]
     with pytest.raises(InvalidScene, match=r"pkg\.usdz\[tex/albedo\.png\] is 8x4"):
         open_scene(str(tmp_path / "pkg.usdz"), max_texture_size=4)
 

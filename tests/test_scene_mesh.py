@@ -198,7 +198,8 @@ def test_broken_mesh_is_skipped_with_a_problem(tmp_path, body, problem):
     scene = open_scene(path)
     frame = scene.evaluate(0)
     assert [item.path for item in frame.items] == ["/Fine"]
-    assert any(line.startswith("/M: ") and problem in line and line.endswith("skipped") for line in scene.problems), scene.problems
+    assert any(w.prim == "/M" and w.feature == "geometry" and problem in w.detail and w.detail.endswith("skipped")
+               for w in scene.warnings), scene.warnings
 
 
 def test_primvar_of_wrong_length_is_ignored_with_a_problem(tmp_path):
@@ -210,4 +211,4 @@ def test_primvar_of_wrong_length_is_ignored_with_a_problem(tmp_path):
     scene = open_scene(path)
     geometry = scene.evaluate(0).geometries["/M"]
     assert geometry.uvs is None and geometry.triangle_count == 2
-    assert "/M: primvar st has indices outside its 2 values; ignored" in scene.problems
+    assert "/M: primvar: primvar st has indices outside its 2 values; ignored" in [w.line for w in scene.warnings]

@@ -122,7 +122,7 @@ def test_bad_probe_values_fall_back_to_defaults_with_a_problem(tmp_path, attribu
     scene = open_scene(write(tmp_path, f'def Xform "P"\n{{\n{attributes}\n}}\n'))
     probe = scene.evaluate(0).probes[0]
     assert (probe.resolution, probe.blend_distance, probe.update, probe.box_min, probe.far) == (256, 0.5, "everyFrame", None, 1000)
-    assert any(line.startswith("/P: ") and problem in line for line in scene.problems), scene.problems
+    assert any(w.prim == "/P" and w.feature == "probe" and problem in w.detail for w in scene.warnings), scene.warnings
 
 
 BOUNDED_PROBE = """

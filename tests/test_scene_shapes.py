@@ -96,7 +96,7 @@ def test_defaults_are_usd_schema_defaults(tmp_path):
 def test_zero_radius_sphere_is_skipped_with_a_problem(tmp_path):
     scene = open_scene(write(tmp_path, 'def Sphere "S"\n{\ndouble radius = 0\n}\n'))
     assert scene.evaluate(0).items == []
-    assert "/S: has zero size; skipped" in scene.problems
+    assert "/S: geometry: has zero size; skipped" in [w.line for w in scene.warnings]
 
 
 def test_animated_radius_rebuilds_the_geometry(tmp_path):

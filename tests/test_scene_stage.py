@@ -244,7 +244,7 @@ def test_point_instancer_with_bad_proto_index_is_skipped_with_a_problem(tmp_path
     body += 'def Sphere "Fine"\n{\n}\n'
     scene = open_scene(write(tmp_path, body))
     assert [item.path for item in scene.evaluate(0).items] == ["/Fine"]
-    assert "/Crowd: protoIndex 5 names none of its 2 prototypes; instances skipped" in scene.problems
+    assert "/Crowd: instancing: protoIndex 5 names none of its 2 prototypes; instances skipped" in [w.line for w in scene.warnings]
 
 
 def test_point_instancer_with_missing_prototype_draws_the_others(tmp_path):
@@ -252,7 +252,7 @@ def test_point_instancer_with_missing_prototype_draws_the_others(tmp_path):
                                    "rel prototypes = [</Crowd/Protos/Ball>, </Crowd/Protos/Gone>]")
     scene = open_scene(write(tmp_path, body))
     assert [item.path for item in scene.evaluate(0).items] == ["/Crowd[0]/Crowd/Protos/Ball", "/Crowd[2]/Crowd/Protos/Ball"]
-    assert "/Crowd: prototype /Crowd/Protos/Gone does not exist; its instances are skipped" in scene.problems
+    assert "/Crowd: instancing: prototype /Crowd/Protos/Gone does not exist; its instances are skipped" in [w.line for w in scene.warnings]
 
 
 # -- up axis ---------------------------------------------------------------------------------------
@@ -372,6 +372,8 @@ def test_composition_cycles_are_problems_not_hangs(tmp_path):
 def test_missing_reference_is_a_problem(tmp_path):
     scene = open_scene(write(tmp_path, 'def Xform "A" (references = @./gone.usda@</B>)\n{\n}\n'))
     assert any("gone.usda" in line for line in scene.problems), scene.problems
+    [warning] = scene.warnings
+    assert (warning.prim, warning.feature) == ("/A", "asset") and "gone.usda" in warning.detail
 
 
 def test_triangle_limit(tmp_path):
@@ -464,4 +466,5 @@ def test_asset_arrays_are_anchored_to_their_layer(outside):
     with pytest.raises(InvalidScene, match=r"asset /X.custom:files .*/etc/away\.png is outside"):
         open_scene(path, asset_root=str(outside / "scene"))
     path = write(outside / "scene", 'def Xform "X"\n{\n    asset[] custom:files = [@./ok.png@]\n}\n')
-    assert open_scene(path, asset_root=str(outside / "scene")).problems == []
+    scene = open_scene(path, asset_root=str(outside / "scene"))
+    assert scene.problems == [] and scene.warnings == []

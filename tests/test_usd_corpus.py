@@ -20,6 +20,16 @@ UNREADABLE_BY_USD = {
     "test_assets/foundation/stage_configuration/framesPerSecond/framesPerSecond_0.usda": "framesPerSecond",
 }
 
+# entries known to author what the renderer skips or approximates: warning features their info must list
+KNOWN_WARNINGS = {
+    "test_assets/USDZ/RiggedSimple/RiggedSimple.usdz": {"skinning"},
+    "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision", "shader"},
+    "full_assets/Teapot/DrawModes.usd": {"draw-mode", "subdivision", "shader-input"},
+    "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
+    "test_assets/NormalsTextureBiasAndScale/NormalsTextureBiasAndScale.usda": {"shader-input"},  # inputs:normal
+    "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"shader-input"},  # inputs:opacityThreshold
+}
+
 
 def corpus_entries() -> list[str]:
     """The entry files of the README's table, relative to CORPUS: a path ending in `…` stands for
@@ -58,8 +68,14 @@ def test_corpus_entry_is_neither_black_nor_flat(engine, entry):
             engine.render(scene, RenderOptions(width=160, height=90))
         return
     result = engine.render(scene, RenderOptions(width=160, height=90, reflections="none", msaa=1))
+    features = {warning["feature"] for warning in engine.info(scene)["warnings"]}
     engine.evict(scene)
+    assert KNOWN_WARNINGS.get(entry, set()) <= features, f"{entry} warns of {sorted(features)}"
     rgb = result.image[..., :3]
     assert rgb.max() > 0.0, f"{entry} is black"
     if result.stats["triangles"]:
         assert np.ptp(rgb) > 1e-3, f"{entry} is one flat colour {rgb[0, 0]}"
+
+
+def test_known_warnings_name_corpus_entries():
+    assert set(KNOWN_WARNINGS) <= set(corpus_entries())

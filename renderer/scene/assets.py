@@ -12,6 +12,7 @@ import OpenImageIO as oiio
 from pxr import Ar, Sdf, Usd
 
 from ..errors import InvalidScene
+from .types import Warnings
 
 
 def outer_file(path: str) -> str:
@@ -59,15 +60,15 @@ class TextureCatalog:
     header no larger than `max_size` texels a side (read without decoding pixels). A texture inside
     a .usdz package is copied out to a folder that lives as long as the catalog."""
 
-    def __init__(self, asset_root: str | None, max_size: int, problems: list[str]):
+    def __init__(self, asset_root: str | None, max_size: int, warnings: Warnings):
         self.asset_root = asset_root
         self.max_size = max_size
-        self.problems = problems
+        self.warnings = warnings
         self._readable: dict[str, str | None] = {}
         self._extracted: str | None = None
 
     def check(self, path: str, where: str) -> str | None:
-        """The file to read for texture `path`, or None (a problem noted) when it cannot be read.
+        """The file to read for texture `path` of the prim `where`, or None (a warning added) when it cannot be read.
         InvalidScene for a texture outside the scene folder or over the size limit."""
         if path not in self._readable:
             confine(path, self.asset_root, f"texture of {where}")
@@ -76,10 +77,10 @@ class TextureCatalog:
 
     def _readable_file(self, path: str, where: str) -> str | None:
         if "<UDIM>" in path:
-            self.problems.append(f"{where}: UDIM texture {path} is not supported; rendered without it")
+            self.warnings.add(where, "texture", f"UDIM texture {path} is not supported; rendered without it")
             return None
         if not os.path.isfile(outer_file(path)):
-            self.problems.append(f"{where}: texture {path} not found; rendered without it")
+            self.warnings.add(where, "asset", f"texture {path} not found; rendered without it")
             return None
         file = self._extract(path, where) if path != outer_file(path) else path
         if file is None:
@@ -87,7 +88,7 @@ class TextureCatalog:
         image = oiio.ImageInput.open(file)
         if image is None:
             reason = " ".join(oiio.geterror().split())  # the reader's message may span lines
-            self.problems.append(f"{where}: texture {path} is unreadable ({reason}); rendered without it")
+            self.warnings.add(where, "texture", f"texture {path} is unreadable ({reason}); rendered without it")
             return None
         spec = image.spec()
         image.close()
@@ -103,7 +104,7 @@ class TextureCatalog:
         try:
             return self._copy_member(package, member, path, where)
         except (zipfile.BadZipFile, OSError) as error:
-            self.problems.append(f"{where}: texture {path} cannot be read from its package ({error}); rendered without it")
+            self.warnings.add(where, "texture", f"texture {path} cannot be read from its package ({error}); rendered without it")
             return None
 
     def _copy_member(self, package: str, member: str, path: str, where: str) -> str | None:
@@ -114,7 +115,7 @@ class TextureCatalog:
                 info = None
             if info is None or info.compress_type != zipfile.ZIP_STORED:
                 why = "not in the package" if info is None else "compressed, which USDZ does not allow"
-                self.problems.append(f"{where}: texture {path} is {why}; rendered without it")
+                self.warnings.add(where, "texture", f"texture {path} is {why}; rendered without it")
                 return None
             if self._extracted is None:
                 self._extracted = tempfile.mkdtemp(prefix="usdz-textures-")

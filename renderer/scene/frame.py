@@ -17,7 +17,7 @@ from .mesh import SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
 from .shapes import build_shape_levels
 from .traversal import GprimSource, InstancerSource, Subtree
-from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky
+from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky, Warnings
 from .xform import from_gf, invertible, transform_bounds
 
 F32 = np.float32
@@ -27,8 +27,8 @@ class GeometryStore:
     """MeshGeometry per key for the stage's lifetime: static geometry is built once (one object, one
     version); animated geometry is rebuilt, as a new object with a new version, at each new time."""
 
-    def __init__(self, problems: list[str], max_triangles: int | None):
-        self.problems = problems
+    def __init__(self, warnings: Warnings, max_triangles: int | None):
+        self.warnings = warnings
         self.max_triangles = max_triangles
         self._entries: dict[str, tuple[float, MeshGeometry | None]] = {}
         self._last_version = 0
@@ -49,11 +49,11 @@ class GeometryStore:
                 estimate = estimated_triangles(mesh, code)
                 if self.max_triangles is not None and estimate > self.max_triangles:
                     raise TooLarge(f"mesh {gprim.key} has {estimate} triangles, over the limit of {self.max_triangles}")
-                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.problems)]
+                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.warnings)]
             else:
                 levels = build_shape_levels(gprim.source, code)
         except (SkipGprim, TypeError, ValueError) as error:
-            self.problems.append(f"{gprim.prim.GetPath()}: {error}; skipped")
+            self.warnings.add(gprim.prim.GetPath(), "geometry", f"{error}; skipped")
             return None
         self._last_version += 1
         geometry = levels[0].to_geometry(gprim.key, self._last_version)
@@ -75,7 +75,8 @@ class _Resolved:
 
 class FrameBuilder:
     """Builds one SceneFrame: walks the scanned stage with transforms, visibility and instancer
-    arrays at the time, reusing the stage-lifetime geometry store and material reader."""
+    arrays at the time, drawing the gprims and instancers of `purposes`, reusing the stage-lifetime
+    geometry store and material reader."""
 
     def __init__(
         self,
@@ -85,8 +86,9 @@ class FrameBuilder:
         geometries: GeometryStore,
         materials: MaterialReader,
         textures: TextureCatalog,
-        problems: list[str],
+        warnings: Warnings,
         max_triangles: int | None,
+        purposes: tuple[str, ...],
     ):
         self.time = time
         self.code = Usd.TimeCode(time)
@@ -96,8 +98,9 @@ class FrameBuilder:
         self.store = geometries
         self.materials = materials
         self.textures = textures
-        self.problems = problems
+        self.warnings = warnings
         self.max_triangles = max_triangles
+        self.purposes = purposes
         self.items: list[DrawItem] = []
         self.geometries: dict[str, MeshGeometry] = {}
         self.triangles = 0
@@ -114,9 +117,9 @@ class FrameBuilder:
         for prim in top.cameras:
             world = self.stage_world(prim)
             if invertible(world):
-                cameras[str(prim.GetPath())] = read_camera(UsdGeom.Camera(prim), world, self.code, self.problems)
+                cameras[str(prim.GetPath())] = read_camera(UsdGeom.Camera(prim), world, self.code, self.warnings)
             else:
-                self.problems.append(f"{prim.GetPath()}: camera transform is singular or not finite; camera skipped")
+                self.warnings.add(prim.GetPath(), "transform", "camera transform is singular or not finite; camera skipped")
         probes = self._probes(top)
         if self.items:
             bounds_min = np.min([i.world_bounds_min for i in self.items], axis=0)
@@ -154,7 +157,7 @@ class FrameBuilder:
             return cached
         resolved = []
         for gprim in subtree.gprims:
-            if not self._visible(gprim.prim, root):
+            if gprim.purpose not in self.purposes or not self._visible(gprim.prim, root):
                 continue
             geometry = self.store.get(gprim, self.time)
             if geometry is None:
@@ -182,7 +185,7 @@ class FrameBuilder:
         for r in self._resolve(subtree, world_of, root):
             world = parent @ r.world
             if not invertible(world):
-                self.problems.append(f"{r.gprim.prim.GetPath()}: transform is singular or not finite; not drawn there")
+                self.warnings.add(r.gprim.prim.GetPath(), "transform", "transform is singular or not finite; not drawn there")
                 continue
             self.triangles += r.geometry.triangle_count
             if self.max_triangles is not None and self.triangles > self.max_triangles:
@@ -203,7 +206,7 @@ class FrameBuilder:
             )
         for source in subtree.instancers:
             prim = source.instancer.GetPrim()
-            if self._visible(prim, root):
+            if source.purpose in self.purposes and self._visible(prim, root):
                 self._emit_instances(source, parent @ world_of(prim), prefix + str(prim.GetPath()))
 
     def _emit_instances(self, source: InstancerSource, instancer_world: np.ndarray, path: str) -> None:
@@ -216,13 +219,13 @@ class FrameBuilder:
             return
         if proto_indices.min() < 0 or proto_indices.max() >= len(source.prototypes):
             bad = proto_indices[(proto_indices < 0) | (proto_indices >= len(source.prototypes))][0]
-            self.problems.append(f"{path}: protoIndex {bad} names none of its {len(source.prototypes)} prototypes; instances skipped")
+            self.warnings.add(path, "instancing", f"protoIndex {bad} names none of its {len(source.prototypes)} prototypes; instances skipped")
             return
         transforms = instancer.ComputeInstanceTransformsAtTime(
             self.code, self.code, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask
         )
         if len(transforms) != len(proto_indices):
-            self.problems.append(f"{path}: protoIndices and positions differ in length; instances skipped")
+            self.warnings.add(path, "instancing", "protoIndices and positions differ in length; instances skipped")
             return
         mask = instancer.ComputeMaskAtTime(self.code)
         for i, (transform, proto) in enumerate(zip(transforms, proto_indices)):
@@ -248,7 +251,7 @@ class FrameBuilder:
             elif sky is None:
                 sky = light
             else:
-                self.problems.append(f"{light.path}: a second DomeLight; {sky.path} is the sky")
+                self.warnings.add(light.path, "light", f"a second DomeLight; {sky.path} is the sky")
         return lights, sky
 
     def _probes(self, top: Subtree) -> list[ProbeDef]:
@@ -256,7 +259,7 @@ class FrameBuilder:
         for prim in top.probes:
             world = self.stage_world(prim)
             if invertible(world):
-                probes.append(read_probe(prim, world, self.problems))
+                probes.append(read_probe(prim, world, self.warnings))
             else:
-                self.problems.append(f"{prim.GetPath()}: probe transform is singular or not finite; probe skipped")
+                self.warnings.add(prim.GetPath(), "transform", "probe transform is singular or not finite; probe skipped")
         return probes

@@ -8,7 +8,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdShade
 
 from .assets import TextureCatalog, asset_attribute_path
-from .types import Material, TextureRef
+from .types import Material, TextureRef, Warnings
 
 # UsdPreviewSurface input -> Material field
 PREVIEW_INPUTS = {
@@ -22,6 +22,18 @@ PREVIEW_INPUTS = {
     "useSpecularWorkflow": "use_specular_workflow",
 }
 TEXTURABLE_INPUTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "specularColor")
+# the UsdPreviewSurface inputs the renderer ignores -> their spec defaults (an input at its default changes nothing)
+IGNORED_INPUTS = {
+    "normal": (0.0, 0.0, 1.0),
+    "occlusion": 1.0,
+    "clearcoat": 0.0,
+    "clearcoatRoughness": 0.01,
+    "opacityThreshold": 0.0,
+    "opacityMode": "transparent",
+    "displacement": 0.0,
+}
+# UsdUVTexture wrap modes the GPU sampler draws as another
+APPROXIMATED_WRAPS = {"mirror": "repeat", "black": "clamp"}
 TEXTURE_CHANNELS = ("rgb", "r", "g", "b", "a")
 WRAP_MODES = ("repeat", "clamp", "mirror", "black")
 COLOR_SPACES = ("auto", "sRGB", "raw")
@@ -49,6 +61,18 @@ def _value(shader: UsdShade.Shader, name: str, time, default):
     return default
 
 
+def _same(value, default) -> bool:
+    """An input's value (None: none authored) is the default: text compared as text, numbers as floats."""
+    if value is None:
+        return True
+    if isinstance(default, str):
+        return str(value) == default
+    try:
+        return bool(np.allclose(np.asarray(value, np.float64), np.asarray(default, np.float64)))
+    except (TypeError, ValueError):
+        return False
+
+
 def _as_field(field: str, value):
     """The Material field's value from an input's, or None when the input holds the wrong type (an
     unknown type name reads as an unregistered value), the wrong length, or a non-finite number."""
@@ -68,9 +92,9 @@ def _as_field(field: str, value):
 class MaterialReader:
     """Reads bound materials; a material whose network has no time samples is read once."""
 
-    def __init__(self, textures: TextureCatalog, problems: list[str]):
+    def __init__(self, textures: TextureCatalog, warnings: Warnings):
         self.textures = textures
-        self.problems = problems
+        self.warnings = warnings
         self._static: dict[str, Material] = {}
         self._animated: set[str] = set()
         self._uv_primvar: dict[str, str] = {}
@@ -103,59 +127,88 @@ class MaterialReader:
         path = str(material.GetPath())
         shader, _, _ = material.ComputeSurfaceSource()
         if not shader or shader.GetShaderId() != "UsdPreviewSurface":
-            self.problems.append(f"{path}: no UsdPreviewSurface surface shader; default material used")
+            found = shader or material.ComputeSurfaceSource("mtlx")[0]
+            kind = f"surface shader {found.GetShaderId()}" if found else "no surface shader"
+            self.warnings.add(path, "shader", f"{kind} is not UsdPreviewSurface; default material used")
             return Material(path=path)
+        where = str(shader.GetPath())
         defaults = Material()
         fields = {}
         for name, field in PREVIEW_INPUTS.items():
             fields[field] = _as_field(field, _value(shader, name, time, getattr(defaults, field)))
             if fields[field] is None:
-                self.problems.append(f"{path}: inputs:{name} is not a valid value; default used")
+                self.warnings.add(where, "shader-input", f"inputs:{name} is not a valid value; default used")
                 fields[field] = getattr(defaults, field)
+        self._check_ignored_inputs(shader, time)
         textures = {}
         for name in TEXTURABLE_INPUTS:
             inp = shader.GetInput(name)
             source = _source(inp) if inp else None
             if isinstance(source, tuple):
-                texture = self._texture(*source, time, path, f"{path}.{name}")
+                texture = self._texture(*source, time, path, name)
                 if texture is not None:
                     textures[name] = texture
         return Material(path=path, textures=textures, **fields)
 
-    def _texture(self, shader: UsdShade.Shader, output: str, time, material_path: str, where: str) -> TextureRef | None:
+    def _check_ignored_inputs(self, shader: UsdShade.Shader, time) -> None:
+        """One warning naming the shader's inputs that change the look and are not drawn: the
+        ignored UsdPreviewSurface inputs away from their defaults, unknown inputs, and connections to
+        inputs that take no texture."""
+        ignored = []
+        for inp in shader.GetInputs():
+            name = inp.GetBaseName()
+            connected = isinstance(_source(inp), tuple)
+            if name in TEXTURABLE_INPUTS or (name in PREVIEW_INPUTS and not connected):
+                continue
+            if name in IGNORED_INPUTS and not connected and _same(_value(shader, name, time, None), IGNORED_INPUTS[name]):
+                continue
+            ignored.append(name)
+        if ignored:
+            self.warnings.add(shader.GetPath(), "shader-input", f"{', '.join('inputs:' + name for name in ignored)} ignored")
+
+    def _texture(self, shader: UsdShade.Shader, output: str, time, material_path: str, input_name: str) -> TextureRef | None:
+        where = str(shader.GetPath())
         if shader.GetShaderId() != "UsdUVTexture":
-            self.problems.append(f"{where}: connected to {shader.GetShaderId() or 'an unknown shader'}, not UsdUVTexture; ignored")
+            self.warnings.add(where, "shader", f"{shader.GetShaderId() or 'an unknown shader'} is not UsdUVTexture; "
+                                               f"inputs:{input_name} of {material_path} ignored")
             return None
         file_input = shader.GetInput("file")
         source = _source(file_input) if file_input else None
         file = asset_attribute_path(source, time) if isinstance(source, Usd.Attribute) else None
         if file is None:
-            self.problems.append(f"{where}: UsdUVTexture has no file; ignored")
+            self.warnings.add(where, "texture", "UsdUVTexture has no file; ignored")
             return None
         file = self.textures.check(file, where)
         if file is None:
             return None
         if output not in TEXTURE_CHANNELS:
-            self.problems.append(f"{where}: texture output {output!r} is not one of {', '.join(TEXTURE_CHANNELS)}; rgb used")
+            self.warnings.add(where, "texture", f"texture output {output!r} is not one of {', '.join(TEXTURE_CHANNELS)}; rgb used")
             output = "rgb"
         self._note_uv_primvar(shader, material_path, where)
         return TextureRef(
             file=file,
-            color_space=self._token(shader, "sourceColorSpace", time, "auto", COLOR_SPACES, where),
-            # "useMetadata" (the schema default) and unknown modes read as repeat
-            wrap_s=self._token(shader, "wrapS", time, "repeat", WRAP_MODES, None),
-            wrap_t=self._token(shader, "wrapT", time, "repeat", WRAP_MODES, None),
+            color_space=self._token(shader, "sourceColorSpace", time, "auto", COLOR_SPACES),
+            # "useMetadata" (the schema default) reads as repeat
+            wrap_s=self._wrap(shader, "wrapS", time),
+            wrap_t=self._wrap(shader, "wrapT", time),
             scale=tuple(float(c) for c in _value(shader, "scale", time, (1.0, 1.0, 1.0, 1.0))),
             bias=tuple(float(c) for c in _value(shader, "bias", time, (0.0, 0.0, 0.0, 0.0))),
             channel=output,
         )
 
-    def _token(self, shader, name, time, default, allowed, where) -> str:
+    def _wrap(self, shader: UsdShade.Shader, name: str, time) -> str:
+        if str(_value(shader, name, time, "useMetadata")) == "useMetadata":
+            return "repeat"
+        mode = self._token(shader, name, time, "repeat", WRAP_MODES)
+        if mode in APPROXIMATED_WRAPS:
+            self.warnings.add(shader.GetPath(), "texture-wrap", f"{name} {mode} drawn as {APPROXIMATED_WRAPS[mode]}")
+        return mode
+
+    def _token(self, shader: UsdShade.Shader, name: str, time, default: str, allowed: tuple[str, ...]) -> str:
         value = str(_value(shader, name, time, default))
         if value in allowed:
             return value
-        if where is not None:
-            self.problems.append(f"{where}: {name} {value!r} unknown; {default} used")
+        self.warnings.add(shader.GetPath(), "texture", f"{name} {value!r} unknown; {default} used")
         return default
 
     def _note_uv_primvar(self, texture: UsdShade.Shader, material_path: str, where: str) -> None:
@@ -165,7 +218,8 @@ class MaterialReader:
             return
         reader = source[0]
         if reader.GetShaderId() != "UsdPrimvarReader_float2":
-            self.problems.append(f"{where}: st comes from {reader.GetShaderId()}, not UsdPrimvarReader_float2; primvar st used")
+            self.warnings.add(reader.GetPath(), "shader", f"{reader.GetShaderId() or 'an unknown shader'} is not "
+                                                          f"UsdPrimvarReader_float2; st of {where} reads primvar st")
             return
         name = str(_value(reader, "varname", Usd.TimeCode.Default(), "st"))
         self._uv_primvar.setdefault(material_path, name)

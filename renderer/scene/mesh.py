@@ -12,11 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import UsdGeom
 
-from .types import MeshGeometry
+from .types import MeshGeometry, Warnings
 
 
 class SkipGprim(Exception):
-    """A gprim that cannot be drawn; the message is the problem line reported for it."""
+    """A gprim that cannot be drawn; the message is the warning reported for it."""
 
 
 @dataclass
@@ -115,7 +115,7 @@ def _expected_length(interpolation: str, topo: Topology) -> int:
     }[interpolation]
 
 
-def read_primvar(primvar: UsdGeom.Primvar, time, topo: Topology, problems: list[str], where: str) -> Primvar | None:
+def read_primvar(primvar: UsdGeom.Primvar, time, topo: Topology, warnings: Warnings, where: str) -> Primvar | None:
     """A primvar's values at `time`, indices applied, checked against the topology."""
     if not primvar or not primvar.HasValue():
         return None
@@ -127,22 +127,28 @@ def read_primvar(primvar: UsdGeom.Primvar, time, topo: Topology, problems: list[
     if primvar.IsIndexed():
         indices = np.asarray(primvar.GetIndices(time), dtype=np.int64)
         if indices.size and (indices.min() < 0 or indices.max() >= len(values)):
-            problems.append(f"{where}: primvar {name} has indices outside its {len(values)} values; ignored")
+            warnings.add(where, _feature(name), f"primvar {name} has indices outside its {len(values)} values; ignored")
             return None
         values = values[indices]
-    return _checked(values, primvar.GetInterpolation(), topo, problems, where, name)
+    return _checked(values, primvar.GetInterpolation(), topo, warnings, where, name)
 
 
-def _checked(values: np.ndarray, interpolation: str, topo: Topology, problems, where, name) -> Primvar | None:
+def _feature(name: str) -> str:
+    """The warning feature of a primvar's problem: normals have their own."""
+    return "normals" if name == "normals" else "primvar"
+
+
+def _checked(values: np.ndarray, interpolation: str, topo: Topology, warnings: Warnings, where: str,
+             name: str) -> Primvar | None:
     if interpolation not in ("constant", "uniform", "vertex", "varying", "faceVarying"):
-        problems.append(f"{where}: {name} has unknown interpolation {interpolation!r}; ignored")
+        warnings.add(where, _feature(name), f"{name} has unknown interpolation {interpolation!r}; ignored")
         return None
     expected = _expected_length(interpolation, topo)
     if len(values) != expected:
-        problems.append(f"{where}: {name} has {len(values)} {interpolation} values, expected {expected}; ignored")
+        warnings.add(where, _feature(name), f"{name} has {len(values)} {interpolation} values, expected {expected}; ignored")
         return None
     if not np.isfinite(values).all():
-        problems.append(f"{where}: {name} has NaN or infinite values; ignored")
+        warnings.add(where, _feature(name), f"{name} has NaN or infinite values; ignored")
         return None
     return Primvar(values, interpolation)
 
@@ -182,21 +188,28 @@ def _per_vertex(primvar: Primvar, topo: Topology, per_corner: bool) -> np.ndarra
     return primvar.values[source]
 
 
-def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, problems: list[str], where: str) -> Primvar | None:
-    """`primvars:normals` wins over the `normals` attribute (USD's rule)."""
+def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, warnings: Warnings, where: str) -> Primvar | None:
+    """`primvars:normals` wins over the `normals` attribute (USD's rule); normals that are not three
+    numbers each are ignored (computed normals are drawn)."""
     primvar = UsdGeom.PrimvarsAPI(mesh.GetPrim()).GetPrimvar("normals")
     if primvar and primvar.HasAuthoredValue():
-        return read_primvar(primvar, time, topo, problems, where)
-    attr = mesh.GetNormalsAttr()
-    if not attr.HasAuthoredValue():
+        type_name = primvar.GetTypeName()
+        normals = read_primvar(primvar, time, topo, warnings, where)
+    else:
+        attr = mesh.GetNormalsAttr()
+        values = attr.Get(time) if attr.HasAuthoredValue() else None
+        if values is None or len(values) == 0:
+            return None
+        type_name = attr.GetTypeName()
+        normals = _checked(np.asarray(values, np.float64), mesh.GetNormalsInterpolation(), topo, warnings, where,
+                           "normals")
+    if normals is not None and normals.values.shape[1:] != (3,):
+        warnings.add(where, "normals", f"normals of type {type_name} are not three numbers each; computed normals used")
         return None
-    values = attr.Get(time)
-    if values is None or len(values) == 0:
-        return None
-    return _checked(np.asarray(values, np.float64), mesh.GetNormalsInterpolation(), topo, problems, where, "normals")
+    return normals
 
 
-def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, problems: list[str]) -> GeometryArrays:
+def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) -> GeometryArrays:
     """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn."""
     points = mesh.GetPointsAttr().Get(time)
     if points is None or len(points) == 0:
@@ -213,14 +226,14 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, problems: list[str]) -
     )
     where = str(mesh.GetPath())
     primvars = UsdGeom.PrimvarsAPI(mesh.GetPrim())
-    normals = read_normals(mesh, time, topo, problems, where)
-    uvs = read_primvar(primvars.GetPrimvar(uv_primvar), time, topo, problems, where)
+    normals = read_normals(mesh, time, topo, warnings, where)
+    uvs = read_primvar(primvars.GetPrimvar(uv_primvar), time, topo, warnings, where)
     if uvs is None and uv_primvar != "st":
-        uvs = read_primvar(primvars.GetPrimvar("st"), time, topo, problems, where)
+        uvs = read_primvar(primvars.GetPrimvar("st"), time, topo, warnings, where)
     if uvs is not None and uvs.values.shape[1:] != (2,):
-        problems.append(f"{where}: primvar {uv_primvar} is not float2; ignored")
+        warnings.add(where, "primvar", f"primvar {uv_primvar} is not float2; ignored")
         uvs = None
-    colors = read_primvar(primvars.GetPrimvar("displayColor"), time, topo, problems, where)
+    colors = read_primvar(primvars.GetPrimvar("displayColor"), time, topo, warnings, where)
     if colors is not None and (colors.interpolation == "constant" or colors.values.shape[1:] != (3,)):
         colors = None  # a constant displayColor is the material's diffuse (materials.py)
 

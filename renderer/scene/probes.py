@@ -8,7 +8,7 @@ import math
 import numpy as np
 from pxr import Usd
 
-from .types import DrawItem, ProbeDef
+from .types import DrawItem, ProbeDef, Warnings
 from .xform import transform_bounds, transform_points, translation_matrix
 
 UPDATE_MODES = ("everyFrame", "once", "everyNFrames", "timeSliced")
@@ -19,11 +19,11 @@ def is_probe(prim: Usd.Prim) -> bool:
 
 
 class _Reader:
-    """Reads a probe's attributes with their defaults, noting each bad value as a problem."""
+    """Reads a probe's attributes with their defaults, noting each bad value as a warning."""
 
-    def __init__(self, prim: Usd.Prim, problems: list[str]):
+    def __init__(self, prim: Usd.Prim, warnings: Warnings):
         self.prim = prim
-        self.problems = problems
+        self.warnings = warnings
         self.where = str(prim.GetPath())
 
     def raw(self, name: str):
@@ -41,7 +41,7 @@ class _Reader:
             ok = False
         if not ok:
             shown = f"{value:.7g}" if isinstance(value, float) else repr(value)  # float32 values without noise
-            self.problems.append(f"{self.where}: probe:{name} = {shown} is invalid; default {default} used")
+            self.warnings.add(self.where, "probe", f"probe:{name} = {shown} is invalid; default {default} used")
             return default
         return number
 
@@ -50,18 +50,18 @@ class _Reader:
         if lo is None and hi is None:
             return None, None
         if lo is None or hi is None:
-            self.problems.append(f"{self.where}: probe:{low} and probe:{high} must both be authored; box ignored")
+            self.warnings.add(self.where, "probe", f"probe:{low} and probe:{high} must both be authored; box ignored")
             return None, None
         lo, hi = np.asarray(lo, np.float64).reshape(-1), np.asarray(hi, np.float64).reshape(-1)
         if lo.size != 3 or hi.size != 3 or not np.isfinite([*lo, *hi]).all() or (lo > hi).any():
-            self.problems.append(f"{self.where}: probe:{low} {lo.tolist()} / probe:{high} {hi.tolist()} is not a box; ignored")
+            self.warnings.add(self.where, "probe", f"probe:{low} {lo.tolist()} / probe:{high} {hi.tolist()} is not a box; ignored")
             return None, None
         return lo.astype(np.float32), hi.astype(np.float32)
 
 
-def read_probe(prim: Usd.Prim, world: np.ndarray, problems: list[str]) -> ProbeDef:
+def read_probe(prim: Usd.Prim, world: np.ndarray, warnings: Warnings) -> ProbeDef:
     """An authored probe; `world` is the prim's local -> render-world matrix."""
-    reader = _Reader(prim, problems)
+    reader = _Reader(prim, warnings)
     box_min, box_max = reader.box("boxMin", "boxMax")
     influence_min, influence_max = reader.box("influenceMin", "influenceMax")
     if influence_min is None:
@@ -70,7 +70,7 @@ def read_probe(prim: Usd.Prim, world: np.ndarray, problems: list[str]) -> ProbeD
     far = reader.number("far", 1000.0, False, near, exclusive=True)
     update = str(reader.raw("update") or "everyFrame")
     if update not in UPDATE_MODES:
-        problems.append(f"{reader.where}: probe:update {update!r} is not one of {', '.join(UPDATE_MODES)}; everyFrame used")
+        warnings.add(reader.where, "probe", f"probe:update {update!r} is not one of {', '.join(UPDATE_MODES)}; everyFrame used")
         update = "everyFrame"
     owner_rel = prim.GetRelationship("probe:owner")
     owners = owner_rel.GetForwardedTargets() if owner_rel else []

@@ -7,19 +7,20 @@ import contextlib
 import os
 import re
 import threading
+from dataclasses import asdict
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, UsdUtils
+from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdUtils
 
 from ..errors import InvalidScene, NotFound
-from ..options import check_time
+from ..options import DEFAULT_PURPOSES, check_time
 from .assets import TextureCatalog, asset_paths, confine
 from .frame import FrameBuilder, GeometryStore
 from .lights import dome_texture, is_light, light_type
 from .materials import MaterialReader
 from .probes import probe_info
 from .traversal import StageScanner
-from .types import SceneFrame
+from .types import SceneFrame, Warnings
 from .xform import stage_to_world_matrix
 
 # Tf diagnostic delegates see every thread's diagnostics: stages open one at a time
@@ -36,7 +37,7 @@ MAX_ERROR_CHARS = 500
 
 
 class ProblemList(list):
-    """Problem lines in the order they arose, each kept once."""
+    """USD's diagnostic lines in the order they arose, each kept once."""
 
     def __init__(self):
         super().__init__()
@@ -99,6 +100,7 @@ class StageScene:
     def __init__(self, path: str, *, asset_root: str | None, max_texture_size: int, max_triangles: int | None):
         self.path = os.path.abspath(path)
         self.problems: list[str] = ProblemList()
+        self.warnings = Warnings()  # SPEC §2: what the loader skipped or approximated, growing as times are evaluated
         self.asset_root = asset_root
         self.max_triangles = max_triangles
         if not os.path.isfile(self.path):
@@ -133,12 +135,13 @@ class StageScene:
 
     def _scan(self, max_texture_size: int) -> None:
         self._check_confined()
+        self._note_composition_errors()
         self.up_axis = self._read_up_axis()
         self.stage_to_world = stage_to_world_matrix(self.up_axis)
-        self._textures = TextureCatalog(self.asset_root, max_texture_size, self.problems)
-        self._materials = MaterialReader(self._textures, self.problems)
-        self._geometries = GeometryStore(self.problems, self.max_triangles)
-        self._top = StageScanner(self._materials, self.problems).scan(self._stage.GetPseudoRoot())
+        self._textures = TextureCatalog(self.asset_root, max_texture_size, self.warnings)
+        self._materials = MaterialReader(self._textures, self.warnings)
+        self._geometries = GeometryStore(self.warnings, self.max_triangles)
+        self._top = StageScanner(self._materials, self.warnings).scan(self._stage.GetPseudoRoot())
         # any UsdLux light, rendered or not, turns SPEC §2's fallback lighting off
         self.has_lights = any(is_light(prim) for prim in self._stage.Traverse(Usd.TraverseInstanceProxies()))
         self._check_textures()
@@ -189,10 +192,17 @@ class StageScene:
             for path in asset_paths(attr, time):
                 confine(path, self.asset_root, f"asset {attr.GetPath()}")
 
+    def _note_composition_errors(self) -> None:
+        """A reference, payload or sublayer USD could not compose (a missing file, a cycle): a
+        warning on the prim that introduced it."""
+        for error in self._stage.GetCompositionErrors():
+            feature = "asset" if isinstance(error, Pcp.ErrorInvalidAssetPath) else "composition"
+            self.warnings.add(error.rootSite.path, feature, _ANONYMOUS_LAYER.sub("anon:", _text(lambda: str(error))))
+
     def _read_up_axis(self) -> str:
         axis = str(UsdGeom.GetStageUpAxis(self._stage))
         if axis not in ("Y", "Z"):
-            self.problems.append(f"upAxis {axis!r} is neither Y nor Z; Y used")
+            self.warnings.add("/", "up-axis", f"upAxis {axis!r} is neither Y nor Z; Y used")
             return "Y"
         return axis
 
@@ -213,9 +223,9 @@ class StageScene:
 
     # -- evaluation ------------------------------------------------------------------------------
 
-    def evaluate(self, time: float | None = None) -> SceneFrame:
-        """The scene at a time code (None: startTimeCode). A time outside an authored
-        [start, end] gives USD's held values and time_held=True. NaN/inf: BadOption."""
+    def evaluate(self, time: float | None = None, purposes: tuple[str, ...] = DEFAULT_PURPOSES) -> SceneFrame:
+        """The scene at a time code (None: startTimeCode), drawing the gprims of `purposes`. A time
+        outside an authored [start, end] gives USD's held values and time_held=True. NaN/inf: BadOption."""
         time = check_time(time)
         start, end = self.time_range
         if time is None:
@@ -228,8 +238,9 @@ class StageScene:
             self._geometries,
             self._materials,
             self._textures,
-            self.problems,
+            self.warnings,
             self.max_triangles,
+            purposes,
         )
         with self._unreadable_values():
             return builder.build(self._top, time_held)
@@ -238,9 +249,9 @@ class StageScene:
         """SPEC §2: the fallback lights are added when the option is `auto` and the stage has no light."""
         return fallback_light == "auto" and not self.has_lights
 
-    def info(self, fallback_light: str = "auto") -> dict:
+    def info(self, fallback_light: str = "auto", purposes: tuple[str, ...] = DEFAULT_PURPOSES) -> dict:
         """SPEC §5 `info`, positions and boxes in stage coordinates, at the start time."""
-        frame = self._default_frame
+        frame = self._default_frame if purposes == DEFAULT_PURPOSES else self.evaluate(None, purposes)
         world_to_stage = np.linalg.inv(self.stage_to_world)
         shown = {light.path for light in frame.lights} | ({frame.sky.path} if frame.sky else set())
         lights = [{"path": str(p.GetPath()), "type": light_type(p)} for p in self._top.lights if str(p.GetPath()) in shown]
@@ -254,5 +265,6 @@ class StageScene:
             "probes": [probe_info(p, world_to_stage) for p in frame.probes],
             "reflective": [item.path for item in frame.items if item.reflective],
             "triangles": frame.triangle_count,
+            "warnings": [asdict(warning) for warning in self.warnings],
             "fallback_light": self.uses_fallback_light(fallback_light),
         }

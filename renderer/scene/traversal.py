@@ -2,18 +2,20 @@
 
 Composition, purpose, prim types, material bindings and instancing do not change with time, so
 they are found once; evaluate() then only reads what time can change (transforms, visibility,
-animated geometry, instancer arrays, light and camera values).
+animated geometry, instancer arrays, light and camera values). Gprims and instancers of every
+purpose are kept with their purpose: which purposes are drawn is a render option.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pxr import Usd, UsdGeom, UsdShade
+from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from .lights import is_light, light_type
 from .materials import MaterialReader
 from .probes import is_probe
+from .types import Warnings
 
 SHAPE_TYPE_NAMES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1", "Plane")
 # attributes whose time samples make a gprim's geometry animated (besides every primvar)
@@ -21,7 +23,7 @@ GEOMETRY_ATTRIBUTES = frozenset(
     ("points", "faceVertexCounts", "faceVertexIndices", "holeIndices", "orientation", "normals")
     + ("radius", "radiusTop", "radiusBottom", "size", "height", "axis", "width", "length")
 )
-HIDDEN_PURPOSES = (UsdGeom.Tokens.proxy, UsdGeom.Tokens.guide)
+HIDDEN_PURPOSES = (UsdGeom.Tokens.proxy, UsdGeom.Tokens.guide)  # lights, cameras and probes there are skipped
 TRAVERSAL = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 
 
@@ -34,12 +36,14 @@ class GprimSource:
     animated: bool  # geometry attributes carry time samples
     material: UsdShade.Material | None
     uv_primvar: str
+    purpose: str  # computed: default | render | proxy | guide
 
 
 @dataclass
 class InstancerSource:
     instancer: UsdGeom.PointInstancer
     prototypes: list[tuple[Usd.Prim, "Subtree"] | None]  # per protoIndex: root and contents (None: missing)
+    purpose: str
 
 
 @dataclass
@@ -67,20 +71,22 @@ def geometry_animated(prim: Usd.Prim) -> bool:
     )
 
 
+def purpose(prim: Usd.Prim) -> str:
+    return str(UsdGeom.Imageable(prim).ComputePurpose()) if prim.IsA(UsdGeom.Imageable) else UsdGeom.Tokens.default_
+
+
 class StageScanner:
-    def __init__(self, materials: MaterialReader, problems: list[str]):
+    def __init__(self, materials: MaterialReader, warnings: Warnings):
         self.materials = materials
-        self.problems = problems
+        self.warnings = warnings
 
     def scan(self, root: Usd.Prim, instancers_above: tuple[str, ...] = ()) -> Subtree:
-        """Everything under `root` (itself included) that is rendered: purpose default or render,
-        PointInstancer prototypes gathered from the instancer rather than drawn in place."""
+        """Everything under `root` (itself included) that may be rendered, PointInstancer prototypes
+        gathered from the instancer rather than drawn in place; a warning for each prim skipped."""
         subtree = Subtree()
         prims = iter(Usd.PrimRange(root, TRAVERSAL))
         for prim in prims:
-            if prim.IsA(UsdGeom.Imageable) and UsdGeom.Imageable(prim).ComputePurpose() in HIDDEN_PURPOSES:
-                prims.PruneChildren()
-                continue
+            self._check_draw_mode(prim)
             if prim.IsA(UsdGeom.PointInstancer):
                 prims.PruneChildren()
                 instancer = self._instancer(UsdGeom.PointInstancer(prim), instancers_above)
@@ -91,25 +97,42 @@ class StageScanner:
                 gprim = self._gprim(prim)
                 if gprim is not None:
                     subtree.gprims.append(gprim)
-            elif prim.IsA(UsdGeom.Camera):
+                continue
+            if purpose(prim) in HIDDEN_PURPOSES:
+                continue
+            if prim.IsA(UsdGeom.Camera):
                 subtree.cameras.append(prim)
             elif is_light(prim):
                 if light_type(prim) is None:
-                    self.problems.append(f"{prim.GetPath()}: {prim.GetTypeName()} lights are not rendered")
+                    self.warnings.add(prim.GetPath(), "light", f"{prim.GetTypeName()} lights are not rendered")
                 else:
                     subtree.lights.append(prim)
+            elif prim.GetTypeName() and prim.GetPrimTypeInfo().GetSchemaType() == Tf.Type.Unknown:
+                self.warnings.add(prim.GetPath(), "prim-type", f"unknown prim type {prim.GetTypeName()}; not rendered")
             if is_probe(prim):
                 subtree.probes.append(prim)
         return subtree
+
+    def _check_draw_mode(self, prim: Usd.Prim) -> None:
+        """usdview draws a model with a drawMode other than default as cards, bounds or an origin;
+        the renderer draws its geometry."""
+        attr = prim.GetAttribute(UsdGeom.Tokens.modelDrawMode)
+        mode = attr.Get() if attr and attr.HasAuthoredValue() else None
+        if mode not in (None, UsdGeom.Tokens.default_, UsdGeom.Tokens.inherited):
+            self.warnings.add(prim.GetPath(), "draw-mode", f"drawMode {mode} is not drawn; the geometry is drawn instead")
 
     def _gprim(self, prim: Usd.Prim) -> GprimSource | None:
         kind = prim.GetTypeName()
         is_mesh = prim.IsA(UsdGeom.Mesh)
         if not is_mesh and kind not in SHAPE_TYPE_NAMES:
-            self.problems.append(f"{prim.GetPath()}: {kind} is not rendered")
+            self.warnings.add(prim.GetPath(), "prim-type", f"{kind} is not rendered")
             return None
         source = prim.GetPrimInPrototype() if prim.IsInstanceProxy() else prim
+        if is_mesh:
+            self._check_mesh(prim, source)
         material = self.materials.bound_material(prim)
+        if material is None:
+            self._check_display_opacity(prim)
         return GprimSource(
             prim=prim,
             source=source,
@@ -118,19 +141,42 @@ class StageScanner:
             animated=geometry_animated(source),
             material=material,
             uv_primvar=self.materials.uv_primvar(material),
+            purpose=purpose(prim),
         )
+
+    def _check_display_opacity(self, prim: Usd.Prim) -> None:
+        """Without a material only a constant displayOpacity is drawn (materials.display_color_material)."""
+        alpha = UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayOpacity")
+        if alpha and alpha.HasValue() and alpha.GetInterpolation() != UsdGeom.Tokens.constant:
+            self.warnings.add(prim.GetPath(), "primvar", f"displayOpacity of {alpha.GetInterpolation()} interpolation "
+                                                         "is not drawn; opaque")
+
+    def _check_mesh(self, prim: Usd.Prim, source: Usd.Prim) -> None:
+        """Warnings for what a mesh authors and the renderer does not do: subdivision (an authored
+        scheme other than none: the cage is drawn), UsdSkel skinning, GeomSubset material bindings."""
+        scheme = UsdGeom.Mesh(source).GetSubdivisionSchemeAttr()
+        if scheme.HasAuthoredValue() and scheme.Get() != UsdGeom.Tokens.none:
+            self.warnings.add(prim.GetPath(), "subdivision", f"{scheme.Get()} drawn as its cage")
+        if source.HasAPI(UsdSkel.BindingAPI) and UsdSkel.BindingAPI(source).GetInheritedSkeleton():
+            self.warnings.add(prim.GetPath(), "skinning", "UsdSkel skinning is not applied; the authored points are drawn")
+        subsets = [s for s in UsdShade.MaterialBindingAPI(source).GetMaterialBindSubsets()
+                   if not UsdShade.MaterialBindingAPI(s.GetPrim()).GetDirectBinding().GetMaterialPath().isEmpty]
+        if subsets:
+            names = ", ".join(s.GetPrim().GetName() for s in subsets)
+            self.warnings.add(prim.GetPath(), "geom-subset",
+                              f"material bindings of GeomSubsets {names} are ignored; the mesh's own material is drawn")
 
     def _instancer(self, instancer: UsdGeom.PointInstancer, instancers_above: tuple[str, ...]) -> InstancerSource | None:
         path = str(instancer.GetPath())
         if path in instancers_above:
-            self.problems.append(f"{path}: PointInstancer instances itself through its prototypes; the inner one is skipped")
+            self.warnings.add(path, "instancing", "PointInstancer instances itself through its prototypes; the inner one is skipped")
             return None
         prototypes = []
         for target in instancer.GetPrototypesRel().GetForwardedTargets():
             root = instancer.GetPrim().GetStage().GetPrimAtPath(target)
             if not root or not root.IsActive():
-                self.problems.append(f"{path}: prototype {target} does not exist; its instances are skipped")
+                self.warnings.add(path, "instancing", f"prototype {target} does not exist; its instances are skipped")
                 prototypes.append(None)
                 continue
             prototypes.append((root, self.scan(root, instancers_above + (path,))))
-        return InstancerSource(instancer=instancer, prototypes=prototypes)
+        return InstancerSource(instancer=instancer, prototypes=prototypes, purpose=purpose(instancer.GetPrim()))

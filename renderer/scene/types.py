@@ -17,6 +17,35 @@ Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
+class SceneWarning:
+    """SPEC §2: a prim, input or value the loader skipped or approximated. `prim` is the prim's
+    path ("/" for the stage itself), `feature` a short name of what was skipped (README lists them)."""
+
+    prim: str
+    feature: str
+    detail: str
+
+    @property
+    def line(self) -> str:
+        return f"{self.prim}: {self.feature}: {self.detail}"
+
+
+class Warnings(list[SceneWarning]):
+    """A stage's warnings in the order they arose, one per (prim, feature): the first detail is kept."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._seen: set[tuple[str, str]] = set()
+
+    def add(self, prim: object, feature: str, detail: str) -> None:
+        """`prim`: a path, as text or an Sdf.Path."""
+        key = (str(prim), feature)
+        if key not in self._seen:
+            self._seen.add(key)
+            self.append(SceneWarning(key[0], feature, detail))
+
+
+@dataclass(frozen=True)
 class TextureRef:
     """A UsdUVTexture input: resolved file path, how to read it, and its scale/bias (rgba)."""
 

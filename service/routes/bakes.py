@@ -33,7 +33,7 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
         raise ApiError(400, f"bounces must be between 1 and {settings.max_bounces} on this server (got {body.bounces})",
                        code="bad_option")
     render = RenderOptions(reflections=body.reflections, lighting=body.lighting, bounces=body.bounces,
-                           fallback_light=body.fallback_light, conform=body.conform)
+                           fallback_light=body.fallback_light, conform=body.conform, purposes=tuple(body.purposes))
     options = BakeOptions(probe=body.probe, position=tuple(body.position) if body.position is not None else None,
                           time=body.time, size=body.size, layout=body.layout, format=body.format, mips=body.mips,
                           strategy=body.strategy, float32=body.float32, render=render)
@@ -41,6 +41,7 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
 
 
 @router.post("/v1/bakes", status_code=201, response_model=BakeManifest, summary="Bake a probe's cubemap",
+             description="`X-Scene-Warnings` counts the scene's warnings (GET /v1/scenes/{scene} lists them).",
              responses=error_responses(400, 401, 404, 413, 422, 429, 503, 504, 507))
 async def create_bake(body: BakeRequest, services: ServicesDep, request_id: RequestId, response: Response,
                       client_gone: ClientGone):
@@ -56,6 +57,7 @@ async def create_bake(body: BakeRequest, services: ServicesDep, request_id: Requ
     manifest = await asyncio.to_thread(services.bakes.commit, bake_id, staging, result.value["manifest"])
     response.headers["Location"] = manifest["urls"]["manifest"]
     response.headers["Server-Timing"] = f"queue;dur={result.queue_wait_ms:.2f}, worker;dur={result.worker_ms:.2f}"
+    response.headers["X-Scene-Warnings"] = str(manifest["options"]["scene_warnings"])
     return manifest
 
 

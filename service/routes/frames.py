@@ -10,7 +10,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response
 
 from renderer.gl.timing import FRAME_PHASES
-from renderer.options import RenderOptions
+from renderer.options import RenderOptions, check_image_size
 
 from ..deps import ClientGone, RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses
@@ -23,16 +23,16 @@ MEDIA_TYPES = {"png": "image/png", "exr": "image/x-exr"}
 IMAGE_RESPONSE = {
     200: {"content": {"image/png": {}, "image/x-exr": {}},
           "description": "the frame: PNG (tone-mapped 8-bit sRGB) or EXR (linear half RGBA); "
-                         "`Server-Timing` has queue, each render phase, encode, worker and total (ms)"},
+                         "`Server-Timing` has queue, each render phase, encode, worker and total (ms); "
+                         "`X-Scene-Warnings` counts the scene's warnings (GET /v1/scenes/{scene} lists them)"},
 }
 FRAME_ERRORS = error_responses(400, 401, 404, 413, 422, 429, 503, 504)
 
 
 def render_options(params: RenderParameters, settings: Settings) -> RenderOptions:
-    """Request fields → validated RenderOptions, with the server's limits: 413 for sizes over them."""
-    if (params.width or 0) > settings.max_width or (params.height or 0) > settings.max_height:
-        raise ApiError(413, f"image {params.width}×{params.height} is larger than the limit "
-                            f"{settings.max_width}×{settings.max_height}")
+    """Request fields → validated RenderOptions, with the server's limits: 413 for sizes over them (a side
+    left to the camera's aspect is checked by the worker, which knows the camera)."""
+    check_image_size(params.width, params.height, settings.max_width, settings.max_height)
     if params.probe_size is not None and params.probe_size > settings.max_probe_size:
         raise ApiError(413, f"probe_size {params.probe_size} is larger than the limit {settings.max_probe_size}")
     if params.bounces > settings.max_bounces:
@@ -64,7 +64,9 @@ async def render_frame(services: Services, scene_id: str, options: RenderOptions
     result = await services.run("render", {"scene": ref.id, "scene_path": str(ref.path), "asset_root": str(ref.asset_root),
                                            "options": options, "format": image_format}, request_id, client_gone)
     total_ms = (asyncio.get_running_loop().time() - started) * 1000.0
-    headers = {"Server-Timing": server_timing(result.queue_wait_ms, result.value["stats"], result.worker_ms, total_ms)}
+    stats = result.value["stats"]
+    headers = {"Server-Timing": server_timing(result.queue_wait_ms, stats, result.worker_ms, total_ms),
+               "X-Scene-Warnings": str(stats["warnings"])}
     headers.update(extra_headers or {})
     return Response(result.value["body"], media_type=MEDIA_TYPES[image_format], headers=headers)
 

@@ -111,7 +111,7 @@ async def job_plan(body: JobRequest, services: Services, request_id: str) -> Job
     template = BakeRequest(scene=body.scene, probe=chosen[0], size=body.size, layout=body.layout, format=body.format,
                            mips=body.mips, strategy=body.strategy, float32=body.float32, reflections=body.reflections,
                            lighting=body.lighting, bounces=body.bounces, fallback_light=body.fallback_light,
-                           conform=body.conform)
+                           conform=body.conform, purposes=body.purposes)
     bake = bake_options(template, settings)
     return make_plan("bakes", info.id, times, bake.render, bake, chosen)
 

@@ -30,12 +30,18 @@ async def scene_entries(services: Services, refs: list[SceneRef], request_id: st
         by_id = {ref.id: ref for ref in missing}
         for answer in result.value["scenes"]:
             if "info" in answer:
-                infos[answer["key"]] = answer["info"]
-                services.catalog.remember_info(by_id[answer["key"]], answer["info"])
+                infos[answer["key"]] = public_info(answer["info"], by_id[answer["key"]].asset_root)
+                services.catalog.remember_info(by_id[answer["key"]], infos[answer["key"]])
             else:
                 errors[answer["key"]] = answer["error"]
     return [SceneEntry(id=ref.id, source=ref.source, **(infos[ref.id] or {}),
                        error=_error_body(errors[ref.id], ref) if ref.id in errors else None) for ref in refs]
+
+
+def public_info(info: dict, folder: Path) -> dict:
+    """A worker's `info` with the scene's folder left out of the warnings: answers name no server paths."""
+    warnings = [{**warning, "detail": strip_folder(warning["detail"], str(folder))} for warning in info["warnings"]]
+    return {**info, "warnings": warnings}
 
 
 def _error_body(error: dict, ref: SceneRef) -> dict:
@@ -94,7 +100,7 @@ async def upload_scene(file: Annotated[UploadFile, File(description="the USD fil
     except BaseException:
         await asyncio.to_thread(remove_tree, staging)
         raise
-    info = result.value["info"]
+    info = public_info(result.value["info"], staging)
     created = await asyncio.to_thread(services.uploads.commit, upload_id, staging, scene_file, info)
     if not created:
         response.status_code = 200
