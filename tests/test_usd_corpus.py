@@ -22,7 +22,6 @@ UNREADABLE_BY_USD = {
 
 # entries known to author what the renderer skips or approximates: warning features their info must list
 KNOWN_WARNINGS = {
-    "test_assets/USDZ/RiggedSimple/RiggedSimple.usdz": {"skinning"},
     "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision", "shader"},
     "full_assets/Teapot/DrawModes.usd": {"draw-mode", "subdivision", "shader-input"},
     "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
@@ -79,3 +78,19 @@ def test_corpus_entry_is_neither_black_nor_flat(engine, entry):
 
 def test_known_warnings_name_corpus_entries():
     assert set(KNOWN_WARNINGS) <= set(corpus_entries())
+
+
+# entries that move: an xform animation and a UsdSkel skinned mesh (startTimeCode, a later time)
+MOVING = {
+    "test_assets/USDZ/AnimatedCube/AnimatedCube.usdz": (None, 20.0),
+    "test_assets/USDZ/RiggedSimple/RiggedSimple.usdz": (None, 25.0),
+}
+
+
+@pytest.mark.parametrize("entry", sorted(MOVING))
+def test_moving_entries_change_between_two_times(engine, entry):
+    scene = str(CORPUS / entry)
+    images = [engine.render(scene, RenderOptions(width=160, height=90, reflections="none", msaa=1, time=time)).image
+              for time in MOVING[entry]]
+    engine.evict(scene)
+    assert np.abs(images[0] - images[1]).max() > 0.05, f"{entry} does not move"

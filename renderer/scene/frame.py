@@ -49,7 +49,7 @@ class GeometryStore:
                 estimate = estimated_triangles(mesh, code)
                 if self.max_triangles is not None and estimate > self.max_triangles:
                     raise TooLarge(f"mesh {gprim.key} has {estimate} triangles, over the limit of {self.max_triangles}")
-                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.warnings)]
+                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.warnings, gprim.skin)]
             else:
                 levels = build_shape_levels(gprim.source, code)
         except (SkipGprim, TypeError, ValueError) as error:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import UsdGeom
 
+from .skinning import Skin
 from .types import MeshGeometry, Warnings
 
 
@@ -209,14 +210,18 @@ def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, warnings: Warnings, w
     return normals
 
 
-def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) -> GeometryArrays:
-    """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn."""
+def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings, skin: Skin | None = None) -> GeometryArrays:
+    """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn. A skinned
+    mesh's points are skinned (skinning.py) and its normals computed from them: authored normals
+    hold the rest pose."""
     points = mesh.GetPointsAttr().Get(time)
     if points is None or len(points) == 0:
         raise SkipGprim("has no points")
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if not np.isfinite(points).all():
         raise SkipGprim("has NaN or infinite points")
+    if skin is not None:
+        points = skin.points(points, time, warnings)
     topo = triangulate(
         mesh.GetFaceVertexCountsAttr().Get(time) or [],
         mesh.GetFaceVertexIndicesAttr().Get(time) or [],
@@ -226,7 +231,7 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) ->
     )
     where = str(mesh.GetPath())
     primvars = UsdGeom.PrimvarsAPI(mesh.GetPrim())
-    normals = read_normals(mesh, time, topo, warnings, where)
+    normals = read_normals(mesh, time, topo, warnings, where) if skin is None else None
     uvs = read_primvar(primvars.GetPrimvar(uv_primvar), time, topo, warnings, where)
     if uvs is None and uv_primvar != "st":
         uvs = read_primvar(primvars.GetPrimvar("st"), time, topo, warnings, where)

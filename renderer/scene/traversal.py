@@ -15,6 +15,7 @@ from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
 from .lights import is_light, light_type
 from .materials import MaterialReader
 from .probes import is_probe
+from .skinning import Skin, SkinFinder
 from .types import Warnings
 
 SHAPE_TYPE_NAMES = ("Sphere", "Cube", "Cylinder", "Cylinder_1", "Cone", "Capsule", "Capsule_1", "Plane")
@@ -37,6 +38,7 @@ class GprimSource:
     material: UsdShade.Material | None
     uv_primvar: str
     purpose: str  # computed: default | render | proxy | guide
+    skin: Skin | None = None  # a UsdSkel skinned mesh: its points are skinned at each time
 
 
 @dataclass
@@ -79,6 +81,7 @@ class StageScanner:
     def __init__(self, materials: MaterialReader, warnings: Warnings):
         self.materials = materials
         self.warnings = warnings
+        self.skins = SkinFinder()
 
     def scan(self, root: Usd.Prim, instancers_above: tuple[str, ...] = ()) -> Subtree:
         """Everything under `root` (itself included) that may be rendered, PointInstancer prototypes
@@ -128,8 +131,7 @@ class StageScanner:
             self.warnings.add(prim.GetPath(), "prim-type", f"{kind} is not rendered")
             return None
         source = prim.GetPrimInPrototype() if prim.IsInstanceProxy() else prim
-        if is_mesh:
-            self._check_mesh(prim, source)
+        skin = self._check_mesh(prim, source) if is_mesh else None
         material = self.materials.bound_material(prim)
         if material is None:
             self._check_display_opacity(prim)
@@ -138,10 +140,11 @@ class StageScanner:
             source=source,
             key=str(source.GetPath()),
             is_mesh=is_mesh,
-            animated=geometry_animated(source),
+            animated=skin is not None or geometry_animated(source),
             material=material,
             uv_primvar=self.materials.uv_primvar(material),
             purpose=purpose(prim),
+            skin=skin,
         )
 
     def _check_display_opacity(self, prim: Usd.Prim) -> None:
@@ -151,20 +154,23 @@ class StageScanner:
             self.warnings.add(prim.GetPath(), "primvar", f"displayOpacity of {alpha.GetInterpolation()} interpolation "
                                                          "is not drawn; opaque")
 
-    def _check_mesh(self, prim: Usd.Prim, source: Usd.Prim) -> None:
+    def _check_mesh(self, prim: Usd.Prim, source: Usd.Prim) -> Skin | None:
         """Warnings for what a mesh authors and the renderer does not do: subdivision (an authored
-        scheme other than none: the cage is drawn), UsdSkel skinning, GeomSubset material bindings."""
+        scheme other than none: the cage is drawn), a skeleton binding UsdSkel cannot skin, GeomSubset
+        material bindings. Returns the mesh's skinning, if any."""
         scheme = UsdGeom.Mesh(source).GetSubdivisionSchemeAttr()
         if scheme.HasAuthoredValue() and scheme.Get() != UsdGeom.Tokens.none:
             self.warnings.add(prim.GetPath(), "subdivision", f"{scheme.Get()} drawn as its cage")
-        if source.HasAPI(UsdSkel.BindingAPI) and UsdSkel.BindingAPI(source).GetInheritedSkeleton():
-            self.warnings.add(prim.GetPath(), "skinning", "UsdSkel skinning is not applied; the authored points are drawn")
+        skin = self.skins.find(prim)
+        if skin is None and source.HasAPI(UsdSkel.BindingAPI) and UsdSkel.BindingAPI(source).GetInheritedSkeleton():
+            self.warnings.add(prim.GetPath(), "skinning", "no SkelRoot or joint influences; the authored points are drawn")
         subsets = [s for s in UsdShade.MaterialBindingAPI(source).GetMaterialBindSubsets()
                    if not UsdShade.MaterialBindingAPI(s.GetPrim()).GetDirectBinding().GetMaterialPath().isEmpty]
         if subsets:
             names = ", ".join(s.GetPrim().GetName() for s in subsets)
             self.warnings.add(prim.GetPath(), "geom-subset",
                               f"material bindings of GeomSubsets {names} are ignored; the mesh's own material is drawn")
+        return skin
 
     def _instancer(self, instancer: UsdGeom.PointInstancer, instancers_above: tuple[str, ...]) -> InstancerSource | None:
         path = str(instancer.GetPath())
