@@ -22,8 +22,8 @@ UNREADABLE_BY_USD = {
 
 # entries known to author what the renderer skips or approximates: warning features their info must list
 KNOWN_WARNINGS = {
-    "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision", "shader"},
-    "full_assets/Teapot/DrawModes.usd": {"draw-mode", "subdivision", "shader-input"},
+    "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision", "shader"},  # creases drawn smooth
+    "full_assets/Teapot/DrawModes.usd": {"draw-mode", "shader-input"},
     "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
     "test_assets/NormalsTextureBiasAndScale/NormalsTextureBiasAndScale.usda": {"shader-input"},  # inputs:normal
     "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"shader-input"},  # inputs:opacityThreshold

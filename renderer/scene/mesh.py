@@ -13,6 +13,7 @@ import numpy as np
 from pxr import UsdGeom
 
 from .skinning import Skin
+from .subdivision import REFINE_LEVEL, CannotRefine, Step, refine
 from .types import MeshGeometry, Warnings
 
 
@@ -210,10 +211,38 @@ def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, warnings: Warnings, w
     return normals
 
 
+REFINED_SCHEMES = ("catmullClark", "loop")
+
+
+def subdivision_scheme(mesh: UsdGeom.Mesh) -> str | None:
+    """The scheme a mesh is refined with: an authored catmullClark or loop. An unauthored scheme
+    (USD's fallback catmullClark) leaves the cage, as usdview's default complexity draws it (README)."""
+    attr = mesh.GetSubdivisionSchemeAttr()
+    scheme = attr.Get() if attr.HasAuthoredValue() else None
+    return scheme if scheme in REFINED_SCHEMES else None
+
+
+def _refined_primvar(primvar: Primvar | None, steps: list[Step]) -> Primvar | None:
+    """A cage primvar on the refined mesh: vertex and varying by the scheme's rules, faceVarying
+    bilinearly, uniform from the parent face, constant as it is."""
+    if primvar is None:
+        return None
+    values = primvar.values
+    for step in steps:
+        if primvar.interpolation in ("vertex", "varying"):
+            values = step.refine_points(values)
+        elif primvar.interpolation == "faceVarying":
+            values = step.corners.apply(values)
+        elif primvar.interpolation == "uniform":
+            values = values[step.parent_face]
+    return Primvar(values, primvar.interpolation)
+
+
 def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings, skin: Skin | None = None) -> GeometryArrays:
     """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn. A skinned
     mesh's points are skinned (skinning.py) and its normals computed from them: authored normals
-    hold the rest pose."""
+    hold the rest pose. A catmullClark or loop mesh is refined REFINE_LEVEL times (subdivision.py),
+    its normals computed from the refined points."""
     points = mesh.GetPointsAttr().Get(time)
     if points is None or len(points) == 0:
         raise SkipGprim("has no points")
@@ -222,12 +251,14 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings, sk
         raise SkipGprim("has NaN or infinite points")
     if skin is not None:
         points = skin.points(points, time, warnings)
+    holes = mesh.GetHoleIndicesAttr().Get(time) or []
+    left_handed = mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded
     topo = triangulate(
         mesh.GetFaceVertexCountsAttr().Get(time) or [],
         mesh.GetFaceVertexIndicesAttr().Get(time) or [],
         len(points),
-        holes=mesh.GetHoleIndicesAttr().Get(time) or [],
-        left_handed=mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded,
+        holes=holes,
+        left_handed=left_handed,
     )
     where = str(mesh.GetPath())
     primvars = UsdGeom.PrimvarsAPI(mesh.GetPrim())
@@ -241,6 +272,20 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings, sk
     colors = read_primvar(primvars.GetPrimvar("displayColor"), time, topo, warnings, where)
     if colors is not None and (colors.interpolation == "constant" or colors.values.shape[1:] != (3,)):
         colors = None  # a constant displayColor is the material's diffuse (materials.py)
+    scheme = subdivision_scheme(mesh)
+    if scheme is not None:
+        counts = np.bincount(topo.corner_face, minlength=topo.face_count)
+        edge_only = mesh.GetInterpolateBoundaryAttr().Get(time) == UsdGeom.Tokens.edgeOnly
+        try:
+            steps = refine(counts, topo.corner_point, len(points), scheme, REFINE_LEVEL, edge_only)
+        except CannotRefine:
+            warnings.add(where, "subdivision", f"{scheme} drawn as its cage")
+        else:
+            hole = np.isin(np.arange(topo.face_count), np.asarray(holes, np.int64))
+            for step in steps:
+                points, hole = step.refine_points(points), hole[step.parent_face]
+            topo = triangulate(steps[-1].counts, steps[-1].indices, len(points), np.flatnonzero(hole), left_handed)
+            normals, uvs, colors = None, _refined_primvar(uvs, steps), _refined_primvar(colors, steps)
 
     attributes = [a for a in (normals, uvs, colors) if a is not None]
     per_corner = any(a.interpolation in ("uniform", "faceVarying") for a in attributes)
@@ -266,9 +311,14 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings, sk
 
 
 def estimated_triangles(mesh: UsdGeom.Mesh, time) -> int:
-    """Σ max(n − 2, 0) over faceVertexCounts: the triangle count before building anything."""
+    """The triangle count before building anything: Σ max(n − 2, 0) over faceVertexCounts; refined,
+    2·Σn·4^(L−1) for catmullClark (level 1 makes n quads of an n-gon) and 4^L·Σ(n − 2) for loop."""
     counts = mesh.GetFaceVertexCountsAttr().Get(time)
     if counts is None:
         return 0
-    return int(np.maximum(np.asarray(counts, dtype=np.int64) - 2, 0).sum())
+    counts = np.asarray(counts, dtype=np.int64)
+    scheme = subdivision_scheme(mesh)
+    if scheme == "catmullClark":
+        return int(2 * counts.sum() * 4 ** (REFINE_LEVEL - 1))
+    return int(np.maximum(counts - 2, 0).sum()) * (4**REFINE_LEVEL if scheme == "loop" else 1)
 

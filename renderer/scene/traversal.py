@@ -14,6 +14,7 @@ from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
 from .lights import is_light, light_type
 from .materials import MaterialReader
+from .mesh import REFINED_SCHEMES, subdivision_scheme
 from .probes import is_probe
 from .skinning import Skin, SkinFinder
 from .types import Warnings
@@ -155,12 +156,16 @@ class StageScanner:
                                                          "is not drawn; opaque")
 
     def _check_mesh(self, prim: Usd.Prim, source: Usd.Prim) -> Skin | None:
-        """Warnings for what a mesh authors and the renderer does not do: subdivision (an authored
-        scheme other than none: the cage is drawn), a skeleton binding UsdSkel cannot skin, GeomSubset
+        """Warnings for what a mesh authors and the renderer does not do: subdivision (a bilinear
+        scheme: the cage is drawn; creases and corners: drawn smooth), a skeleton binding UsdSkel cannot skin, GeomSubset
         material bindings. Returns the mesh's skinning, if any."""
-        scheme = UsdGeom.Mesh(source).GetSubdivisionSchemeAttr()
-        if scheme.HasAuthoredValue() and scheme.Get() != UsdGeom.Tokens.none:
+        mesh = UsdGeom.Mesh(source)
+        scheme = mesh.GetSubdivisionSchemeAttr()
+        if scheme.HasAuthoredValue() and scheme.Get() not in (UsdGeom.Tokens.none,) + REFINED_SCHEMES:
             self.warnings.add(prim.GetPath(), "subdivision", f"{scheme.Get()} drawn as its cage")
+        elif subdivision_scheme(mesh) and any(len(attr.Get() or []) for attr in (mesh.GetCreaseSharpnessesAttr(),
+                                                                                  mesh.GetCornerSharpnessesAttr())):
+            self.warnings.add(prim.GetPath(), "subdivision", "creases and corners are not sharpened; refined smooth")
         skin = self.skins.find(prim)
         if skin is None and source.HasAPI(UsdSkel.BindingAPI) and UsdSkel.BindingAPI(source).GetInheritedSkeleton():
             self.warnings.add(prim.GetPath(), "skinning", "no SkelRoot or joint influences; the authored points are drawn")
