@@ -212,3 +212,25 @@ def test_primvar_of_wrong_length_is_ignored_with_a_problem(tmp_path):
     geometry = scene.evaluate(0).geometries["/M"]
     assert geometry.uvs is None and geometry.triangle_count == 2
     assert "/M: primvar: primvar st has indices outside its 2 values; ignored" in [w.line for w in scene.warnings]
+
+
+MISTYPED_NORMALS = mesh(QUAD_POINTS + """
+int[] faceVertexCounts = [4]
+int[] faceVertexIndices = [0, 1, 2, 3]
+float[] normals = [1, 1, 1, 1] (interpolation = "vertex")
+uniform token subdivisionScheme = "none"
+""")
+
+
+@pytest.mark.gl
+def test_mistyped_normals_fall_back_to_computed_normals_and_the_mesh_renders(engine, tmp_path):
+    from renderer.options import RenderOptions
+
+    path = write(tmp_path, MISTYPED_NORMALS)
+    geometry = only_geometry(path)
+    np.testing.assert_allclose(geometry.normals, [[0.0, 0.0, 1.0]] * 4)  # computed: the quad faces +Z
+    result = engine.render(path, RenderOptions(width=32, height=18, reflections="none", msaa=1))
+    assert result.stats["triangles"] == 2 and result.image[..., :3].max() > 0.0
+    warnings = engine.info(path)["warnings"]
+    assert [(w["prim"], w["feature"]) for w in warnings] == [("/M", "normals")]
+    assert "computed normals used" in warnings[0]["detail"]
