@@ -44,7 +44,7 @@ def test_one_catmull_clark_step_follows_the_rules():
     refined = step.refine_points(CUBE_POINTS)
     # vertex rule (F + 2R + (n − 3)V)/n at the corner (1, 1, 1), n = 3: F = 1/3, R = 2/3 -> 5/9
     np.testing.assert_allclose(refined[7], [5 / 9] * 3)
-    np.testing.assert_allclose(refined[8:14], np.abs(CUBE_POINTS[CUBE_FACES].mean(axis=1)) * np.sign(CUBE_POINTS[CUBE_FACES].mean(axis=1)))
+    np.testing.assert_allclose(refined[8:14], CUBE_POINTS[CUBE_FACES].mean(axis=1))  # face points: centroids
     # edge rule (v0 + v1 + f0 + f1)/4: the edge (1,1,-1)-(1,1,1) -> (3/4, 3/4, 0)
     assert np.isclose(refined[14:], [0.75, 0.75, 0.0]).all(axis=1).any()
     assert step.counts.tolist() == [4] * 24
