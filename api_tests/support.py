@@ -59,7 +59,7 @@ class LocalServer:
     def log_path(self) -> Path:
         return self.folder / "server.log"
 
-    def start(self) -> "LocalServer":
+    def start(self) -> LocalServer:
         env = dict(os.environ, EGL_PLATFORM=os.environ.get("EGL_PLATFORM", "surfaceless"))
         env.update({"PROBE_DATA_DIR": str(self.folder / "data"), "PROBE_LOG_LEVEL": "info"})
         env.update({f"PROBE_{name.upper()}": str(value) for name, value in self.settings.items()})

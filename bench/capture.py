@@ -37,14 +37,14 @@ sys.path.insert(0, str(REPO))
 import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
-from renderer.shading.draws import CaptureDraw, draw_order  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
+from renderer.probes.selection import hidden_from  # noqa: E402
+from renderer.shading.draws import CaptureDraw, draw_order  # noqa: E402
 from renderer.shading.environment import Environment  # noqa: E402
 from renderer.shading.targets import LAYER_EXTENSION  # noqa: E402
-from renderer.probes.selection import hidden_from  # noqa: E402
 
 SHOWCASE = REPO / "service" / "bundled_scenes" / "reflections_showcase.usda"
 # scene -> (time code, probe whose capture is measured: the showcase's mirror sphere's automatic probe)
@@ -198,7 +198,7 @@ def main() -> None:
     print(f"GL_RENDERER: {engine.gl_renderer}")
     print("command: .venv/bin/python bench/capture.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]) + "\n")
 
-    print("Capture of one probe, median ms of %d interleaved runs (ratio to multipass)\n" % args.repeat)
+    print(f"Capture of one probe, median ms of {args.repeat} interleaved runs (ratio to multipass)\n")
     print("| scene | triangles | face size | " + " | ".join(VARIANT_TITLES[v] for v in VARIANTS) + " |")
     print("|---|---|---|" + "---|" * len(VARIANTS))
     ratios: dict[str, dict[str, float]] = {}  # "scene size" -> ratio name -> value

@@ -96,12 +96,12 @@ def main() -> None:
         print(f"  {'writer':<14}{'ms':>8}{'time ratio':>12}{'bytes':>10}{'size ratio':>12}  decodes")
         baseline = None
         for name, write in candidates:
-            ms = median_ms(lambda: write(path, pixels), args.repeat)
+            ms = median_ms(lambda: write(path, pixels), args.repeat)  # noqa: B023 (called before the loop moves on)
             size = os.path.getsize(path)
             baseline = baseline or (ms, size)
             print(f"  {name:<14}{ms:8.1f}{ms / baseline[0]:12.2f}{size:10d}{size / baseline[1]:12.2f}  {decodes_to(path, pixels)}")
-        whole = median_ms(lambda: encode_png(frame), args.repeat)
-        exr = median_ms(lambda: write_exr(os.path.join(folder, "frame.exr"), frame), args.repeat)
+        whole = median_ms(lambda: encode_png(frame), args.repeat)  # noqa: B023 (called before the loop moves on)
+        exr = median_ms(lambda: write_exr(os.path.join(folder, "frame.exr"), frame), args.repeat)  # noqa: B023 (as above)
         print(f"  encode_png (ACES + sRGB + PNG): {whole:.1f} ms ({whole / baseline[0]:.2f} of oiio default); "
               f"EXR half zip write: {exr:.1f} ms ({exr / baseline[0]:.2f})")
     for name in os.listdir(folder):

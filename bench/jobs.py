@@ -39,7 +39,6 @@ from renderer.cli import parse_time_range  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
 
 
-
 def measure(spec: BatchSpec, executor, folder: Path) -> dict:
     started = time.perf_counter()
     report = run_batch(spec, folder, executor)

@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
-from usd_builders import bind, dome_light, new_stage, preview_material
+# dome_light and new_stage are re-exported: the probe tests call them as ps.dome_light, ps.new_stage.
+from usd_builders import bind, dome_light as dome_light, new_stage as new_stage, preview_material
 
 
 def emissive_material(stage: Usd.Stage, path: str, radiance) -> UsdShade.Material:

@@ -34,7 +34,7 @@ class LoopbackRayCluster:
         with os.fdopen(os.open(self.token_file, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600), "w") as out:
             out.write(secrets.token_hex(32))
 
-    def start(self) -> "LoopbackRayCluster":
+    def start(self) -> LoopbackRayCluster:
         try:
             self._ray("start", "--head", "--node-ip-address", self.head_ip, "--port", self.address.rsplit(":", 1)[1],
                       "--num-cpus", str(self.node_cpus[0]), "--include-dashboard=false")

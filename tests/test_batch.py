@@ -16,8 +16,19 @@ import pytest
 from pxr import Gf
 
 import probe_scenes as ps
-from renderer.batch import (BatchSpec, ChunkScheduler, InProcessRunner, ItemOutput, ItemStore, LocalExecutor,
-                            plan_chunks, probe_folders, run_batch, time_codes, time_label)
+from renderer.batch import (
+    BatchSpec,
+    ChunkScheduler,
+    InProcessRunner,
+    ItemOutput,
+    ItemStore,
+    LocalExecutor,
+    plan_chunks,
+    probe_folders,
+    run_batch,
+    time_codes,
+    time_label,
+)
 from renderer.encode import read_image
 from renderer.errors import BadOption, TooLarge
 from renderer.options import BakeOptions, RenderOptions

@@ -205,7 +205,7 @@ def test_showcase_orbits_follow_the_documented_formula():
                         if spheres[n].GetParent().GetName().endswith("Orbit")
                         else math.degrees(math.atan2(*world_center(spheres[n])[[0, 2]])) % 360)
     assert ring_order == list(SHOWCASE_SPHERES)  # 1st, 3rd, 5th orbit
-    for name, prim in spheres.items():
+    for prim in spheres.values():
         orbit = prim.GetParent().GetCustomDataByKey("orbit")
         if orbit is None:
             np.testing.assert_allclose(world_center(prim, 0), world_center(prim, 30), atol=1e-9)
@@ -444,7 +444,7 @@ def test_markers_lie_where_the_layer_table_says():
     np.testing.assert_allclose(position, [0, 1, 0])
     assert not probe.GetAttribute("probe:boxMin") and probe.GetAttribute("probe:resolution").Get() == 256
     assert probe_prims(stage) == [probe]
-    for name, marker in data["markers"].items():
+    for marker in data["markers"].values():
         prim = stage.GetPrimAtPath(marker["prim"])
         direction = np.array(marker["direction"])
         offset = world_center(prim) - position

@@ -13,8 +13,8 @@ import pytest
 from pxr import Gf, Usd, UsdGeom
 
 from conftest import capture_draws, save_failure_images
-from renderer.camera import camera_view, look_at_inverse, pixels_per_unit
 from probe_scenes import look_at_camera, probe, save, sphere
+from renderer.camera import camera_view, look_at_inverse, pixels_per_unit
 from renderer.capture.cube import at_capture_detail
 from renderer.culling.lod import MAX_SAGITTA_TEXELS, detail_level, sagitta_texels
 from renderer.options import BakeOptions, RenderOptions

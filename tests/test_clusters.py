@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import SCENES
-from renderer.culling.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
 from renderer.culling.bounds import world_spheres
+from renderer.culling.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
 from renderer.culling.plan import backfacing, normal_transforms, plan_capture
 from renderer.scene.shapes import sphere
 

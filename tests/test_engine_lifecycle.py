@@ -20,9 +20,9 @@ from pathlib import Path
 import pytest
 
 from renderer.engine import RenderEngine
+from renderer.gl.constants import CaptureTarget
 from renderer.gl.context import count_live_gl_objects, create_gl_context
 from renderer.options import BakeOptions, RenderOptions
-from renderer.gl.constants import CaptureTarget
 
 pytestmark = pytest.mark.gl
 SCENES = Path(__file__).resolve().parents[1] / "service" / "bundled_scenes"

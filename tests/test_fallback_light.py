@@ -9,9 +9,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+from probe_scenes import mirror_material, sphere
 from renderer.options import BakeOptions, RenderOptions
 from renderer.scene.stage import open_scene
-from probe_scenes import mirror_material, sphere
 from usd_builders import bind, camera, distant_light, new_stage, preview_material, quad
 
 pytestmark = pytest.mark.gl

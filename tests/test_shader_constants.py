@@ -11,9 +11,21 @@ from pathlib import Path
 import pytest
 
 from renderer.gl import shaders
-from renderer.gl.constants import (CUBE_FACES, MAX_DRAW_PROBES, MAX_LIGHTS, MAX_POINT_SHADOWS, SH_COEFFICIENTS, TEXTURE_SLOTS,
-                                   CaptureTarget, DebugView, LightingMode, ReflectionMode, TextureChannel, TextureUnit,
-                                   shader_defines)
+from renderer.gl.constants import (
+    CUBE_FACES,
+    MAX_DRAW_PROBES,
+    MAX_LIGHTS,
+    MAX_POINT_SHADOWS,
+    SH_COEFFICIENTS,
+    TEXTURE_SLOTS,
+    CaptureTarget,
+    DebugView,
+    LightingMode,
+    ReflectionMode,
+    TextureChannel,
+    TextureUnit,
+    shader_defines,
+)
 from renderer.gl.shaders import ShaderError, load_program
 from renderer.options import DEBUG_VIEWS, LIGHTING_MODES, REFLECTION_MODES
 from renderer.scene.materials import TEXTURE_CHANNELS

@@ -10,8 +10,12 @@ import pytest
 from conftest import SCENES, capture_draws, save_failure_images
 from probe_scenes import save, sphere
 from renderer.capture.cube import vertex_shaded
-from renderer.culling.shading_rate import (VERTEX_SHADING_MAX_TEXELS, VERTEX_SHADING_MIN_ROUGHNESS, mean_triangle_area,
-                                           texels_per_triangle)
+from renderer.culling.shading_rate import (
+    VERTEX_SHADING_MAX_TEXELS,
+    VERTEX_SHADING_MIN_ROUGHNESS,
+    mean_triangle_area,
+    texels_per_triangle,
+)
 from renderer.options import BakeOptions
 from usd_builders import new_stage, preview_material
 
