@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .gl.framebuffer import CubeTarget
 from .cubemap.sh import radiance_sh9
 from .encode import write_bake
+from .gl.framebuffer import CubeTarget
 from .gl.timing import PhaseTimer
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions
@@ -26,6 +26,7 @@ def read_probe_levels(probes: ProbeSystem, path: str, sky_filtered: CubeTarget |
     if not mips:
         return [composite_sky(gpu.targets[index].read_faces(), probes.sky_faces)]
     filtered = gpu.filtered[index]
+    assert filtered is not None and sky_filtered is not None  # with mips, the probe and the sky are prefiltered
     levels = []
     for level in range(filtered.levels):
         sky_level = min(level * (sky_filtered.levels - 1) // max(1, filtered.levels - 1), sky_filtered.levels - 1)

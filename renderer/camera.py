@@ -33,6 +33,7 @@ def frame_size(camera: Camera, width: int | None, height: int | None) -> tuple[i
         return DEFAULT_SIZE
     aspect = camera.horizontal_aperture / camera.vertical_aperture
     if height is None:
+        assert width is not None  # both None returned above
         return width, max(1, round(width / aspect))
     if width is None:
         return max(1, round(height * aspect)), height

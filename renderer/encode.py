@@ -313,7 +313,8 @@ def read_image(path, miplevel: int = 0) -> tuple[np.ndarray, dict]:
         attributes = {a.name: a.value for a in spec.extra_attribs}
     finally:
         inp.close()
-    envmap = {v: k for k, v in ENVMAPS.items()}.get(attributes.get("textureformat"))
+    textureformat = attributes.get("textureformat")
+    envmap = {v: k for k, v in ENVMAPS.items()}.get(textureformat) if isinstance(textureformat, str) else None
     if envmap is not None:
         attributes["envmap"] = envmap
     return np.asarray(pixels, np.float32).reshape(spec.height, spec.width, spec.nchannels), attributes

@@ -34,7 +34,7 @@ class GpuGeometry:
     vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray]]  # by program name
     segments: int = 0  # round implicit gprims: segments around the axis (scene/shapes.py)
     revolution_radius: float = 0.0  # round implicit gprims: largest distance from the axis
-    coarser: list["GpuGeometry"] = field(default_factory=list)  # coarser levels, finest first (culling/lod.py)
+    coarser: list[GpuGeometry] = field(default_factory=list)  # coarser levels, finest first (culling/lod.py)
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         """This geometry's vertex array for `program`; rebuilt when a released program's GL name

@@ -36,7 +36,8 @@ class DrainingServer(uvicorn.Server):
             return super().handle_exit(sig, frame)
         self._draining = True
         self.pool.begin_drain()
-        self._loop.call_soon_threadsafe(lambda: self._loop.create_task(self._drain_then_exit(sig)))
+        loop = self._loop
+        loop.call_soon_threadsafe(lambda: loop.create_task(self._drain_then_exit(sig)))
 
     async def _drain_then_exit(self, sig) -> None:
         log.info("draining: new requests get 503 until the %d queued and running jobs finish", self.pool.queue_depth)

@@ -52,12 +52,12 @@ class ApiError(Exception):
         self.problems = problems
 
     @classmethod
-    def from_render_error(cls, error: RenderError) -> "ApiError":
+    def from_render_error(cls, error: RenderError) -> ApiError:
         status = HTTP_STATUS.get(error.category, 400)
         return cls(status, error.message, code=error.category, problems=error.problems or None)
 
     @classmethod
-    def from_worker(cls, category: str, message: str, problems: list[str] | None) -> "ApiError":
+    def from_worker(cls, category: str, message: str, problems: list[str] | None) -> ApiError:
         """A failure a worker reported: a renderer category, `no_space` (507) or `internal`."""
         if category in HTTP_STATUS:
             return cls(HTTP_STATUS[category], message, code=category, problems=problems or None)
@@ -76,7 +76,7 @@ def strip_folder(text: str, folder: str) -> str:
 
 def error_response(status: int, code: str, detail: str, headers: dict | None = None,
                    problems: list[str] | None = None) -> JSONResponse:
-    body = {"error": code, "detail": detail}
+    body: dict[str, str | list[str]] = {"error": code, "detail": detail}
     if problems:
         body["problems"] = problems
     return JSONResponse(body, status_code=status, headers=headers)

@@ -179,13 +179,15 @@ class PoolRunner:
         payload = {"spec": spec, "indices": indices, "out_dir": str(self.job.folder), "attempt": attempt,
                    "stop_file": str(self.job.folder / STOP_FILE), "worker": self.name}
         seen: set[int] = set()
+        loop, store = self.manager.loop, self.job.store
+        assert loop is not None and store is not None  # a running job: the manager started, the job's store open
         while not stop.is_set():
             future = asyncio.run_coroutine_threadsafe(
-                self.manager.services.run("batch", payload, f"job-{self.job.id[:12]}"), self.manager.loop)
+                self.manager.services.run("batch", payload, f"job-{self.job.id[:12]}"), loop)
             while True:
                 finished = future.done()  # asked before the scan, so the last scan sees every commit
                 for index in indices:
-                    if index not in seen and (record := self.job.store.read(index)) is not None:
+                    if index not in seen and (record := store.read(index)) is not None:
                         seen.add(index)
                         yield ItemOutput(index, record=record)
                 if finished:
@@ -208,8 +210,8 @@ class PoolRunner:
                     if index not in seen:
                         yield ItemOutput(index, error=failure)
                 return
-            for index, error in result.value["failed"].items():
-                yield ItemOutput(int(index), error=error)
+            for index, item_error in result.value["failed"].items():
+                yield ItemOutput(int(index), error=item_error)
             return
 
     def interrupt(self) -> None:
@@ -264,8 +266,9 @@ class JobManager:
                 continue
             try:
                 record = JobRecord.model_validate_json((folder / "job.json").read_text())
-                job = Job(folder.name, folder, record, store=ItemStore(folder))
-                job.done = job.store.committed()
+                store = ItemStore(folder)
+                job = Job(folder.name, folder, record, store=store)
+                job.done = store.committed()
             except (OSError, ValueError, KeyError) as error:
                 log.error("job %s is unreadable and skipped: %s", folder.name, error)
                 continue
@@ -301,6 +304,7 @@ class JobManager:
             self.jobs[job.id] = job
             if key is not None:
                 self.by_key[key] = job.id
+            assert self._queue is not None  # made by start()
             self._queue.put_nowait(job.id)
             return job, True
 
@@ -356,6 +360,7 @@ class JobManager:
     # ---- running -------------------------------------------------------------------------------
 
     async def _run_jobs(self) -> None:
+        assert self._queue is not None  # made by start()
         while True:
             job = self.jobs[await self._queue.get()]
             if job.state in ACTIVE_STATES:
@@ -378,6 +383,7 @@ class JobManager:
         todo = [index for index in range(job.total) if index not in job.done and str(index) not in job.record.errors]
         attempts = {int(index): entry.attempt - 1 for index, entry in job.record.retried.items()}
         # the scheduler's threads report through the event loop: job state changes on this thread only
+        assert self.loop is not None and job.spec is not None and job.store is not None  # started; the job's spec read
         on_loop = self.loop.call_soon_threadsafe
         job.scheduler = ChunkScheduler(job.spec, job.store, make_runner, slots,
                                        on_item=lambda record: on_loop(job.done.__setitem__, record["index"], record),

@@ -37,6 +37,7 @@ def _package_version() -> str:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
+    stats: ServiceStats  # the pool's event callback counts into the stats made just after it
     pool = WorkerPool(settings, on_worker_event=lambda event, slot: stats.worker_events.labels(event=event).inc())
     stats = ServiceStats(settings.stats_window, pool)
     uploads = UploadStore(settings.data_dir / "uploads")
@@ -112,7 +113,7 @@ def _document_bearer_auth(app: FastAPI) -> None:
             app.openapi_schema = schema
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
 
 
 def __getattr__(name: str):

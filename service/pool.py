@@ -23,6 +23,7 @@ import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+
 from renderer.worker_protocol import Evict, Request, WorkerGone, WorkerProcess
 
 from .errors import ApiError
@@ -51,7 +52,7 @@ class Job:
     deadline_at: float
     future: asyncio.Future
     started_at: float | None = None
-    slot: "WorkerSlot | None" = None
+    slot: WorkerSlot | None = None
 
     @property
     def queue_wait_ms(self) -> float:
@@ -134,6 +135,7 @@ class WorkerPool:
         for job in list(self._queue):
             self._fail(job, ApiError(503, "the server is shutting down", code="unavailable"))
         self._queue.clear()
+        assert self._queue_changed is not None  # made by start()
         async with self._queue_changed:
             self._queue_changed.notify_all()
         for task in self._tasks:
@@ -195,6 +197,7 @@ class WorkerPool:
         now = time.monotonic()
         job = Job(kind, payload, request_id, now, now + self.settings.deadline_s,
                   asyncio.get_running_loop().create_future())
+        assert self._queue_changed is not None  # made by start()
         async with self._queue_changed:
             self._queue.append(job)
             self._queue_changed.notify()
@@ -211,6 +214,7 @@ class WorkerPool:
             if job in self._queue:  # the client went away before a worker took it
                 self._queue.remove(job)
             raise
+        assert job.started_at is not None  # a job with an outcome was taken by a worker
         worker_ms = (time.monotonic() - job.started_at) * 1000.0
         return JobResult(value, job.queue_wait_ms, worker_ms)
 
@@ -337,6 +341,7 @@ class WorkerPool:
         return worker.end()
 
     async def _next_job(self) -> Job | None:
+        assert self._queue_changed is not None  # made by start()
         async with self._queue_changed:
             await self._queue_changed.wait_for(lambda: self._queue or self._closing)
             return self._queue.popleft() if self._queue else None
@@ -346,9 +351,11 @@ class WorkerPool:
         died goes back to the front of the queue."""
         loop = asyncio.get_running_loop()
         while not self._closing:
+            exited = slot.exited
+            assert exited is not None  # made when the worker started
             taking = asyncio.ensure_future(self._next_job())
-            await asyncio.wait({taking, slot.exited}, return_when=asyncio.FIRST_COMPLETED)
-            if slot.exited.done():
+            await asyncio.wait({taking, exited}, return_when=asyncio.FIRST_COMPLETED)
+            if exited.done():
                 taking.cancel()
                 job = await _result_or_none(taking)
                 if job is not None:

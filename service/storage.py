@@ -10,6 +10,7 @@ visible; a full disk (ENOSPC) answers 507 and leaves nothing behind.
 
 from __future__ import annotations
 
+import builtins
 import errno
 import hashlib
 import json
@@ -160,7 +161,7 @@ class BakeStore:
             raise ApiError(404, f"no bake {bake_id}") from None
         remove_tree(doomed)
 
-    def apply_retention(self) -> list[str]:
+    def apply_retention(self) -> builtins.list[str]:  # `list` here is the method above
         """Delete bakes beyond the newest `retention_count` and those older than `retention_age_s`."""
         entries = self.list()
         now = time.time()

@@ -15,7 +15,6 @@ import logging
 import logging.config
 import os
 import signal
-import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, replace

@@ -110,7 +110,7 @@ class RayExecutor:
         self._ray = ray
         address = address or os.environ.get("RAY_ADDRESS")
         if not ray.is_initialized():
-            local = {} if address else {"num_cpus": workers or 1, "object_store_memory": RAY_OBJECT_STORE_BYTES,
+            local: dict[str, Any] = {} if address else {"num_cpus": workers or 1, "object_store_memory": RAY_OBJECT_STORE_BYTES,
                                         "include_dashboard": False}
             try:
                 if node_ip:  # the driver's address on a cluster whose nodes run on this machine
@@ -120,7 +120,7 @@ class RayExecutor:
                 raise BadOption(f"cannot reach the Ray cluster at {address}: {error}") from None
         resources = ray.cluster_resources()
         gpus = int(resources.get("GPU", 0))
-        self.actor_options = {"num_gpus": 1, "num_cpus": 0} if gpus else {"num_cpus": 1}
+        self.actor_options: dict[str, Any] = {"num_gpus": 1, "num_cpus": 0} if gpus else {"num_cpus": 1}
         self.actor_options["scheduling_strategy"] = "SPREAD"
         capacity = max(1, gpus or int(resources.get("CPU", 1)))  # actors the cluster can place now
         self.workers = min(workers or capacity, capacity)

@@ -63,6 +63,7 @@ def _bakes_chunk(engine: RenderEngine, spec: BatchSpec, indices: list[int], stop
             return
         item = spec.item(index)
         started = time.perf_counter()
+        assert spec.bake is not None  # a bakes batch has its bake options
         options = replace(spec.bake, probe=item.probe, position=None, time=item.time, render=replace(spec.bake.render))
         try:
             with tempfile.TemporaryDirectory(prefix="batch-bake-") as folder:

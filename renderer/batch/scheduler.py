@@ -45,7 +45,7 @@ class Executor(Protocol):
 
 
 Record = dict[str, Any]
-OnItem = Callable[[Record], None]
+OnItem = Callable[[Record], object]
 
 
 @dataclass
@@ -72,8 +72,8 @@ class ChunkScheduler:
 
     def __init__(self, spec: BatchSpec, store: ItemStore, make_runner: Callable[[int], Runner], slots: int,
                  max_attempts: int = MAX_ATTEMPTS, on_item: OnItem | None = None,
-                 on_retry: Callable[[list[int], int, str], None] | None = None,
-                 on_failure: Callable[[int, dict[str, str]], None] | None = None):
+                 on_retry: Callable[[list[int], int, str], object] | None = None,
+                 on_failure: Callable[[int, dict[str, str]], object] | None = None):
         self.spec, self.store, self.make_runner, self.slots = spec, store, make_runner, slots
         self.max_attempts = max_attempts
         self.on_item = on_item or (lambda record: None)

@@ -62,7 +62,7 @@ class Face(IntEnum):
         return FACE_NAMES[self]
 
     @classmethod
-    def parse(cls, name: str) -> "Face":
+    def parse(cls, name: str) -> Face:
         """A face from its SPEC name ("px" ... "nz")."""
         if name not in FACE_NAMES:
             raise BadOption(f"face must be one of {', '.join(FACE_NAMES)} (got {name!r})")

@@ -114,7 +114,7 @@ def sh9_shader_uniform(coeffs) -> list[tuple[float, float, float]]:
     """
     c = check_sh9(coeffs)
     packed = c * (COSINE_LOBE[SH_BAND] * SH_CONSTANTS)[:, None]
-    return [tuple(float(v) for v in row) for row in packed]
+    return [(float(r), float(g), float(b)) for r, g, b in packed]
 
 
 def radiance_sh9(faces) -> np.ndarray:

@@ -32,7 +32,7 @@ strategy draws the same levels.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 MAX_SAGITTA_TEXELS = 0.25  # at a capture face's centre; anywhere in a shadow map or a frame
 FRAME_MIN_SEGMENTS = 64  # frames: coarser levels put the shadow lookups' inset on view (see above)

@@ -26,6 +26,7 @@ depends on the draws, the capture position and the face size only, so every stra
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from ..scene.types import DrawItem

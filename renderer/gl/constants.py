@@ -36,7 +36,7 @@ class ReflectionMode(IntEnum):
     PARALLAX = 3
 
     @classmethod
-    def of(cls, name: str) -> "ReflectionMode":
+    def of(cls, name: str) -> ReflectionMode:
         return cls[name.upper()]
 
 
@@ -47,7 +47,7 @@ class LightingMode(IntEnum):
     LIGHTS_PROBES = 1  # "lights+probes": diffuse from the probes' SH9 as well
 
     @classmethod
-    def of(cls, name: str) -> "LightingMode":
+    def of(cls, name: str) -> LightingMode:
         return cls[name.upper().replace("+", "_")]
 
 
@@ -59,7 +59,7 @@ class DebugView(IntEnum):
     COVERAGE = 2  # the weighted coverage the reflection sees
 
     @classmethod
-    def of(cls, name: str | None) -> "DebugView":
+    def of(cls, name: str | None) -> DebugView:
         return cls[name.upper()] if name is not None and name.upper() in cls.__members__ else cls.NONE
 
 

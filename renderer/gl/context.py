@@ -9,6 +9,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+from typing import Any
 
 import moderngl
 import threadpoolctl
@@ -44,7 +45,7 @@ def create_gl_context(device_index: int | None = None) -> moderngl.Context:
     """
     os.environ.setdefault("EGL_PLATFORM", "surfaceless")
     leave_cores_to_gl()
-    kwargs = {"standalone": True, "backend": "egl", "require": REQUIRED_GL_VERSION}
+    kwargs: dict[str, Any] = {"standalone": True, "backend": "egl", "require": REQUIRED_GL_VERSION}
     if device_index is not None:
         kwargs["device_index"] = int(device_index)
     try:
@@ -95,10 +96,10 @@ class Submission:
 class RawGL:
     """ctypes bindings, resolved through eglGetProcAddress, for layered framebuffer attachment."""
 
-    _instance: "RawGL | None" = None
+    _instance: RawGL | None = None
 
     @classmethod
-    def get(cls) -> "RawGL":
+    def get(cls) -> RawGL:
         if cls._instance is None:
             cls._instance = cls()
         return cls._instance

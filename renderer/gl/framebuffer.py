@@ -13,7 +13,15 @@ import math
 import moderngl
 import numpy as np
 
-from .context import GL_COLOR_ATTACHMENT0, GL_DEPTH_ATTACHMENT, GL_FRAMEBUFFER, GL_FRAMEBUFFER_COMPLETE, GLFailure, RawGL, check_gl
+from .context import (
+    GL_COLOR_ATTACHMENT0,
+    GL_DEPTH_ATTACHMENT,
+    GL_FRAMEBUFFER,
+    GL_FRAMEBUFFER_COMPLETE,
+    GLFailure,
+    RawGL,
+    check_gl,
+)
 
 
 def mip_count(size: int) -> int:
@@ -83,6 +91,7 @@ class CubeTarget:
 
     def read_faces(self) -> np.ndarray:
         """Level 0 of the colour cube as (6, size, size, 4) float32, `faces` layout (row 0 first)."""
+        assert self.color is not None, "a depth-only target has no colour to read"
         data = [np.frombuffer(self.color.read(face=f, alignment=1), np.dtype(self.color.dtype)) for f in range(6)]
         return np.stack(data).reshape(6, self.size, self.size, 4).astype(np.float32)
 

@@ -9,6 +9,7 @@ compile logs ("0:12(3): error" or "ERROR: 3:12") are rewritten back to "file.gls
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from importlib import resources
 
 import moderngl
@@ -29,7 +30,7 @@ class ShaderError(RenderError):
 class ShaderSource:
     """One stage's expanded source and the file table that maps source numbers back to names."""
 
-    def __init__(self, path: str, defines: dict[str, object], extensions: tuple[str, ...] = ()):
+    def __init__(self, path: str, defines: Mapping[str, object], extensions: tuple[str, ...] = ()):
         self.files: list[str] = []
         body = self._expand(path, stack=())
         header = [GLSL_VERSION]
@@ -89,7 +90,7 @@ def _define_value(value) -> str:
 
 
 def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None, geometry: str | None = None,
-                 defines: dict[str, object] | None = None, extensions: tuple[str, ...] = ()) -> moderngl.Program:
+                 defines: Mapping[str, object] | None = None, extensions: tuple[str, ...] = ()) -> moderngl.Program:
     """Compile and link a program from shader files, with every shared constant defined; errors
     name the file and line."""
     shared = shader_defines()
@@ -100,7 +101,9 @@ def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None
     stages = {"vertex_shader": vertex, "fragment_shader": fragment, "geometry_shader": geometry}
     sources = {key: ShaderSource(path, defines, extensions) for key, path in stages.items() if path}
     try:
-        return ctx.program(**{key: source.text for key, source in sources.items()})
+        texts = {key: source.text for key, source in sources.items()}
+        return ctx.program(vertex_shader=texts["vertex_shader"], fragment_shader=texts.get("fragment_shader"),
+                           geometry_shader=texts.get("geometry_shader"))
     except moderngl.Error as exc:
         message = explain_log(str(exc), sources)
         files = ", ".join(path for path in stages.values() if path)

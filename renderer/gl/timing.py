@@ -62,6 +62,7 @@ class PhaseTimer:
         gpu: dict[str, float] = {}
         for name, query in self._queries:
             gpu[name] = gpu.get(name, 0.0) + query.elapsed / 1e6
+            assert self.queries is not None  # the queries came from this pool
             self.queries.give_back(query)
         self._queries.clear()
         return gpu

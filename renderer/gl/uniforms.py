@@ -21,9 +21,15 @@ def write_uniform(program: moderngl.Program, name: str, uniform: moderngl.Unifor
         program.extra[name] = value
 
 
+def _uniform(program: moderngl.Program, name: str) -> moderngl.Uniform | None:
+    """The uniform `name` if the compiled program still has it (unused uniforms are optimised away)."""
+    member = program.get(name, None)  # a dict lookup; `name in program` walks every member
+    return member if isinstance(member, moderngl.Uniform) else None
+
+
 def set_uniform(program: moderngl.Program, name: str, value) -> None:
     """Set a uniform if the compiled program still has it (unused uniforms are optimised away)."""
-    uniform = program.get(name, None)  # a dict lookup; `name in program` walks every member
+    uniform = _uniform(program, name)
     if uniform is not None:
         write_uniform(program, name, uniform, value)
 
@@ -36,7 +42,7 @@ def gl_matrix(matrix: np.ndarray) -> tuple:
 def set_uniform_array(program: moderngl.Program, name: str, values: list, length: int, fill) -> None:
     """Set a uniform array padded to `length`; the driver may report a shorter array when the
     shader only reads its first elements, and then only those are set."""
-    uniform = program.get(name, None)
+    uniform = _uniform(program, name)
     if uniform is not None:
         active = min(length, uniform.array_length)
         padded = list(values) + [fill] * (length - len(values))
@@ -46,7 +52,7 @@ def set_uniform_array(program: moderngl.Program, name: str, values: list, length
 def set_sampler_units(program: moderngl.Program, name: str, units: list[int]) -> None:
     """Point a sampler array uniform at texture units with glProgramUniform1iv: moderngl 5 leaves
     samplerCubeShadow uniforms unset when written through `.value`."""
-    uniform = program.get(name, None)
+    uniform = _uniform(program, name)
     if uniform is not None:
         count = min(len(units), uniform.array_length)
         values = (ctypes.c_int * count)(*units[:count])

@@ -32,6 +32,7 @@ def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef
         if d.automatic:
             continue
         if d.bounded:
+            assert d.influence_min is not None and d.influence_max is not None  # what `bounded` means
             lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
             if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
                 continue

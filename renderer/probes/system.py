@@ -54,9 +54,11 @@ class ProbeGpu:
         d = self.definition
         filtered = self.filtered[index]
         box = (d.box_min, d.box_max) if d.box_min is not None and d.box_max is not None else None
-        influence = (d.influence_min, d.influence_max) if d.bounded else None
+        influence = (d.influence_min, d.influence_max) if d.influence_min is not None and d.influence_max is not None else None
+        cube = filtered.color if filtered is not None else self.targets[index].color
+        assert cube is not None  # probe targets have a colour cube
         return ProbeBinding(
-            cube=filtered.color if filtered is not None else self.targets[index].color,
+            cube=cube,
             levels=filtered.levels if filtered is not None else 1,
             world_to_local=self.world_to_local, local_to_world=np.asarray(d.world, np.float32),
             position=np.asarray(d.position, np.float32), box=box, influence=influence,
@@ -140,13 +142,16 @@ class ProbeSystem:
         return captured
 
     def _finish(self, gpu: ProbeGpu, index: int, mips: bool, need_sh: bool) -> None:
+        filtered = gpu.filtered[index]
         if mips:
-            if gpu.filtered[index] is None:
-                gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
-                                                 color_mips=True, with_depth=False)
-            self.prefilter.run(gpu.targets[index].color, gpu.size, gpu.filtered[index])
-        elif gpu.filtered[index] is not None:  # mips of an earlier capture would be read instead of this one
-            gpu.filtered[index].release()
+            if filtered is None:
+                filtered = gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
+                                                            color_mips=True, with_depth=False)
+            color = gpu.targets[index].color
+            assert color is not None  # probe targets have a colour cube
+            self.prefilter.run(color, gpu.size, filtered)
+        elif filtered is not None:  # mips of an earlier capture would be read instead of this one
+            filtered.release()
             gpu.filtered[index] = None
         if need_sh:
             gpu.sh[index] = self.sky_composited_sh(gpu, index)

@@ -21,7 +21,7 @@ MIN_ALPHA = 1e-3  # GGX degenerates at alpha 0: the mirror limit is reached thro
 
 def _hammersley(count: int) -> tuple[np.ndarray, np.ndarray]:
     i = np.arange(count, dtype=np.uint32)
-    bits = i.copy()
+    bits: np.ndarray = i.copy()  # uint32 throughout: numpy keeps the dtype, its stubs widen it
     bits = ((bits << 16) | (bits >> 16)) & 0xFFFFFFFF
     bits = ((bits & 0x55555555) << 1) | ((bits & 0xAAAAAAAA) >> 1)
     bits = ((bits & 0x33333333) << 2) | ((bits & 0xCCCCCCCC) >> 2)

@@ -3,8 +3,9 @@ the GL state each one is drawn with."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING
 
 import moderngl
 import numpy as np
@@ -14,13 +15,16 @@ from ..culling.lod import pick_level
 from ..scene.types import DrawItem
 from .environment import ProbeBinding
 
+if TYPE_CHECKING:
+    from ..gpu_scene import GpuGeometry
+
 
 @dataclass
 class CaptureDraw:
     """One object to capture: the item, its GPU geometry and the probes that shade it."""
 
     item: DrawItem
-    geometry: object  # gpu_scene.GpuGeometry
+    geometry: GpuGeometry
     probes: list[ProbeBinding]
     shadow_inset: float = 0.0  # world units a coarser level lies inside the finest (culling/lod.py)
 
@@ -41,7 +45,8 @@ def set_draw_state(ctx: moderngl.Context, item: DrawItem) -> None:
     ctx.front_face = "cw" if item.mirrored else "ccw"
     if is_transparent(item):
         ctx.enable(moderngl.BLEND)
-        ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
+        # The stub types two factors; moderngl takes four (separate alpha factors) as well.
+        ctx.blend_func = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)  # type: ignore[assignment]
     else:
         ctx.disable(moderngl.BLEND)
 

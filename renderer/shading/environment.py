@@ -59,7 +59,7 @@ class Environment:
     shadow: ShadowInfo | None
     eye: np.ndarray
     point_shadows: list = field(default_factory=list)  # point_shadow.PointShadow per shadowed SphereLight
-    dummy: "DummyTextures" = field(default=None)
+    dummy: DummyTextures = field(kw_only=True)
 
     def packed_lights(self) -> PackedLights:
         return pack_lights(self.lights, self.shadow.light_index if self.shadow is not None else None,

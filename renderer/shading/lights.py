@@ -18,7 +18,7 @@ class PackedLights:
     lights: list[Light]
     shadow_index: int | None  # the shadowed distant light (lights[0]), an index into the unpacked list
     point_shadow_indices: list[int]  # the shadowed sphere lights, slot k = lights[layout.distant + k]
-    layout: "LightLayout"
+    layout: LightLayout
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,19 @@ from collections import OrderedDict
 import moderngl
 import numpy as np
 
-from ..gl.constants import (MAX_DRAW_PROBES, MAX_LIGHTS, MAX_POINT_SHADOWS, SH_COEFFICIENTS, TEXTURE_SLOTS,
-                            CaptureTarget, DebugView, LightingMode, ReflectionMode, TextureChannel, TextureUnit)
+from ..gl.constants import (
+    MAX_DRAW_PROBES,
+    MAX_LIGHTS,
+    MAX_POINT_SHADOWS,
+    SH_COEFFICIENTS,
+    TEXTURE_SLOTS,
+    CaptureTarget,
+    DebugView,
+    LightingMode,
+    ReflectionMode,
+    TextureChannel,
+    TextureUnit,
+)
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, set_sampler_units, set_uniform, set_uniform_array
 from ..options import PROBE_MODES
@@ -156,17 +167,18 @@ def bind_environment(program: moderngl.Program, env: Environment, packed: Packed
     """Lights (`packed` from env.packed_lights()), sky, shadow and eye: the uniforms that stay
     fixed for a whole pass."""
     lights = packed.lights
-    set_uniform_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
-    set_uniform_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
-    set_uniform_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
-    set_uniform_array(program, "u_lightSize", [(l.radius if l.type == "sphere" else l.width, l.height, 0.0) for l in lights],
+    set_uniform_array(program, "u_lightPos", [tuple(light.position) for light in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightDir", [tuple(light.direction) for light in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
+    set_uniform_array(program, "u_lightRadiance", [tuple(light.radiance) for light in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightSize", [(light.radius if light.type == "sphere" else light.width, light.height, 0.0) for light in lights],
                MAX_LIGHTS, (0.0, 0.0, 0.0))
-    set_uniform_array(program, "u_lightResponse", [(l.diffuse, l.specular) for l in lights], MAX_LIGHTS, (1.0, 1.0))
+    set_uniform_array(program, "u_lightResponse", [(light.diffuse, light.specular) for light in lights], MAX_LIGHTS, (1.0, 1.0))
     env.dummy.brdf_lut.use(TextureUnit.BRDF_LUT)
     env.sky_cube.use(TextureUnit.SKY)
     set_uniform(program, "u_skyLevels", float(env.sky_levels))
     set_uniform_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], SH_COEFFICIENTS, (0.0, 0.0, 0.0))
     if packed.shadow_index is not None:
+        assert env.shadow is not None  # packed_lights() gives a shadow index only with a shadow
         env.shadow.texture.use(TextureUnit.SHADOW)
         set_uniform(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
         set_uniform(program, "u_shadowTexelWorld", env.shadow.texel_world)

@@ -14,6 +14,7 @@ import argparse
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import OpenImageIO as oiio
@@ -200,6 +201,7 @@ def define_mesh(stage: Usd.Stage, path: str, mesh: MeshData, display_color=None,
 
 
 def set_mesh_shape(usd_mesh: UsdGeom.Mesh, mesh: MeshData, time=Usd.TimeCode.Default()) -> None:
+    assert mesh.normals is not None, "meshes are authored with their vertex normals (MeshData.with_normals)"
     points = Vt.Vec3fArray.FromNumpy(mesh.points.astype(np.float32))
     usd_mesh.GetPointsAttr().Set(points, time)
     usd_mesh.GetExtentAttr().Set(UsdGeom.Mesh.ComputeExtent(points), time)
@@ -377,7 +379,7 @@ def build_reflections_showcase(out: Path) -> None:
     bind(statue_mesh, define_material(stage, "/World/Looks/Marble", diffuse=(0.85, 0.83, 0.78), roughness=0.4))
 
     # (name, material inputs, extra reflection:amount, orbits?) in ring order, θ = 36° + 72°·index
-    spheres = [
+    spheres: list[tuple[str, dict[str, Any], float | None, bool]] = [
         ("MirrorSphere", dict(diffuse=(1.0, 1.0, 1.0), metallic=1.0, roughness=0.0), None, True),
         ("BrushedMetalSphere", dict(diffuse=(1.0, 0.78, 0.34), metallic=1.0, roughness=0.3), None, False),
         ("ReflectionAmountSphere", dict(diffuse=(0.8, 0.1, 0.08), metallic=0.0, roughness=0.1), 0.5, True),
