@@ -8,7 +8,7 @@ export UV := $(abspath $(TOOLS))/bin/uv
 export UV_PYTHON_DOWNLOADS := never
 export EGL_PLATFORM ?= surfaceless
 
-.PHONY: setup system-deps venv lock wheel serve test test-unit test-api test-container scenes bench fuzz soak clean
+.PHONY: setup system-deps venv lock wheel serve lint test test-unit test-api test-container scenes bench fuzz soak clean
 
 setup: system-deps venv
 
@@ -50,6 +50,11 @@ scenes: venv
 
 serve: setup
 	$(PY) -m service
+
+# ruff and mypy as configured in pyproject.toml (tests/test_lint.py runs them too).
+lint: setup
+	$(VENV)/bin/ruff check renderer service tests api_tests bench
+	$(VENV)/bin/mypy
 
 # Every test: renderer unit tests, API tests against a local server, then the container tests.
 test: setup
