@@ -7,10 +7,10 @@ import functools
 import os
 import time
 from collections import OrderedDict
+from collections.abc import Generator
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -32,12 +32,12 @@ from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes.selection import is_rough, probes_needing_mips, shading_probes
 from .probes.system import ProbeSystem
 from .scene.lights import FALLBACK_SKY, camera_light
+from .scene.stage import StageScene, open_scene
+from .scene.types import ProbeDef, SceneFrame
 from .shading.draws import CaptureDraw
 from .shading.environment import DummyTextures, Environment, ShadowInfo
 from .shading.lights import pack_lights
 from .shading.programs import ForwardPrograms
-from .scene.stage import StageScene, open_scene
-from .scene.types import ProbeDef, SceneFrame
 
 DEFAULT_SCENE_CACHE_BYTES = 2 << 30
 WARM_UP_SCENE = resources.files("renderer") / "scenes" / "warm_up.usda"  # a mirror sphere, floor, sun, sky
@@ -67,7 +67,10 @@ class LoadedScene:
 
     @property
     def sky(self) -> SkyEnvironment:
-        return self.fallback_sky if self.fallback else self.own_sky
+        if self.fallback:
+            assert self.fallback_sky is not None  # made when the fallback was chosen
+            return self.fallback_sky
+        return self.own_sky
 
     @property
     def skies(self) -> list[SkyEnvironment]:
@@ -181,7 +184,7 @@ class RenderEngine:
         return next(self.render_sequence(scene_path, [options.time], options, asset_root))
 
     def render_sequence(self, scene_path: str, times: list, options: RenderOptions,
-                        asset_root: str | None = None) -> Iterator[FrameResult]:
+                        asset_root: str | None = None) -> Generator[FrameResult, None, None]:
         """Frames at `times`, probe update schedules holding from frame to frame."""
         options.validate()
         load_start = time.perf_counter()
@@ -290,6 +293,7 @@ class RenderEngine:
             return options.strategy
         if loaded.auto_strategy is None:
             self._choose_auto_strategy(loaded, frame)
+        assert loaded.auto_strategy is not None
         return loaded.auto_strategy
 
     def _choose_auto_strategy(self, loaded: LoadedScene, frame: SceneFrame) -> None:
@@ -297,7 +301,7 @@ class RenderEngine:
         loaded.gpu.sync(frame)
         loaded.auto_timings = self.capture.measure(frame, loaded.gpu,
                                                    lambda position: self._environment(loaded, frame, position, None))
-        loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.get)
+        loaded.auto_strategy = min(loaded.auto_timings, key=loaded.auto_timings.__getitem__)
 
     def _environment(self, loaded: LoadedScene, frame: SceneFrame, eye, shadows: FrameShadows | None) -> Environment:
         shadows = shadows or FrameShadows()

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import moderngl
 import numpy as np
@@ -34,13 +34,17 @@ import numpy as np
 from ..cubemap.faces import Face, capture_projection, capture_views
 from ..culling.lod import MAX_SAGITTA_TEXELS
 from ..culling.plan import ClusterTable, cluster_masks, cluster_table, plan_capture
-from ..culling.shading_rate import (VERTEX_SHADING_MAX_TEXELS, may_shade_per_vertex, normals_close_enough,
-                                    texels_per_triangle)
+from ..culling.shading_rate import (
+    VERTEX_SHADING_MAX_TEXELS,
+    may_shade_per_vertex,
+    normals_close_enough,
+    texels_per_triangle,
+)
 from ..gl.constants import CaptureTarget
 from ..gl.context import Submission
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..gl.uniforms import gl_matrix
+from ..gl.uniforms import gl_matrix, uniform
 from ..gpu_scene import GpuScene
 from ..options import CAPTURE_STRATEGIES
 from ..scene.types import DrawItem, SceneFrame
@@ -113,11 +117,11 @@ class CubeCapture:
 
         def set_uniform(name: str, value) -> None:
             for program in programs.values():
-                program[name].value = value
+                uniform(program, name).value = value
 
         def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            programs[program_target]["u_model"].value = draws[index].item.gl_world
+            uniform(programs[program_target], "u_model").value = draws[index].item.gl_world
             return programs[program_target]
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)

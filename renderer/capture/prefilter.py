@@ -8,6 +8,7 @@ import moderngl
 
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
+from ..gl.uniforms import uniform
 from ..shading.targets import LAYER_EXTENSION
 
 SAMPLE_COUNT = 32
@@ -36,13 +37,13 @@ class Prefilter:
         # leaves no seam between texels and measured 25 % faster (64 -> 48 ms for a 256^2 probe)
         source.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         source.use(0)
-        self.program["u_source"].value = 0
-        self.program["u_sourceSize"].value = float(source_size)
-        self.program["u_sourceLevels"].value = float(source_levels)
+        uniform(self.program, "u_source").value = 0
+        uniform(self.program, "u_sourceSize").value = float(source_size)
+        uniform(self.program, "u_sourceLevels").value = float(source_levels)
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         for level in range(levels):
             destination.use(destination.color_level(level), level)
-            self.program["u_roughness"].value = level_roughness(level, levels)
+            uniform(self.program, "u_roughness").value = level_roughness(level, levels)
             self.vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
 
     def release(self) -> None:

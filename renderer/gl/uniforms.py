@@ -27,6 +27,14 @@ def _uniform(program: moderngl.Program, name: str) -> moderngl.Uniform | None:
     return member if isinstance(member, moderngl.Uniform) else None
 
 
+def uniform(program: moderngl.Program, name: str) -> moderngl.Uniform:
+    """The uniform `name` of a program that must have it (KeyError when the compiler removed it)."""
+    member = program[name]
+    if not isinstance(member, moderngl.Uniform):
+        raise TypeError(f"{name} is not a uniform")
+    return member
+
+
 def set_uniform(program: moderngl.Program, name: str, value) -> None:
     """Set a uniform if the compiled program still has it (unused uniforms are optimised away)."""
     uniform = _uniform(program, name)

@@ -9,7 +9,7 @@ import moderngl
 import numpy as np
 
 from ..gl.shaders import load_program
-from ..gl.uniforms import gl_matrix
+from ..gl.uniforms import gl_matrix, uniform
 from ..shading.environment import debug_color
 
 # the 12 edges of a box as pairs of corner indices (corner k has bit 0 -> x, bit 1 -> y, bit 2 -> z)
@@ -44,7 +44,7 @@ class ProbeBoxesPass:
         vertices = np.concatenate(parts)
         buffer = self.ctx.buffer(vertices.tobytes())
         vao = self.ctx.vertex_array(self.program, [(buffer, "3f 3f", "in_position", "in_color")])
-        self.program["u_viewProj"].value = gl_matrix(view_projection)
+        uniform(self.program, "u_viewProj").value = gl_matrix(view_projection)
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         vao.render(moderngl.LINES)
         vao.release()

@@ -4,7 +4,7 @@ resolved into a single-sample texture and read back."""
 
 from __future__ import annotations
 
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import moderngl
 import numpy as np
@@ -83,8 +83,8 @@ class FramePass:
                               shader_debug_view(options))
         shading.set("u_viewProj", gl_matrix(view.view_projection))
         use_probes = options.reflections in PROBE_MODES
-        in_view = boxes_in_view(view.view_projection, [i.world_bounds_min for i in frame.items],
-                                [i.world_bounds_max for i in frame.items]) if frame.items else []
+        in_view = boxes_in_view(view.view_projection, np.array([i.world_bounds_min for i in frame.items]),
+                                np.array([i.world_bounds_max for i in frame.items])) if frame.items else np.zeros(0, bool)
         draws = draw_order([CaptureDraw(item, gpu.geometries[item.geometry_key], bindings(item) if use_probes else [])
                             for item, seen in zip(frame.items, in_view) if seen], view.eye)
         draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),

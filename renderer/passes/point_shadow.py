@@ -42,6 +42,7 @@ class PointShadowPass:
         spheres = [(k, lights[k]) for k in indices[:MAX_POINT_SHADOWS]]
         while len(self.targets) < len(spheres):
             target = CubeTarget(self.ctx, self.size, f"point-shadow#{len(self.targets)}", with_color=False)
+            assert target.depth is not None  # a depth-only target
             target.depth.compare_func = "<="
             target.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
             self.targets.append(target)
@@ -52,6 +53,7 @@ class PointShadowPass:
             position = np.asarray(light.position, np.float64)
             far = max(float(np.max(np.linalg.norm(corners - position, axis=1))) * 1.01, POINT_SHADOW_NEAR * 10.0)
             self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws)
+            assert target.depth is not None
             shadows.append(PointShadow(index, target.depth, POINT_SHADOW_NEAR, far, 2.0 / self.size))
         return shadows
 

@@ -12,7 +12,7 @@ from ..culling.bounds import largest_axis_scales
 from ..culling.lod import MAX_SAGITTA_TEXELS, pick_level
 from ..gl.constants import CaptureTarget
 from ..gl.shaders import load_program
-from ..gl.uniforms import gl_matrix
+from ..gl.uniforms import gl_matrix, uniform
 from ..scene.types import Light
 
 SHADOW_MAP_SIZE = 2048
@@ -35,7 +35,7 @@ class DistantShadowPass:
         centre = 0.5 * (lo + hi)
         radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-3)
         direction = np.asarray(light.direction, np.float64)
-        direction /= max(np.linalg.norm(direction), 1e-12)
+        direction /= max(float(np.linalg.norm(direction)), 1e-12)
         eye = centre - direction * radius * 2.0
         view = np.linalg.inv(look_at_inverse(eye, centre, np.array([0.0, 1.0, 0.0])))
         near, far = radius * 0.5, radius * 3.5
@@ -52,11 +52,11 @@ class DistantShadowPass:
         self.fbo.clear(depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        self.program["u_viewProj"].value = gl_matrix(view_projection)
+        uniform(self.program, "u_viewProj").value = gl_matrix(view_projection)
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
         for (item, geometry), scale in zip(draws, scales):
             level, _ = pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)
-            self.program["u_model"].value = gl_matrix(item.world)
+            uniform(self.program, "u_model").value = gl_matrix(item.world)
             level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
 
     def release(self) -> None:

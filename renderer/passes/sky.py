@@ -12,7 +12,7 @@ from ..cubemap.sh import radiance_sh9
 from ..gl.constants import TextureUnit
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
-from ..gl.uniforms import gl_matrix
+from ..gl.uniforms import gl_matrix, uniform
 from ..gpu_scene import load_texture_pixels
 from ..scene.types import Sky
 from ..shading.targets import LAYER_EXTENSION
@@ -31,7 +31,7 @@ def sky_cube_size(texture_width: int | None) -> int:
 class SkyEnvironment:
     """GPU resources of one scene's sky."""
 
-    def __init__(self, ctx: moderngl.Context, sky: Sky | None, programs: "SkyPrograms"):
+    def __init__(self, ctx: moderngl.Context, sky: Sky | None, programs: SkyPrograms):
         self.ctx = ctx
         self.programs = programs
         radiance = tuple(sky.radiance) if sky else (0.0, 0.0, 0.0)
@@ -40,15 +40,15 @@ class SkyEnvironment:
         self.base = CubeTarget(ctx, self.size, "sky.base")
         latlong = None
         program = programs.to_cube
-        program["u_skyColor"].value = radiance
-        program["u_hasTexture"].value = pixels is not None
-        program["u_worldToDome"].value = tuple(np.asarray(sky.world_to_local if sky else np.eye(3), np.float32).T.ravel())
+        uniform(program, "u_skyColor").value = radiance
+        uniform(program, "u_hasTexture").value = pixels is not None
+        uniform(program, "u_worldToDome").value = tuple(np.asarray(sky.world_to_local if sky else np.eye(3), np.float32).T.ravel())
         if pixels is not None:
             latlong = ctx.texture((pixels.shape[1], pixels.shape[0]), 4, pixels.astype(np.float32).tobytes(), dtype="f4")
             latlong.repeat_y = False
             latlong.use(0)
-            program["u_latlong"].value = 0
-            program["u_latlongSize"].value = (float(pixels.shape[1]), float(pixels.shape[0]))
+            uniform(program, "u_latlong").value = 0
+            uniform(program, "u_latlongSize").value = (float(pixels.shape[1]), float(pixels.shape[0]))
         self.base.use(self.base.layered)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         programs.to_cube_vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
@@ -61,7 +61,9 @@ class SkyEnvironment:
 
     @property
     def cube(self) -> moderngl.TextureCube:
-        return self.filtered.color if self.filtered is not None else self.base.color
+        target = self.filtered if self.filtered is not None else self.base
+        assert target.color is not None  # both targets are made with a colour cube
+        return target.color
 
     @property
     def levels(self) -> int:
@@ -71,15 +73,16 @@ class SkyEnvironment:
         """Build the GGX mip chain once (the sky is static)."""
         if self.filtered is None:
             self.filtered = CubeTarget(self.ctx, self.size, "sky.prefiltered", color_mips=True, with_depth=False)
+            assert self.base.color is not None
             prefilter.run(self.base.color, self.size, self.filtered)
 
     def draw_background(self, inverse_view_projection: np.ndarray) -> None:
         program = self.programs.background
         self.cube.use(TextureUnit.SKY)
-        program["u_skyCube"].value = TextureUnit.SKY
+        uniform(program, "u_skyCube").value = TextureUnit.SKY
         if "u_skyLevels" in program:
-            program["u_skyLevels"].value = float(self.levels)
-        program["u_inverseViewProj"].value = gl_matrix(inverse_view_projection)
+            uniform(program, "u_skyLevels").value = float(self.levels)
+        uniform(program, "u_inverseViewProj").value = gl_matrix(inverse_view_projection)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.depth_func = "<="
         self.programs.background_vao.render(moderngl.TRIANGLES, vertices=3)
