@@ -10,7 +10,7 @@ import numpy as np
 
 from .gl.framebuffer import CubeTarget
 from .cubemap.sh import radiance_sh9
-from .encode import write_bake
+from .encode import write_bake, write_preset
 from .gl.timing import PhaseTimer
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions
@@ -36,11 +36,10 @@ def read_probe_levels(probes: ProbeSystem, path: str, sky_filtered: CubeTarget |
 def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptions, probe: ProbeDef, frame: SceneFrame,
                      scene_path: Path, size: int, stage_up_axis: str, used: dict, timer: PhaseTimer,
                      gl_renderer: str) -> dict:
-    """Write the layout's files (the encode phase of `timer`) and manifest.json into `out_dir`,
+    """Write the layout's and the preset's files (the encode phase of `timer`) and manifest.json into `out_dir`,
     positions and boxes in stage coordinates; returns the manifest. `used`: what the bake chose where
     the options left it open (`strategy_used`, `fallback_light_used`) and the scene's warning count
     (`scene_warnings`), recorded beside the options."""
-    render = options.render
     pixel_type = "float" if options.float32 else "half"
     stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))
     position_stage = (stage_from_world @ np.append(np.asarray(probe.position, np.float64), 1.0))[:3]
@@ -48,8 +47,11 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
     attributes = {"probe:scene": scene_path.name, "probe:time": float(frame.time),
                   "probe:prim": probe.path, **provenance_attributes(prov)}
     encode_start = time.perf_counter()
+    sh9 = radiance_sh9(levels[0])
     files = write_bake(out_dir, levels, options.layout, options.format, pixel_type, attributes,
-                       exposure=render.exposure, tonemap=render.tonemap)
+                       exposure=options.exposure, tonemap=options.tonemap)
+    files += write_preset(out_dir, levels[0], options.preset, sh9, pixel_type, attributes,
+                          exposure=options.exposure, tonemap=options.tonemap)
     timer.add("encode", (time.perf_counter() - encode_start) * 1e3)
     timer.finish()
     boxes = (probe.box_min, probe.box_max) if probe.box_min is not None else None
@@ -57,10 +59,10 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
     manifest = build_manifest(
         scene=scene_path.stem, time_code=frame.time, probe_path=None if probe.path.startswith("<") else probe.path,
         position=position_stage, face_size=size, layout=options.layout, pixel_type=pixel_type,
-        sh9=radiance_sh9(levels[0]), files=files + ["manifest.json"], proxy_box=boxes, influence_box=influence,
+        sh9=sh9, files=files + ["manifest.json"], proxy_box=boxes, influence_box=influence,
         box_transform=(stage_from_world @ np.asarray(probe.world, np.float64)).T.ravel(),
         stage_up_axis=stage_up_axis, mip_count=len(levels),
         phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items()},
-        options={**options.as_dict(), **used}, provenance_info=prov)
+        options={**options.as_dict(), **used}, provenance_info=prov, preset=options.preset)
     write_manifest(out_dir, manifest)
     return manifest

@@ -13,8 +13,9 @@ import time
 from pathlib import Path
 
 from .errors import BadOption, RenderError
-from .options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS, LAYOUTS, LIGHTING_MODES,
-                      PURPOSES, REFLECTION_MODES, STRATEGIES, TONEMAPS, BakeOptions, RenderOptions, check_purposes)
+from .options import (BAKE_FORMATS, BAKE_TONEMAP, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS, LAYOUTS,
+                      LIGHTING_MODES, PRESETS, PURPOSES, REFLECTION_MODES, STRATEGIES, TONEMAPS, BakeOptions,
+                      RenderOptions, check_purposes)
 
 EXIT_USAGE = 2
 
@@ -108,8 +109,10 @@ def build_parser() -> OneLineParser:
     bake.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
     bake.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
     bake.add_argument("--bounces", type=int, default=1)
-    bake.add_argument("--exposure", type=float, default=0.0, help="PNG only: EV before the tonemap")
-    bake.add_argument("--tonemap", choices=TONEMAPS, default="aces", help="PNG only")
+    bake.add_argument("--exposure", type=float, default=0.0, help="PNG files only: EV before the tonemap and sRGB")
+    bake.add_argument("--tonemap", choices=TONEMAPS, default=BAKE_TONEMAP, help="PNG files only (default none)")
+    bake.add_argument("--preset", choices=PRESETS, default="raw",
+                      help="also write what an engine loads with no fix-up (raw: the SPEC §4 files only)")
     bake.add_argument("--stats", help="write timing stats as JSON")
     bake.add_argument("--out", required=True, help="output folder")
     add_scene_options(bake)
@@ -236,12 +239,13 @@ def command_bake(args) -> None:
 
     scene = scene_file(args.scene)
     render = RenderOptions(reflections=args.reflections, lighting=args.lighting, bounces=args.bounces,
-                           exposure=args.exposure, tonemap=args.tonemap, fallback_light=args.fallback_light,
-                           conform=args.conform, purposes=parse_purposes(args.purposes))
+                           fallback_light=args.fallback_light, conform=args.conform,
+                           purposes=parse_purposes(args.purposes))
     options = BakeOptions(probe=args.probe, position=parse_position(args.position) if args.position else None,
                           time=None if args.time is None else parse_number(args.time, "--time"), size=args.size,
                           layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
-                          float32=args.float, render=render).validate()
+                          float32=args.float, preset=args.preset, exposure=args.exposure, tonemap=args.tonemap,
+                          render=render).validate()
     engine = RenderEngine()
     manifest = engine.bake(scene, options, Path(args.out))
     print_warnings(args, engine.info(scene, purposes=render.purposes)["warnings"])

@@ -13,6 +13,7 @@ within noise of level 1 in time, level 6 took 0.3-0.5 for 0.97x the bytes.
 
 from __future__ import annotations
 
+import json
 import os
 import struct
 import tempfile
@@ -26,8 +27,9 @@ import OpenImageIO as oiio
 
 from .cubemap.faces import FACE_NAMES
 from .cubemap.layouts import check_faces, to_cross, to_cube, to_latlong
+from .cubemap.presets import PRESET_README, three_faces, three_light_probe, to_latlong_centred_x
 from .errors import BadOption
-from .options import BAKE_FORMATS, LAYOUTS, TONEMAPS
+from .options import BAKE_FORMATS, BAKE_TONEMAP, LAYOUTS, PRESETS, TONEMAPS
 
 PIXEL_TYPES = ("half", "float")
 EXR_COMPRESSIONS = ("none", "zip", "zips", "rle", "piz", "pxr24", "b44", "b44a", "dwaa", "dwab")
@@ -294,6 +296,30 @@ def encode_exr(linear_rgba, attributes: dict | None = None, pixel_type: str = "h
             return f.read()
 
 
+def write_hdr(path, linear_rgb) -> None:
+    """A Radiance RGBE (.hdr) file of linear RGB (H, W, 3 or 4; alpha dropped), row 0 on top, written
+    atomically by OpenImageIO (8-bit mantissas with a shared exponent: about 1 % precision)."""
+    image = np.ascontiguousarray(_check_image(linear_rgb)[..., :3], np.float32)
+    with atomic_target(path) as temporary:
+        out = oiio.ImageOutput.create(temporary)
+        if out is None:
+            raise OSError(f"cannot create an HDR writer: {oiio.geterror()}")
+        spec = oiio.ImageSpec(image.shape[1], image.shape[0], 3, "float")
+        if not out.open(temporary, spec) or not out.write_image(image):
+            message = out.geterror()
+            out.close()
+            raise OSError(f"cannot write {path}: {message}")
+        if not out.close():
+            raise OSError(f"cannot write {path}: {out.geterror()}")
+
+
+def write_text(path, text: str) -> None:
+    """A UTF-8 text file, written atomically."""
+    with atomic_target(path) as temporary:
+        with open(temporary, "x", encoding="utf-8") as f:
+            f.write(text)
+
+
 def read_image(path, miplevel: int = 0) -> tuple[np.ndarray, dict]:
     """(pixels (H, W, C) float32, header attributes) of any image OpenImageIO reads, values as
     stored (PNG colour is not premultiplied on reading). The EXR envmap attribute appears as
@@ -331,16 +357,21 @@ def _layout_levels(make_layout, faces_mips: list[np.ndarray]) -> tuple[np.ndarra
     return images[0], images[1:] if fits else []
 
 
+def _opaque(faces: np.ndarray) -> np.ndarray:
+    """RGB with alpha 1: an LDR or engine file is a complete environment (coverage stays in the EXR faces)."""
+    return np.concatenate([faces[..., :3], np.ones_like(faces[..., :1])], axis=-1)
+
+
 def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pixel_type: str = "half",
-               attributes: dict | None = None, exposure: float = 0.0, tonemap: str = "aces") -> list[str]:
+               attributes: dict | None = None, exposure: float = 0.0, tonemap: str = BAKE_TONEMAP) -> list[str]:
     """Write a baked cubemap's files into out_dir; return their names in writing order.
 
     faces_mips: (6, n, n, 4) linear RGBA arrays, level 0 first (the GGX mip chain, if any).
-    Always written: px.exr ... nz.exr and px_mip1.exr ... for every further level. Then the
-    layout: `faces` with fmt png adds px.png ... (and px_mip1.png ...); `cube` -> cube.exr,
-    `latlong` -> latlong.exr, `cross` -> cross.exr or cross.png. The single-file EXR layouts carry
-    the mip chain as EXR MIP levels when each level has OpenEXR's size for it (power-of-two faces);
-    otherwise only level 0. PNG files are display images: exposure and tonemap applied, alpha
+    Always written: px.exr ... nz.exr and px_mip1.exr ... for every further level. fmt png adds
+    px.png ... (and px_mip1.png ...); then the layout: `cube` -> cube.exr, `latlong` -> latlong.exr,
+    `cross` -> cross.exr or cross.png. The single-file EXR layouts carry the mip chain as EXR MIP
+    levels when each level has OpenEXR's size for it (power-of-two faces); otherwise only level 0.
+    PNG files hold sRGB-encoded radiance after exposure, clamped (tonemap `none` unless asked), alpha
     255 on the faces (coverage stays in the EXR files), 0 in the cross's unused cells.
     attributes go into every EXR header (with `envmap` on cube.exr and latlong.exr).
     """
@@ -368,12 +399,11 @@ def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pix
             emit(f"{face_name}{level_suffix(m)}.exr", write_exr, faces[f], attributes, pixel_type)
 
     if fmt == "png":
-        opaque_levels = [np.concatenate([level[..., :3], np.ones_like(level[..., :1])], axis=-1) for level in levels]
-        if layout == "faces":
-            for m, faces in enumerate(opaque_levels):
-                for f, face_name in enumerate(FACE_NAMES):
-                    emit(f"{face_name}{level_suffix(m)}.png", write_png, faces[f], exposure, tonemap)
-        else:
+        opaque_levels = [_opaque(level) for level in levels]
+        for m, faces in enumerate(opaque_levels):
+            for f, face_name in enumerate(FACE_NAMES):
+                emit(f"{face_name}{level_suffix(m)}.png", write_png, faces[f], exposure, tonemap)
+        if layout == "cross":
             emit("cross.png", write_png, to_cross(opaque_levels[0]), exposure, tonemap)
         return names
 
@@ -382,6 +412,37 @@ def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pix
         make_layout, envmap = single_file[layout]
         image, mips = _layout_levels(make_layout, levels)
         emit(f"{layout}.exr", write_exr, image, attributes, pixel_type, envmap=envmap, mips=mips)
+    return names
+
+
+def write_preset(out_dir, faces, preset: str, sh9, pixel_type: str = "half", attributes: dict | None = None,
+                 exposure: float = 0.0, tonemap: str = BAKE_TONEMAP) -> list[str]:
+    """Write what `preset`'s engine loads with no fix-up (cubemap/presets.py) from level 0 faces
+    (6, n, n, 4) and their SH9 (9, 3), plus README.txt; return the names (none for `raw`).
+    three: three_px.png ... (sRGB after exposure and tonemap), three_px.hdr ..., three_latlong.exr and
+    .hdr, lightprobe.json; blender: blender_latlong.exr and .hdr. Engine files are opaque (alpha 1)."""
+    if preset not in PRESETS:
+        raise BadOption(f"preset must be one of {', '.join(PRESETS)} (got {preset!r})")
+    if preset == "raw":
+        return []
+    faces = _opaque(check_faces(faces))
+    names: list[str] = []
+
+    def emit(name: str, write, *args, **kwargs) -> None:
+        write(os.path.join(out_dir, name), *args, **kwargs)
+        names.append(name)
+
+    if preset == "three":
+        cube = three_faces(faces)
+        for f, face_name in enumerate(FACE_NAMES):
+            emit(f"three_{face_name}.png", write_png, cube[f], exposure, tonemap)
+        for f, face_name in enumerate(FACE_NAMES):
+            emit(f"three_{face_name}.hdr", write_hdr, cube[f])
+        emit("lightprobe.json", write_text, json.dumps(three_light_probe(sh9), indent=2))
+    latlong = to_latlong_centred_x(faces)
+    emit(f"{preset}_latlong.exr", write_exr, latlong, attributes, pixel_type, envmap="latlong")
+    emit(f"{preset}_latlong.hdr", write_hdr, latlong)
+    emit("README.txt", write_text, PRESET_README[preset])
     return names
 
 

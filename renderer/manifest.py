@@ -13,13 +13,16 @@ import numpy as np
 import OpenImageIO as oiio
 
 from .cubemap.faces import FACE_NAMES
-from .encode import atomic_target
+from .cubemap.presets import PRESET_CONVENTIONS
+from .encode import write_text
 from .errors import BadOption
-from .options import LAYOUTS
+from .options import LAYOUTS, PRESETS
 
 SCHEMA_VERSION = 1
 CONVENTIONS = {"faces": "gl-cubemap", "cube": "openexr-cube", "latlong": "openexr-latlong", "cross": "hcross"}
 Z_UP_ROTATION = "(x, y, z) -> (x, z, -y)"
+SH9_ORDER = ("l=0..2, m=-l..l, real, no Condon-Shortley phase: 1, y, z, x, xy, yz, 3z^2-1, xz, x^2-y^2 "
+             "(THREE.SphericalHarmonics3's order and basis)")
 
 
 def _package_version(distribution: str) -> str:
@@ -88,6 +91,7 @@ def build_manifest(
     options: dict | None = None,
     provenance_info: dict | None = None,
     bake_id: str | None = None,
+    preset: str = "raw",
 ) -> dict:
     """Every field SPEC §4 lists for manifest.json, as a JSON-ready dict.
 
@@ -95,10 +99,13 @@ def build_manifest(
     probe-local space to the stage (an oriented box when rotated): 16 numbers, the column-vector
     matrix M (p_stage = M p_local) in column-major order, which is USD's GfMatrix4d element
     order (translation in elements 12..14). sh9 is the (9, 3) SH9 of the sky-composited
-    radiance in the Y-up frame of the cubemap.
+    radiance in the Y-up frame of the cubemap. preset names the engine files beside the raw ones
+    and their conventions (cubemap/presets.py).
     """
     if layout not in LAYOUTS:
         raise BadOption(f"layout must be one of {', '.join(LAYOUTS)} (got {layout!r})")
+    if preset not in PRESETS:
+        raise BadOption(f"preset must be one of {', '.join(PRESETS)} (got {preset!r})")
     if stage_up_axis not in ("Y", "Z"):
         raise BadOption(f"up axis must be Y or Z (got {stage_up_axis!r})")
     if not math.isfinite(time_code):
@@ -120,6 +127,7 @@ def build_manifest(
         "layout": layout,
         "face_order": list(FACE_NAMES),
         "conventions": dict(CONVENTIONS),
+        "preset": {"name": preset, "conventions": dict(PRESET_CONVENTIONS[preset])},
         "up_axis": {
             "stage": stage_up_axis,
             "cubemap_frame": "Y-up",
@@ -127,7 +135,7 @@ def build_manifest(
         },
         "pixel_type": pixel_type,
         "mips": mip_levels(int(face_size), mip_count),
-        "sh9": {"order": "l=0..2, m=-l..l, real, no Condon-Shortley phase", "rgb": coefficients.tolist()},
+        "sh9": {"order": SH9_ORDER, "rgb": coefficients.tolist()},
         "phases_ms": dict(phases_ms or {}),
         "options": dict(options or {}),
         "provenance": dict(provenance_info or {}),
@@ -138,7 +146,5 @@ def build_manifest(
 def write_manifest(out_dir, manifest: dict) -> str:
     """Write manifest.json atomically into out_dir; return its file name."""
     name = "manifest.json"
-    with atomic_target(os.path.join(out_dir, name)) as temporary:
-        with open(temporary, "x", encoding="utf-8") as f:
-            json.dump(manifest, f, indent=2)
+    write_text(os.path.join(out_dir, name), json.dumps(manifest, indent=2))
     return name

@@ -16,6 +16,8 @@ TONEMAPS = ("none", "aces", "reinhard")
 DEBUG_VIEWS = ("boxes", "weights", "coverage")
 LAYOUTS = ("faces", "cube", "latlong", "cross")
 BAKE_FORMATS = ("exr", "png")
+PRESETS = ("raw", "three", "blender")  # SPEC §4 engine presets; conventions in cubemap/presets.py
+BAKE_TONEMAP = "none"  # SPEC §4: a bake's PNGs are sRGB radiance, no tone map unless asked
 FALLBACK_LIGHTS = ("auto", "none")
 CONFORMS = ("fit", "crop", "horizontal", "vertical")  # CameraUtil's conform policies (SPEC §2)  # SPEC §2: auto lights a stage that has no UsdLux light
 PURPOSES = ("default", "render", "proxy", "guide")  # UsdGeom purposes, in this order in options
@@ -51,6 +53,15 @@ def check_purposes(value) -> tuple[str, ...]:
     for purpose in value:
         _choice("purposes", purpose, PURPOSES)
     return tuple(p for p in PURPOSES if p in value)
+
+
+def check_exposure(value) -> float:
+    """An exposure in EV: a finite number within +-MAX_EXPOSURE_EV."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise BadOption(f"exposure must be a finite number (got {value!r})")
+    if abs(value) > MAX_EXPOSURE_EV:
+        raise BadOption(f"exposure must be between {-MAX_EXPOSURE_EV} and {MAX_EXPOSURE_EV} EV (got {value:g})")
+    return float(value)
 
 
 def check_time(value) -> float | None:
@@ -95,10 +106,7 @@ class RenderOptions:
         if self.probe_size is not None:
             _int_range("probe_size", self.probe_size, 1, max_probe_size)
         _choice("strategy", self.strategy, STRATEGIES)
-        if isinstance(self.exposure, bool) or not isinstance(self.exposure, (int, float)) or not math.isfinite(self.exposure):
-            raise BadOption(f"exposure must be a finite number (got {self.exposure!r})")
-        if abs(self.exposure) > MAX_EXPOSURE_EV:
-            raise BadOption(f"exposure must be between {-MAX_EXPOSURE_EV} and {MAX_EXPOSURE_EV} EV (got {self.exposure:g})")
+        self.exposure = check_exposure(self.exposure)
         _choice("tonemap", self.tonemap, TONEMAPS)
         if self.debug is not None:
             _choice("debug", self.debug, DEBUG_VIEWS)
@@ -124,6 +132,9 @@ class BakeOptions:
     mips: bool = False
     strategy: str = "auto"
     float32: bool = False  # EXR pixel type: half by default
+    preset: str = "raw"  # engine files written beside the raw faces (cubemap/presets.py)
+    exposure: float = 0.0  # EV, PNG files only: radiance * 2^exposure before the tonemap and sRGB
+    tonemap: str = BAKE_TONEMAP  # PNG files only
     render: RenderOptions = field(default_factory=RenderOptions)  # reflections/bounces/lighting
 
     def validate(self, max_size: int = 4096) -> "BakeOptions":
@@ -142,6 +153,9 @@ class BakeOptions:
         if self.format == "png" and self.layout in ("cube", "latlong"):
             raise BadOption(f"layout {self.layout} is EXR only")
         _choice("strategy", self.strategy, STRATEGIES)
+        _choice("preset", self.preset, PRESETS)
+        self.exposure = check_exposure(self.exposure)
+        _choice("tonemap", self.tonemap, TONEMAPS)
         self.render.time = self.time
         self.render.strategy = self.strategy
         self.render.validate()

@@ -8,8 +8,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from renderer.options import (BAKE_FORMATS, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS, LAYOUTS,
-                              LIGHTING_MODES, MAX_BOUNCES, PURPOSES, REFLECTION_MODES, STRATEGIES, TONEMAPS)
+from renderer.options import (BAKE_FORMATS, BAKE_TONEMAP, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS,
+                              LAYOUTS, LIGHTING_MODES, MAX_BOUNCES, PRESETS, PURPOSES, REFLECTION_MODES, STRATEGIES,
+                              TONEMAPS)
 
 Reflections = Literal[REFLECTION_MODES]
 Lighting = Literal[LIGHTING_MODES]
@@ -18,6 +19,7 @@ Tonemap = Literal[TONEMAPS]
 DebugView = Literal[DEBUG_VIEWS]
 Layout = Literal[LAYOUTS]
 BakeFormat = Literal[BAKE_FORMATS]
+Preset = Literal[PRESETS]
 FrameFormat = Literal["png", "exr"]
 FaceName = Literal["px", "nx", "py", "ny", "pz", "nz"]
 FallbackLight = Literal[FALLBACK_LIGHTS]
@@ -26,6 +28,9 @@ Purpose = Literal[PURPOSES]
 CONFORM_HELP = "how the camera's aperture meets the image's aspect: fit shows all of it (CameraUtil's policies)"
 FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neutral environment; none: unlit"
 PURPOSES_HELP = "the UsdGeom purposes drawn (in a query string: one purposes= per purpose)"
+PRESET_HELP = "also write what an engine loads with no fix-up (three, blender); raw: the SPEC §4 files only"
+BAKE_EXPOSURE_HELP = "EV, PNG files only: radiance · 2^exposure before the tonemap and sRGB"
+BAKE_TONEMAP_HELP = "PNG files only; default none (sRGB-encoded radiance, clamped)"
 
 
 class RenderParameters(BaseModel):
@@ -81,6 +86,9 @@ class BakeRequest(BaseModel):
     mips: bool = Field(False, description="also write the GGX-prefiltered mip chain")
     strategy: Strategy = "auto"
     float32: bool = Field(False, description="EXR pixel type float instead of half")
+    preset: Preset = Field("raw", description=PRESET_HELP)
+    exposure: float = Field(0.0, description=BAKE_EXPOSURE_HELP)
+    tonemap: Tonemap = Field(BAKE_TONEMAP, description=BAKE_TONEMAP_HELP)
     reflections: Reflections = "parallax"
     lighting: Lighting = "lights"
     bounces: int = Field(1, ge=1, le=MAX_BOUNCES)

@@ -234,7 +234,8 @@ def test_bake_with_non_power_of_two_faces_keeps_only_level_0_in_the_layout_file(
 def test_png_bakes(tmp_path):
     mips = mip_chain(4, 3)
     names = write_bake(tmp_path / "cross", mips, "cross", fmt="png", exposure=0.0, tonemap="none")
-    assert names[-1] == "cross.png" and len(names) == 6 * 3 + 1
+    png_faces = [f"{f}{'' if m == 0 else f'_mip{m}'}.png" for m in range(3) for f in FACE_NAMES]
+    assert names[18:] == png_faces + ["cross.png"], "PNG asked for: PNG faces beside the cross"
     cross = oiio_decode(tmp_path / "cross" / "cross.png")
     assert cross.shape == (12, 16, 4)
     assert np.all(cross[4:8, :, 3] == 255) and np.all(cross[0:4, 0:4, 3] == 0) and np.all(cross[8:12, 8:16, 3] == 0)
@@ -242,7 +243,7 @@ def test_png_bakes(tmp_path):
     np.testing.assert_allclose(cross[4:8, 8:12, :3], expected_px, atol=1)
 
     names = write_bake(tmp_path / "faces", mips, "faces", fmt="png")
-    assert names[18:] == [f"{f}{'' if m == 0 else f'_mip{m}'}.png" for m in range(3) for f in FACE_NAMES]
+    assert names[18:] == png_faces
     with pytest.raises(BadOption, match="layout latlong is EXR only"):
         write_bake(tmp_path / "bad", mips, "latlong", fmt="png")
     with pytest.raises(BadOption, match="layout must be one of"):

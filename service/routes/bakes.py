@@ -22,7 +22,8 @@ router = APIRouter(tags=["bakes"])
 
 BakeId = Annotated[str, PathParam(pattern=BAKE_ID_PATTERN, description="32 hex digits",
                                   examples=["0123456789abcdef0123456789abcdef"])]
-FILE_TYPES = {".exr": "image/x-exr", ".png": "image/png", ".json": "application/json"}
+FILE_TYPES = {".exr": "image/x-exr", ".png": "image/png", ".hdr": "image/vnd.radiance", ".json": "application/json",
+              ".txt": "text/plain; charset=utf-8"}
 ZIP_CHUNK = 1024 * 1024
 
 
@@ -36,7 +37,8 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
                            fallback_light=body.fallback_light, conform=body.conform, purposes=tuple(body.purposes))
     options = BakeOptions(probe=body.probe, position=tuple(body.position) if body.position is not None else None,
                           time=body.time, size=body.size, layout=body.layout, format=body.format, mips=body.mips,
-                          strategy=body.strategy, float32=body.float32, render=render)
+                          strategy=body.strategy, float32=body.float32, preset=body.preset, exposure=body.exposure,
+                          tonemap=body.tonemap, render=render)
     return options.validate(max_size=settings.max_probe_size)
 
 

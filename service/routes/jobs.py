@@ -14,11 +14,12 @@ from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from pydantic import ConfigDict, Field
 
 from renderer.batch import time_codes
+from renderer.options import BAKE_TONEMAP
 
 from ..deps import RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses
 from ..jobs import JOB_ID_PATTERN, JobManager, JobPlan, make_plan, request_digest
-from ..schemas import BakeFormat, BakeRequest, Layout, RenderParameters
+from ..schemas import PRESET_HELP, BakeFormat, BakeRequest, Layout, Preset, RenderParameters
 from .bakes import bake_options, zip_stream
 from .frames import render_options
 from .scenes import get_scene
@@ -38,8 +39,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
 router = APIRouter(tags=["jobs"], lifespan=lifespan)
 
 JobId = Annotated[str, PathParam(pattern=JOB_ID_PATTERN, description="32 hex digits")]
-RENDER_ONLY = ("camera", "width", "height", "probe_size", "exposure", "tonemap", "debug")
-BAKE_ONLY = ("probes", "size", "layout", "format", "mips", "float32")
+RENDER_ONLY = ("camera", "width", "height", "probe_size", "debug")
+BAKE_ONLY = ("probes", "size", "layout", "format", "mips", "float32", "preset")
 MAX_KEY_LENGTH = 255
 
 
@@ -64,6 +65,7 @@ class JobRequest(RenderParameters):
     format: BakeFormat = "exr"
     mips: bool = False
     float32: bool = False
+    preset: Preset = Field("raw", description=PRESET_HELP)
 
 
 def job_times(body: JobRequest, max_items: int) -> list[float]:
@@ -109,7 +111,10 @@ async def job_plan(body: JobRequest, services: Services, request_id: str) -> Job
         raise ApiError(413, f"the job has {len(times)} times × {len(chosen)} probes = {len(times) * len(chosen)} items, "
                             f"more than the limit of {settings.jobs_max_items}")
     template = BakeRequest(scene=body.scene, probe=chosen[0], size=body.size, layout=body.layout, format=body.format,
-                           mips=body.mips, strategy=body.strategy, float32=body.float32, reflections=body.reflections,
+                           mips=body.mips, strategy=body.strategy, float32=body.float32, preset=body.preset,
+                           exposure=body.exposure,
+                           tonemap=body.tonemap if "tonemap" in body.model_fields_set else BAKE_TONEMAP,
+                           reflections=body.reflections,
                            lighting=body.lighting, bounces=body.bounces, fallback_light=body.fallback_light,
                            conform=body.conform, purposes=body.purposes)
     bake = bake_options(template, settings)
