@@ -21,6 +21,8 @@ system-deps:
 	if [ -n "$$missing" ]; then \
 	  echo "installing" $$missing; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; fi
+	@command -v npm >/dev/null || { echo "installing nodejs npm"; apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends nodejs npm; }
 
 $(UV): requirements-uv.txt
 	$(PYTHON) -m venv $(TOOLS)
@@ -29,9 +31,14 @@ $(UV): requirements-uv.txt
 
 # The virtualenv is exactly uv.lock (with the dev and ray extras and the build group); the project
 # itself is installed editable.
-venv: $(VENV)/.installed
+venv: $(VENV)/.installed node_modules/.installed
 $(VENV)/.installed: uv.lock pyproject.toml $(UV)
 	$(UV) sync --frozen --extra dev --extra ray --python $(PYTHON)
+	touch $@
+
+# The JavaScript packages the tests load in Chromium (three.js), exactly package-lock.json.
+node_modules/.installed: package.json package-lock.json
+	npm ci --no-audit --no-fund
 	touch $@
 
 # The one way dependencies change: every package (and uv itself) to the newest version the ranges in

@@ -31,6 +31,9 @@ needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(), reason="headless Chro
                                     "(/usr/bin/chromium; `make system-deps` installs Debian's chromium)")
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                   "--disable-sync", "--no-first-run"]
+# WebGL2 on the CPU (SwiftShader through ANGLE), for pages that render with three.js.
+WEBGL_CHROMIUM_FLAGS = [flag for flag in CHROMIUM_FLAGS if flag != "--disable-gpu"] + [
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"]
 
 
 def free_port() -> int:

@@ -43,7 +43,8 @@ PRESET_CONVENTIONS = {
     "three": {
         "cube": "three-cubetexture: GL faces px nx py ny pz nz read along diag(-1, 1, 1) d (flipEnvMap), flipY false",
         "latlong": f"{LATLONG_CENTRED_X}: u = atan2(z, x)/2pi + 1/2, v = asin(y)/pi + 1/2 (top row v = 1)",
-        "sh9": "THREE.SphericalHarmonics3 order and basis = manifest sh9 (no change), LightProbe.fromJSON",
+        "sh9": "THREE.SphericalHarmonics3 order and basis = manifest sh9 (no change): lightprobe.json sh is "
+               "SphericalHarmonics3.toArray, intensity LightProbe.intensity",
         "png": "sRGB-encoded radiance (texture.colorSpace = SRGBColorSpace)",
     },
     "blender": {
@@ -66,9 +67,11 @@ three_px.hdr ... three_nz.hdr  cube faces, linear radiance (Radiance RGBE)
     new HDRCubeTextureLoader().load([...the six names...], (cube) => { scene.environment = cube; });
 three_latlong.exr, three_latlong.hdr  lat-long, linear radiance
     new EXRLoader().load('three_latlong.exr', (t) => { t.mapping = THREE.EquirectangularReflectionMapping;
-        scene.background = t; scene.environment = t; });   (RGBELoader for three_latlong.hdr)
+        scene.background = t; scene.environment = t; });
+    (HDRLoader, RGBELoader before r180, for three_latlong.hdr)
 lightprobe.json  SH9 irradiance
-    scene.add(new THREE.LightProbe().fromJSON(await (await fetch('lightprobe.json')).json()));
+    const probe = await (await fetch('lightprobe.json')).json();
+    scene.add(new THREE.LightProbe(new THREE.SphericalHarmonics3().fromArray(probe.sh), probe.intensity));
 """,
     "blender": """Blender: files of this bake and how to use them (no fix-up needed)
 
@@ -111,8 +114,8 @@ def to_latlong_centred_x(faces) -> np.ndarray:
 
 
 def three_light_probe(sh9) -> dict:
-    """LightProbe.toJSON's fields that LightProbe.fromJSON reads: intensity 1 and the 27 numbers of
-    SphericalHarmonics3.toArray (coefficient k's r, g, b at 3k..3k+2)."""
+    """LightProbe.toJSON's `intensity` (1) and `sh`: the 27 numbers SphericalHarmonics3.fromArray
+    takes (coefficient k's r, g, b at 3k..3k+2)."""
     c = np.asarray(sh9, np.float64)
     if c.shape != (9, 3):
         raise BadOption(f"SH9 coefficients must be 9 x 3 (got shape {c.shape})")

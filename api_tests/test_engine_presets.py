@@ -1,0 +1,116 @@
+"""`--preset three` in three.js itself (the npm package pinned in package-lock.json, in Chromium through
+SwiftShader's WebGL2): looking along ±X, ±Y, ±Z and two off-axis directions of cubemap_markers, each of
+the bake's loaders (CubeTextureLoader, HDRCubeTextureLoader, EXRLoader, HDRLoader with
+EquirectangularReflectionMapping) shows the marker's colour where the USD scene puts it, and the
+LightProbe from lightprobe.json lights a white sphere with the raw SH9's irradiance."""
+
+from __future__ import annotations
+
+import json
+import mimetypes
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer.cubemap.sh import sh_irradiance
+
+from .support import CHROMIUM, REPO_ROOT, WEBGL_CHROMIUM_FLAGS, needs_chromium, open_stage, marker_table
+
+THREE_ROOT = REPO_ROOT / "node_modules" / "three"
+ENGINE_PAGES = Path(__file__).parent / "engines"
+ORIGIN = "http://engines.test"
+EXPOSURE = -2.0  # PNG faces: markers of radiance 4 land below 1, so their colours survive the clamp
+LOOKS = ("px", "nx", "py", "ny", "pz", "nz", "edge_px_near_pz", "off_axis_pz")
+PROBE_INTENSITY = 64.0  # the markers scene is dark: the sphere's radiance E/pi is ~0.01 otherwise
+
+needs_three = pytest.mark.skipif(not (THREE_ROOT / "build").is_dir(),
+                                 reason="three.js is not installed (`make venv` runs npm ci)")
+
+PAGE = f"""<!doctype html><html><head><script type="importmap">
+{{"imports": {{"three": "/three/build/three.module.js", "three/addons/": "/three/examples/jsm/"}}}}
+</script></head><body></body></html>"""
+
+
+@pytest.fixture(scope="module")
+def three_bake(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("three-bake")
+    scene = REPO_ROOT / "service" / "bundled_scenes" / "cubemap_markers.usda"
+    subprocess.run([sys.executable, "-m", "renderer", "bake", str(scene), "--probe", "/World/MarkerProbe",
+                    "--size", "64", "--preset", "three", "--format", "png", "--exposure", str(EXPOSURE),
+                    "--quiet", "--out", str(out)], check=True, cwd=REPO_ROOT)
+    return out
+
+
+def serve(route, bake: Path) -> None:
+    """The page, three's module files and the bake's files, from disk: no network."""
+    path = route.request.url.removeprefix(ORIGIN).split("?")[0]
+    roots = {"/three/": THREE_ROOT, "/bake/": bake, "/engines/": ENGINE_PAGES}
+    if path == "/index.html":
+        return route.fulfill(body=PAGE, content_type="text/html")
+    for prefix, root in roots.items():
+        if path.startswith(prefix):
+            file = (root / path.removeprefix(prefix)).resolve()
+            if file.is_file() and file.is_relative_to(root.resolve()):
+                kind = "text/javascript" if file.suffix == ".js" else mimetypes.guess_type(file.name)[0]
+                return route.fulfill(body=file.read_bytes(), content_type=kind or "application/octet-stream")
+    return route.fulfill(status=404, body="not found")
+
+
+@pytest.fixture(scope="module")
+def three_views(three_bake, tmp_path_factory) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    markers = marker_table(open_stage("cubemap_markers"))
+    directions = [list(markers[name]["direction"]) for name in LOOKS]
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=str(CHROMIUM), headless=True,
+            args=WEBGL_CHROMIUM_FLAGS)
+        try:
+            context.route(f"{ORIGIN}/**", lambda route: serve(route, three_bake))
+            page = context.new_page()
+            errors: list[str] = []
+            page.on("pageerror", lambda error: errors.append(str(error)))
+            page.goto(f"{ORIGIN}/index.html")
+            views = page.evaluate("""async ([directions, intensity]) => {
+                const { measure } = await import('/engines/three_presets.js');
+                return await measure(directions, intensity);
+            }""", [directions, PROBE_INTENSITY])
+        finally:
+            context.close()
+    assert not errors, errors
+    return {"markers": markers, **views}
+
+
+def expected_colour(markers: dict, name: str, ldr: bool) -> np.ndarray:
+    colour = np.asarray(markers[name]["emissiveColor"], np.float64)
+    return np.clip(colour * 2.0**EXPOSURE, 0.0, 1.0) if ldr else colour
+
+
+@needs_chromium
+@needs_three
+@pytest.mark.parametrize("loader", ["png_faces", "hdr_faces", "exr_latlong", "hdr_latlong"])
+def test_three_shows_each_marker_where_the_usd_scene_puts_it(three_views, loader):
+    assert three_views["revision"] == json.loads((THREE_ROOT / "package.json").read_text())["version"].split(".")[1]
+    for name, seen in zip(LOOKS, three_views[loader]):
+        expected = expected_colour(three_views["markers"], name, ldr=loader == "png_faces")
+        seen = np.asarray(seen)
+        # the colour exactly; its level within the blur of a marker near a face edge (a lat-long is
+        # resampled twice: from the bake's cube, then by three into its own cube)
+        np.testing.assert_allclose(seen / seen.max(), expected / expected.max(), atol=0.03,
+                                   err_msg=f"{loader} looking at marker {name}")
+        assert 0.8 * expected.max() <= seen.max() <= 1.03 * expected.max(), f"{loader} at marker {name}: {seen}"
+
+
+@needs_chromium
+@needs_three
+def test_three_light_probe_from_json_gives_the_raw_sh9_irradiance(three_views, three_bake):
+    sh9 = np.asarray(json.loads((three_bake / "manifest.json").read_text())["sh9"]["rgb"])
+    markers = three_views["markers"]
+    normals = np.array([markers[name]["direction"] for name in LOOKS], np.float64)
+    expected = PROBE_INTENSITY * sh_irradiance(sh9, normals) / np.pi  # white Lambert: L = albedo E / pi
+    np.testing.assert_allclose(three_views["light_probe"], expected, rtol=0.02, atol=0.002 * expected.max())
+    assert np.argmax(three_views["light_probe"][0]) == 0, "+X is lit by the red px marker"
