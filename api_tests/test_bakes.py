@@ -122,3 +122,18 @@ def test_bake_routes_refuse_what_the_manifest_does_not_list(api, marker_bake):
         answer = api.get(path)
         assert answer.status_code == status, (path, answer.text)
         assert set(answer.json()) >= {"error", "detail"}
+
+
+def test_preset_exposure_and_tonemap(api):
+    answer = api.post("/v1/bakes", json={"scene": "cubemap_markers", "position": [0, 1, 0], "size": 8, "preset": "blender",
+                                         "format": "png", "exposure": -2.0})
+    assert answer.status_code == 201, answer.text
+    manifest = answer.json()
+    assert manifest["preset"]["name"] == "blender" and manifest["options"]["tonemap"] == "none"
+    assert manifest["options"]["exposure"] == -2.0
+    assert {"blender_latlong.exr", "blender_latlong.hdr", "README.txt", "px.png"} <= set(manifest["files"])
+    readme = api.get(manifest["urls"]["files"]["README.txt"])
+    assert readme.status_code == 200 and "Environment Texture" in readme.text
+    for body in ({"preset": "unity"}, {"tonemap": "filmic"}, {"exposure": "1"}):
+        refused = api.post("/v1/bakes", json={"scene": "cubemap_markers", "position": [0, 1, 0], "size": 8, **body})
+        assert refused.status_code == 400, (body, refused.text)
