@@ -638,6 +638,9 @@ function bakeRequest() {
     size: Number($("bake-size").value),
     layout: "cross",
     format: "png",
+    preset: $("bake-preset").value,
+    exposure: Number($("bake-exposure").value) || 0,
+    tonemap: $("bake-tonemap").value,
     strategy: state.options.strategy,
     reflections: state.options.reflections,
     lighting: state.options.lighting,
@@ -714,6 +717,12 @@ function showBakeDetails(manifest) {
   for (const face of FACE_NAMES) {
     if (manifest.urls.faces[face]) links.push([`${face}.exr`, manifest.urls.faces[face], `${face}.exr`]);
   }
+  const faceFiles = new Set(FACE_NAMES.map((face) => `${face}.exr`).concat(["cross.png", "manifest.json"]));
+  for (const name of manifest.files || []) {  // the preset's engine files and README.txt
+    if (!faceFiles.has(name) && !name.endsWith(".png") && manifest.urls.files[name]) {
+      links.push([name, manifest.urls.files[name], name]);
+    }
+  }
   const nav = $("probe-downloads");
   nav.replaceChildren();
   for (const [label, href, filename] of links) {
@@ -751,7 +760,7 @@ function bindProbePanel() {
   };
   $("probe-panel").addEventListener("toggle", bakeIfNew);
   $("probe").addEventListener("change", bakeIfNew);
-  $("bake-size").addEventListener("change", bakeIfNew);
+  for (const id of ["bake-size", "bake-preset", "bake-exposure", "bake-tonemap"]) $(id).addEventListener("change", bakeIfNew);
   $("bake").addEventListener("click", bakeProbe);
 }
 
