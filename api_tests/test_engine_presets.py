@@ -17,7 +17,7 @@ import pytest
 
 from renderer.cubemap.sh import sh_irradiance
 
-from .support import CHROMIUM, REPO_ROOT, WEBGL_CHROMIUM_FLAGS, needs_chromium, open_stage, marker_table
+from .support import CHROMIUM, REPO_ROOT, WEBGL_CHROMIUM_FLAGS, marker_table, needs_chromium, open_stage
 
 THREE_ROOT = REPO_ROOT / "node_modules" / "three"
 ENGINE_PAGES = Path(__file__).parent / "engines"
@@ -29,8 +29,8 @@ PROBE_INTENSITY = 64.0  # the markers scene is dark: the sphere's radiance E/pi 
 needs_three = pytest.mark.skipif(not (THREE_ROOT / "build").is_dir(),
                                  reason="three.js is not installed (`make venv` runs npm ci)")
 
-PAGE = f"""<!doctype html><html><head><script type="importmap">
-{{"imports": {{"three": "/three/build/three.module.js", "three/addons/": "/three/examples/jsm/"}}}}
+PAGE = """<!doctype html><html><head><script type="importmap">
+{"imports": {"three": "/three/build/three.module.js", "three/addons/": "/three/examples/jsm/"}}
 </script></head><body></body></html>"""
 
 

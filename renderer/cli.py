@@ -13,9 +13,24 @@ import time
 from pathlib import Path
 
 from .errors import BadOption, RenderError
-from .options import (BAKE_FORMATS, BAKE_TONEMAP, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS, LAYOUTS,
-                      LIGHTING_MODES, PRESETS, PURPOSES, REFLECTION_MODES, STRATEGIES, TONEMAPS, BakeOptions,
-                      RenderOptions, check_purposes)
+from .options import (
+    BAKE_FORMATS,
+    BAKE_TONEMAP,
+    CONFORMS,
+    DEBUG_VIEWS,
+    DEFAULT_PURPOSES,
+    FALLBACK_LIGHTS,
+    LAYOUTS,
+    LIGHTING_MODES,
+    PRESETS,
+    PURPOSES,
+    REFLECTION_MODES,
+    STRATEGIES,
+    TONEMAPS,
+    BakeOptions,
+    RenderOptions,
+    check_purposes,
+)
 
 EXIT_USAGE = 2
 

@@ -94,7 +94,7 @@ class RenderOptions:
     conform: str = "fit"
     purposes: tuple[str, ...] = DEFAULT_PURPOSES  # the UsdGeom purposes drawn
 
-    def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
+    def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> RenderOptions:
         self.time = check_time(self.time)
         for name in ("width", "height"):
             if getattr(self, name) is not None:
@@ -137,7 +137,7 @@ class BakeOptions:
     tonemap: str = BAKE_TONEMAP  # PNG files only
     render: RenderOptions = field(default_factory=RenderOptions)  # reflections/bounces/lighting
 
-    def validate(self, max_size: int = 4096) -> "BakeOptions":
+    def validate(self, max_size: int = 4096) -> BakeOptions:
         if (self.probe is None) == (self.position is None):
             raise BadOption("give exactly one of probe or position")
         if self.position is not None:

@@ -8,9 +8,22 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from renderer.options import (BAKE_FORMATS, BAKE_TONEMAP, CONFORMS, DEBUG_VIEWS, DEFAULT_PURPOSES, FALLBACK_LIGHTS,
-                              LAYOUTS, LIGHTING_MODES, MAX_BOUNCES, PRESETS, PURPOSES, REFLECTION_MODES, STRATEGIES,
-                              TONEMAPS)
+from renderer.options import (
+    BAKE_FORMATS,
+    BAKE_TONEMAP,
+    CONFORMS,
+    DEBUG_VIEWS,
+    DEFAULT_PURPOSES,
+    FALLBACK_LIGHTS,
+    LAYOUTS,
+    LIGHTING_MODES,
+    MAX_BOUNCES,
+    PRESETS,
+    PURPOSES,
+    REFLECTION_MODES,
+    STRATEGIES,
+    TONEMAPS,
+)
 
 Reflections = Literal[REFLECTION_MODES]
 Lighting = Literal[LIGHTING_MODES]

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from pxr import Gf, UsdGeom
+from pxr import Gf
 
 from renderer.errors import BadOption
 from renderer.options import RenderOptions

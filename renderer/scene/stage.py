@@ -7,7 +7,9 @@ import contextlib
 import os
 import re
 import threading
+from collections.abc import Callable
 from dataclasses import asdict
+from typing import Any
 
 import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdUtils
@@ -49,18 +51,18 @@ class ProblemList(list):
             super().append(line)
 
 
-def _text(read) -> str:
-    """`read()`, a USD message as text. USD quotes the file's bytes in its messages, and reading one
-    that is not valid UTF-8 raises: such bytes are replaced."""
+def _text(source: object, read: Callable[[Any], str] = str) -> str:
+    """`read(source)`, a USD message as text. USD quotes the file's bytes in its messages, and
+    reading one that is not valid UTF-8 raises: such bytes are replaced."""
     try:
-        return read()
+        return read(source)
     except UnicodeDecodeError as undecodable:
         return undecodable.object.decode("utf-8", "replace")
 
 
 def _tf_error_text(error: Exception) -> str:
     """The text of a Tf.ErrorException's first MAX_ERROR_LINES errors, one per line."""
-    return "\n".join(_text(lambda: str(part)) for part in error.args[:MAX_ERROR_LINES])
+    return "\n".join(_text(part) for part in error.args[:MAX_ERROR_LINES])
 
 
 def _tf_error_lines(error: Exception) -> list[str]:
@@ -76,7 +78,7 @@ def _tf_error_lines(error: Exception) -> list[str]:
 
 
 def _diagnostic_lines(delegate: UsdUtils.CoalescingDiagnosticDelegate) -> list[str]:
-    return [_ANONYMOUS_LAYER.sub("anon:", _STAGE_CONTEXT.sub("", _text(lambda: d.commentary)))
+    return [_ANONYMOUS_LAYER.sub("anon:", _STAGE_CONTEXT.sub("", _text(d, lambda diagnostic: diagnostic.commentary)))
             for d in delegate.TakeUncoalescedDiagnostics()]
 
 
@@ -86,7 +88,7 @@ def open_scene(
     asset_root: str | None = None,
     max_texture_size: int = 8192,
     max_triangles: int | None = None,
-) -> "StageScene":
+) -> StageScene:
     """Open a USD scene. NotFound: no such file. InvalidScene: unreadable, or an asset (layer,
     texture) outside `asset_root`, or a texture over `max_texture_size` texels a side.
     TooLarge: over `max_triangles` triangles at the start time."""
@@ -197,7 +199,7 @@ class StageScene:
         warning on the prim that introduced it."""
         for error in self._stage.GetCompositionErrors():
             feature = "asset" if isinstance(error, Pcp.ErrorInvalidAssetPath) else "composition"
-            self.warnings.add(error.rootSite.path, feature, _ANONYMOUS_LAYER.sub("anon:", _text(lambda: str(error))))
+            self.warnings.add(error.rootSite.path, feature, _ANONYMOUS_LAYER.sub("anon:", _text(error)))
 
     def _read_up_axis(self) -> str:
         axis = str(UsdGeom.GetStageUpAxis(self._stage))

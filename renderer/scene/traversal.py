@@ -42,7 +42,7 @@ class GprimSource:
 @dataclass
 class InstancerSource:
     instancer: UsdGeom.PointInstancer
-    prototypes: list[tuple[Usd.Prim, "Subtree"] | None]  # per protoIndex: root and contents (None: missing)
+    prototypes: list[tuple[Usd.Prim, Subtree] | None]  # per protoIndex: root and contents (None: missing)
     purpose: str
 
 

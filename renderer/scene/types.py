@@ -101,7 +101,7 @@ class MeshGeometry:
     bounds_max: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
     segments: int = 0  # around the axis of a round implicit gprim; 0 for meshes and flat shapes
     revolution_radius: float = 0.0  # largest distance of the surface from that axis (object space)
-    coarser: list["MeshGeometry"] = field(default_factory=list)  # finest first, same key and version
+    coarser: list[MeshGeometry] = field(default_factory=list)  # finest first, same key and version
 
     @property
     def triangle_count(self) -> int:
