@@ -161,9 +161,12 @@ def srgb_to_linear(values: np.ndarray) -> np.ndarray:
 
 
 def load_texture_pixels(path: str, color_space: str = "auto") -> np.ndarray | None:
-    """(H, W, 4) float32 linear pixels, row 0 = the file's top row. 8-bit files with `auto` (or
-    `sRGB`) are decoded from sRGB; float files and `raw` are taken as linear."""
-    image = oiio.ImageInput.open(path)
+    """(H, W, 4) float32 linear pixels, row 0 = the file's top row, RGB unassociated from alpha (as
+    UsdUVTexture reads them: a cutout's or decal's colour is kept where alpha < 1). 8-bit files with
+    `auto` (or `sRGB`) are decoded from sRGB; float files and `raw` are taken as linear."""
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    image = oiio.ImageInput.open(path, config)
     if image is None:
         return None
     try:

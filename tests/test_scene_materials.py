@@ -362,3 +362,18 @@ def test_animated_material_inputs_are_read_at_the_time(tmp_path):
     assert scene.evaluate(4).items[0].material.emissive == pytest.approx((4, 0, 0))
     static = open_scene(write(tmp_path, TEXTURED, name="static.usda"))
     assert static.evaluate(0).items[0].material is static.evaluate(4).items[0].material
+
+
+def test_texture_with_partial_alpha_keeps_its_rgb(tmp_path):
+    from renderer.gpu_scene import load_texture_pixels
+
+    path = str(tmp_path / "decal.png")
+    rgba = np.zeros((2, 2, 4), np.float32)
+    rgba[..., 0], rgba[..., 3] = 1.0, np.array([[1.0, 0.5], [0.2, 0.0]])
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(2, 2, 4, "uint8"))
+    out.write_image(rgba)
+    out.close()
+    pixels = load_texture_pixels(path, "raw")
+    assert np.allclose(pixels[..., 0], 1.0)  # unassociated: red stays red where alpha < 1 (even at 0)
+    assert np.allclose(pixels[..., 3], np.round(rgba[..., 3] * 255) / 255)
