@@ -117,7 +117,7 @@ def test_bundled_scenes_cannot_be_deleted(api):
 
 
 SKIPPED = Path(__file__).parent / "scenes" / "skipped_features.usda"
-SKIPPED_FEATURES = {"asset", "light", "subdivision", "skinning", "geom-subset", "shader-input", "shader", "prim-type",
+SKIPPED_FEATURES = {"asset", "light", "subdivision", "skinning", "shader-input", "shader", "prim-type",
                     "draw-mode", "normals"}
 
 
@@ -126,7 +126,7 @@ def test_upload_answer_and_scene_info_list_the_warnings(api):
     answer = upload(api, content)
     assert answer.status_code == 201, answer.text
     warnings = answer.json()["warnings"]
-    assert {w["feature"] for w in warnings} == SKIPPED_FEATURES and len(warnings) == 11
+    assert {w["feature"] for w in warnings} == SKIPPED_FEATURES and len(warnings) == 10
     assert {"prim": "/World/Subdivided", "feature": "subdivision", "detail": "catmullClark drawn as its cage"} in warnings
     for warning in warnings:
         assert_no_server_paths(warning["detail"])

@@ -20,7 +20,6 @@ EXPECTED = {
     ("/World/Disk", "light"),
     ("/World/Subdivided", "subdivision"),
     ("/World/Skinned", "skinning"),
-    ("/World/Parts", "geom-subset"),
     ("/World/Looks/Bumpy/Surface", "shader-input"),
     ("/World/Looks/Mtlx", "shader"),
     ("/World/Hair", "prim-type"),

@@ -13,7 +13,7 @@ from .assets import TextureCatalog
 from .cameras import read_camera
 from .lights import read_light
 from .materials import MaterialReader, display_color_material
-from .mesh import SkipGprim, build_mesh, estimated_triangles
+from .mesh import GeometryArrays, SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
 from .shapes import build_shape_levels
 from .traversal import GprimSource, InstancerSource, Subtree
@@ -23,25 +23,36 @@ from .xform import from_gf, invertible, transform_bounds
 F32 = np.float32
 
 
+@dataclass
+class GeometryPart:
+    """The faces of a gprim drawn with one material: all of them, or one GeomSubset's, or those in
+    no subset (which keep the gprim's binding). Shared by every instance of a prototype."""
+
+    geometry: MeshGeometry  # keyed by the gprim's path, or the subset's
+    subset: int | None = None  # index in GprimSource.subsets; None: the gprim's own faces
+
+
 class GeometryStore:
-    """MeshGeometry per key for the stage's lifetime: static geometry is built once (one object, one
-    version); animated geometry is rebuilt, as a new object with a new version, at each new time."""
+    """The geometry parts per gprim key for the stage's lifetime: static geometry is built once (one
+    object, one version); animated geometry is rebuilt, as new objects with a new version, at each
+    new time."""
 
     def __init__(self, warnings: Warnings, max_triangles: int | None):
         self.warnings = warnings
         self.max_triangles = max_triangles
-        self._entries: dict[str, tuple[float, MeshGeometry | None]] = {}
+        self._entries: dict[str, tuple[float, list[GeometryPart]]] = {}
         self._last_version = 0
 
-    def get(self, gprim: GprimSource, time: float) -> MeshGeometry | None:
+    def get(self, gprim: GprimSource, time: float) -> list[GeometryPart]:
+        """Its parts (none when it cannot be drawn)."""
         entry = self._entries.get(gprim.key)
         if entry is not None and (not gprim.animated or entry[0] == time):
             return entry[1]
-        geometry = self._build(gprim, time)
-        self._entries[gprim.key] = (time, geometry)
-        return geometry
+        parts = self._build(gprim, time)
+        self._entries[gprim.key] = (time, parts)
+        return parts
 
-    def _build(self, gprim: GprimSource, time: float) -> MeshGeometry | None:
+    def _build(self, gprim: GprimSource, time: float) -> list[GeometryPart]:
         code = Usd.TimeCode(time)
         try:
             if gprim.is_mesh:
@@ -54,11 +65,29 @@ class GeometryStore:
                 levels = build_shape_levels(gprim.source, code)
         except (SkipGprim, TypeError, ValueError) as error:
             self.warnings.add(gprim.prim.GetPath(), "geometry", f"{error}; skipped")
-            return None
+            return []
         self._last_version += 1
+        if gprim.subsets:
+            return self._split(gprim, levels[0], code)
         geometry = levels[0].to_geometry(gprim.key, self._last_version)
         geometry.coarser = [level.to_geometry(gprim.key, self._last_version) for level in levels[1:]]
-        return geometry
+        return [GeometryPart(geometry)]
+
+    def _split(self, gprim: GprimSource, arrays: GeometryArrays, code: Usd.TimeCode) -> list[GeometryPart]:
+        """One part per GeomSubset with faces (a face in two subsets is the first one's), and the
+        faces in none with the gprim's material."""
+        rest = np.ones(len(arrays.indices), bool)
+        parts = []
+        for index, subset in enumerate(gprim.subsets):
+            faces = np.asarray(subset.subset.GetIndicesAttr().Get(code) or [], np.int64)
+            chosen = rest & np.isin(arrays.triangle_faces, faces)
+            rest &= ~chosen
+            if chosen.any():
+                key = str(subset.subset.GetPath())
+                parts.append(GeometryPart(arrays.to_geometry(key, self._last_version, chosen), index))
+        if rest.any():
+            parts.insert(0, GeometryPart(arrays.to_geometry(gprim.key, self._last_version, rest)))
+        return parts
 
 
 @dataclass
@@ -66,7 +95,7 @@ class _Resolved:
     """A gprim's per-frame state, shared by every instance of it."""
 
     gprim: GprimSource
-    geometry: MeshGeometry
+    part: GeometryPart
     world: np.ndarray  # float64, relative to the frame it was resolved in
     material: Material
     double_sided: bool
@@ -159,27 +188,23 @@ class FrameBuilder:
         for gprim in subtree.gprims:
             if gprim.purpose not in self.purposes or not self._visible(gprim.prim, root):
                 continue
-            geometry = self.store.get(gprim, self.time)
-            if geometry is None:
+            parts = self.store.get(gprim, self.time)
+            if not parts:
                 continue
+            world = world_of(gprim.prim)
+            double_sided = bool(UsdGeom.Gprim(gprim.prim).GetDoubleSidedAttr().Get(self.code))
             amount_attr = gprim.prim.GetAttribute("reflection:amount")
-            resolved.append(
-                _Resolved(
-                    gprim=gprim,
-                    geometry=geometry,
-                    world=world_of(gprim.prim),
-                    material=self._material(gprim, geometry),
-                    double_sided=bool(UsdGeom.Gprim(gprim.prim).GetDoubleSidedAttr().Get(self.code)),
-                    reflection_amount=float(amount_attr.Get(self.code)) if amount_attr and amount_attr.HasValue() else None,
-                )
-            )
+            amount = float(amount_attr.Get(self.code)) if amount_attr and amount_attr.HasValue() else None
+            resolved += [_Resolved(gprim=gprim, part=part, world=world, material=self._material(gprim, part),
+                                   double_sided=double_sided, reflection_amount=amount) for part in parts]
         self._resolved[id(subtree)] = resolved
         return resolved
 
-    def _material(self, gprim: GprimSource, geometry: MeshGeometry) -> Material:
-        if gprim.material is not None:
-            return self.materials.read(gprim.material, self.code)
-        return display_color_material(UsdGeom.Gprim(gprim.prim), self.code, geometry.colors is not None)
+    def _material(self, gprim: GprimSource, part: GeometryPart) -> Material:
+        material = gprim.material if part.subset is None else gprim.subsets[part.subset].material
+        if material is not None:
+            return self.materials.read(material, self.code)
+        return display_color_material(UsdGeom.Gprim(gprim.prim), self.code, part.geometry.colors is not None)
 
     def _emit(self, subtree: Subtree, world_of: Callable, prefix: str, root: Usd.Prim | None, parent: np.ndarray):
         for r in self._resolve(subtree, world_of, root):
@@ -187,15 +212,16 @@ class FrameBuilder:
             if not invertible(world):
                 self.warnings.add(r.gprim.prim.GetPath(), "transform", "transform is singular or not finite; not drawn there")
                 continue
-            self.triangles += r.geometry.triangle_count
+            geometry = r.part.geometry
+            self.triangles += geometry.triangle_count
             if self.max_triangles is not None and self.triangles > self.max_triangles:
                 raise TooLarge(f"the scene has over {self.max_triangles} triangles")
-            lo, hi = transform_bounds(world, r.geometry.bounds_min, r.geometry.bounds_max)
-            self.geometries[r.gprim.key] = r.geometry
+            lo, hi = transform_bounds(world, geometry.bounds_min, geometry.bounds_max)
+            self.geometries[geometry.key] = geometry
             self.items.append(
                 DrawItem(
-                    path=prefix + str(r.gprim.prim.GetPath()),
-                    geometry_key=r.gprim.key,
+                    path=prefix + (str(r.gprim.prim.GetPath()) if r.part.subset is None else r.gprim.subsets[r.part.subset].path),
+                    geometry_key=geometry.key,
                     world=world.astype(F32),
                     material=r.material,
                     double_sided=r.double_sided,

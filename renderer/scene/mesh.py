@@ -26,18 +26,26 @@ class GeometryArrays:
     indices: np.ndarray  # (T, 3) uint32, counter-clockwise front faces
     uvs: np.ndarray | None = None  # (V, 2) float32
     colors: np.ndarray | None = None  # (V, 3) float32
+    triangle_faces: np.ndarray | None = None  # (T,) the USD face of each triangle (meshes: GeomSubsets)
     segments: int = 0  # implicit round shapes: segments around the axis (shapes.py)
     revolution_radius: float = 0.0  # implicit round shapes: largest distance from the axis
 
-    def to_geometry(self, key: str, version: int) -> MeshGeometry:
-        used = self.positions[self.indices.ravel()] if self.indices.size else self.positions
+    def to_geometry(self, key: str, version: int, triangles: np.ndarray | None = None) -> MeshGeometry:
+        """`triangles`: a mask of the triangles to keep (a GeomSubset's faces), with only the vertices
+        they use; all of them if None."""
+        indices, vertices = self.indices, slice(None)
+        if triangles is not None:
+            vertices, remapped = np.unique(self.indices[triangles], return_inverse=True)
+            indices = remapped.reshape(-1, 3).astype(np.uint32)
+        positions = self.positions[vertices]
+        used = positions[indices.ravel()] if indices.size else positions
         return MeshGeometry(
             key=key,
-            positions=self.positions,
-            normals=self.normals,
-            indices=self.indices,
-            uvs=self.uvs,
-            colors=self.colors,
+            positions=positions,
+            normals=self.normals[vertices],
+            indices=indices,
+            uvs=None if self.uvs is None else self.uvs[vertices],
+            colors=None if self.colors is None else self.colors[vertices],
             version=version,
             bounds_min=used.min(axis=0).astype(np.float32),
             bounds_max=used.max(axis=0).astype(np.float32),
@@ -257,6 +265,7 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) ->
         indices=indices.astype(np.uint32),
         uvs=None if uvs is None else _per_vertex(uvs, topo, per_corner).astype(np.float32),
         colors=None if colors is None else _per_vertex(colors, topo, per_corner).astype(np.float32),
+        triangle_faces=topo.corner_face[topo.triangles[:, 0]],
     )
 
 

@@ -28,6 +28,15 @@ TRAVERSAL = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 
 
 @dataclass
+class SubsetSource:
+    """A GeomSubset of family materialBind (its bound material is the mesh's where it has none)."""
+
+    subset: UsdGeom.Subset  # in the prototype for an instance proxy: its indices are read from there
+    path: str  # the subset prim as drawn (under the instance proxy)
+    material: UsdShade.Material | None
+
+
+@dataclass
 class GprimSource:
     prim: Usd.Prim  # the prim drawn (an instance proxy inside a native instance)
     source: Usd.Prim  # whose attributes build the geometry: the prototype's prim for an instance proxy
@@ -37,6 +46,7 @@ class GprimSource:
     material: UsdShade.Material | None
     uv_primvar: str
     purpose: str  # computed: default | render | proxy | guide
+    subsets: list[SubsetSource] = field(default_factory=list)  # meshes: faces drawn with another material
 
 
 @dataclass
@@ -142,7 +152,14 @@ class StageScanner:
             material=material,
             uv_primvar=self.materials.uv_primvar(material),
             purpose=purpose(prim),
+            subsets=self._subsets(prim, source) if is_mesh else [],
         )
+
+    def _subsets(self, prim: Usd.Prim, source: Usd.Prim) -> list[SubsetSource]:
+        """The mesh's materialBind GeomSubsets, each with its bound material, in authored order."""
+        return [SubsetSource(subset=subset, path=str(prim.GetPath().AppendChild(subset.GetPrim().GetName())),
+                             material=self.materials.bound_material(subset.GetPrim()))
+                for subset in UsdShade.MaterialBindingAPI(source).GetMaterialBindSubsets()]
 
     def _check_display_opacity(self, prim: Usd.Prim) -> None:
         """Without a material only a constant displayOpacity is drawn (materials.display_color_material)."""
@@ -153,18 +170,12 @@ class StageScanner:
 
     def _check_mesh(self, prim: Usd.Prim, source: Usd.Prim) -> None:
         """Warnings for what a mesh authors and the renderer does not do: subdivision (an authored
-        scheme other than none: the cage is drawn), UsdSkel skinning, GeomSubset material bindings."""
+        scheme other than none: the cage is drawn), UsdSkel skinning."""
         scheme = UsdGeom.Mesh(source).GetSubdivisionSchemeAttr()
         if scheme.HasAuthoredValue() and scheme.Get() != UsdGeom.Tokens.none:
             self.warnings.add(prim.GetPath(), "subdivision", f"{scheme.Get()} drawn as its cage")
         if source.HasAPI(UsdSkel.BindingAPI) and UsdSkel.BindingAPI(source).GetInheritedSkeleton():
             self.warnings.add(prim.GetPath(), "skinning", "UsdSkel skinning is not applied; the authored points are drawn")
-        subsets = [s for s in UsdShade.MaterialBindingAPI(source).GetMaterialBindSubsets()
-                   if not UsdShade.MaterialBindingAPI(s.GetPrim()).GetDirectBinding().GetMaterialPath().isEmpty]
-        if subsets:
-            names = ", ".join(s.GetPrim().GetName() for s in subsets)
-            self.warnings.add(prim.GetPath(), "geom-subset",
-                              f"material bindings of GeomSubsets {names} are ignored; the mesh's own material is drawn")
 
     def _instancer(self, instancer: UsdGeom.PointInstancer, instancers_above: tuple[str, ...]) -> InstancerSource | None:
         path = str(instancer.GetPath())
