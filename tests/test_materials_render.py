@@ -63,3 +63,89 @@ def test_geom_subsets_bind_their_materials_to_their_faces(engine, tmp_path):
     assert not scene.info()["warnings"]
     geometries = scene.evaluate().geometries
     assert [geometries[items[p].geometry_key].triangle_count for p in sorted(items)] == [2, 2, 2]
+
+
+def reader_material(stage, path: str, kind: str, primvar: str, fallback=None, input_name: str = "emissiveColor"):
+    """Emission (or another input) read from `primvar` by a UsdPrimvarReader_<kind>."""
+    material = emissive(stage, path, (0.0, 0.0, 0.0))
+    reader = UsdShade.Shader.Define(stage, f"{path}/Reader")
+    reader.CreateIdAttr(f"UsdPrimvarReader_{kind}")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set(primvar)
+    value_type = {"float": Sdf.ValueTypeNames.Float, "float3": Sdf.ValueTypeNames.Float3}[kind]
+    if fallback is not None:
+        reader.CreateInput("fallback", value_type).Set(Gf.Vec3f(*fallback) if kind == "float3" else fallback)
+    output = reader.CreateOutput("result", value_type)
+    surface = UsdShade.Shader(stage.GetPrimAtPath(f"{path}/Surface"))
+    surface.CreateInput(input_name, Sdf.ValueTypeNames.Color3f).ConnectToSource(output)
+    return material
+
+
+COLUMNS = [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 0.0)]
+FACES = COLUMNS[:3]
+
+
+@pytest.mark.parametrize("interpolation, values, expected", [
+    ("constant", [(0.25, 0.5, 1.0)], [(0.25, 0.5, 1.0)] * 3),
+    ("uniform", FACES, FACES),
+    # points: the bottom row's four columns, then the top row's; a face's centre is the mean of its two
+    # diagonal corners' colours
+    ("vertex", COLUMNS * 2, [np.mean(COLUMNS[i:i + 2], axis=0) for i in range(3)]),
+    ("varying", COLUMNS * 2, [np.mean(COLUMNS[i:i + 2], axis=0) for i in range(3)]),
+    ("faceVarying", [c for c in FACES for _ in range(4)], FACES),
+])
+def test_a_primvar_reader_feeds_its_input_at_every_interpolation(engine, tmp_path, interpolation, values, expected):
+    stage = new_stage(tmp_path / "reader.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, reader_material(stage, "/World/Tinted", "float3", "tint", fallback=(0.5, 0.5, 0.5)))
+    primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("tint", Sdf.ValueTypeNames.Color3fArray, interpolation)
+    primvar.Set([Gf.Vec3f(*c) for c in values])
+    camera_on_strip(stage)
+    stage.Save()
+    colours = face_colours(engine.render(str(tmp_path / "reader.usda"), UNLIT).image)
+    assert np.allclose(colours, expected, atol=0.03), colours
+
+
+def test_a_primvar_reader_without_its_primvar_reads_its_fallback(engine, tmp_path):
+    stage = new_stage(tmp_path / "fallback.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, reader_material(stage, "/World/Tinted", "float3", "absent", fallback=(0.25, 0.5, 0.75)))
+    other = strip(stage, "/World/Other")
+    UsdGeom.XformCommonAPI(other).SetTranslate(Gf.Vec3d(0.0, 2.0, 0.0))
+    bind(other, reader_material(stage, "/World/Grey", "float", "absent", fallback=0.5))
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "fallback.usda")
+    assert np.allclose(face_colours(engine.render(path, UNLIT).image), [(0.25, 0.5, 0.75)] * 3)
+    materials = {item.path: item.material for item in open_scene(path).evaluate().items}
+    assert materials["/World/Other"].emissive == (0.5, 0.5, 0.5)  # a float's fallback in all three
+
+
+def test_display_color_through_a_reader_is_the_diffuse(tmp_path):
+    stage = new_stage(tmp_path / "display.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, reader_material(stage, "/World/Shown", "float3", "displayColor", input_name="diffuseColor"))
+    mesh.CreateDisplayColorAttr([Gf.Vec3f(0.1, 0.2, 0.3)])
+    stage.Save()
+    scene = open_scene(str(tmp_path / "display.usda"))
+    (item,) = scene.evaluate().items
+    assert item.material.diffuse == pytest.approx((0.1, 0.2, 0.3)) and item.material.vertex_input is None
+    assert not scene.info()["warnings"]
+
+
+def test_a_cutout_covers_where_opacity_reaches_its_threshold(engine, tmp_path):
+    """opacityThreshold 0.5 over per-face opacities 0.3, 0.5, 0.7: coverage 0, 1, 1, unblended."""
+    stage = new_stage(tmp_path / "cutout.usda")
+    mesh = strip(stage, "/World/Strip")
+    material = reader_material(stage, "/World/Cut", "float", "coverage", input_name="opacity")
+    surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Cut/Surface"))
+    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(1.0, 0.5, 0.25))
+    surface.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(0.5)
+    bind(mesh, material)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("coverage", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform).Set([0.3, 0.5, 0.7])
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "cutout.usda")
+    # the black sky where uncovered; the full emission (not times its opacity) where covered
+    colours = face_colours(engine.render(path, UNLIT).image)
+    assert np.array_equal(np.array(colours), [(0.0, 0.0, 0.0), (1.0, 0.5, 0.25), (1.0, 0.5, 0.25)])
+    assert not open_scene(path).info()["warnings"]

@@ -95,7 +95,7 @@ def test_preview_surface_inputs_and_texture_refs(tmp_path):
     scene = open_scene(write(tmp_path, TEXTURED), asset_root=str(tmp_path))
     frame = scene.evaluate(0)
     material = frame.items[0].material
-    assert material.path == "/Mat" and not material.from_display_color
+    assert material.path == "/Mat" and material.vertex_input is None
     assert material.emissive == (1, 2, 3) and material.opacity == 0.5
     assert material.roughness == pytest.approx(0.3)  # through the material's interface input
     assert material.ior == pytest.approx(1.33) and material.use_specular_workflow

@@ -175,7 +175,7 @@ def test_display_color_is_the_diffuse_without_a_material(tmp_path, authored, exp
     frame = open_scene(path).evaluate(0)
     geometry = frame.geometries["/M"]
     material = frame.items[0].material
-    assert material.from_display_color
+    assert material.vertex_input == (None if expected_colors is None else "diffuseColor")
     assert material.diffuse == pytest.approx(expected_diffuse)
     if expected_colors is None:
         assert geometry.colors is None

@@ -23,7 +23,7 @@ UNREADABLE_BY_USD = {
 # entries known to author what the renderer skips or approximates: warning features their info must list
 KNOWN_WARNINGS = {
     "test_assets/USDZ/RiggedSimple/RiggedSimple.usdz": {"skinning"},
-    "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision", "shader"},
+    "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision"},
     "full_assets/Teapot/DrawModes.usd": {"draw-mode", "subdivision", "shader-input"},
     "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
     "test_assets/NormalsTextureBiasAndScale/NormalsTextureBiasAndScale.usda": {"shader-input"},  # inputs:normal

@@ -12,7 +12,7 @@ from ..errors import TooLarge
 from .assets import TextureCatalog
 from .cameras import read_camera
 from .lights import read_light
-from .materials import MaterialReader, display_color_material
+from .materials import MaterialReader, display_color_material, with_primvars
 from .mesh import GeometryArrays, SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
 from .shapes import build_shape_levels
@@ -60,7 +60,7 @@ class GeometryStore:
                 estimate = estimated_triangles(mesh, code)
                 if self.max_triangles is not None and estimate > self.max_triangles:
                     raise TooLarge(f"mesh {gprim.key} has {estimate} triangles, over the limit of {self.max_triangles}")
-                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.warnings)]
+                levels = [build_mesh(mesh, code, gprim.uv_primvar, self.warnings, gprim.color_primvar)]
             else:
                 levels = build_shape_levels(gprim.source, code)
         except (SkipGprim, TypeError, ValueError) as error:
@@ -203,7 +203,8 @@ class FrameBuilder:
     def _material(self, gprim: GprimSource, part: GeometryPart) -> Material:
         material = gprim.material if part.subset is None else gprim.subsets[part.subset].material
         if material is not None:
-            return self.materials.read(material, self.code)
+            per_vertex = gprim.color_primvar if part.geometry.colors is not None else None
+            return with_primvars(self.materials.read(material, self.code), UsdGeom.Gprim(gprim.prim), self.code, per_vertex)
         return display_color_material(UsdGeom.Gprim(gprim.prim), self.code, part.geometry.colors is not None)
 
     def _emit(self, subtree: Subtree, world_of: Callable, prefix: str, root: Usd.Prim | None, parent: np.ndarray):

@@ -1,14 +1,16 @@
-"""UsdShade materials -> Material: UsdPreviewSurface inputs, UsdUVTexture textures, displayColor."""
+"""UsdShade materials -> Material: UsdPreviewSurface inputs, UsdUVTexture textures, UsdPrimvarReader_*
+inputs, displayColor."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 from pxr import Usd, UsdGeom, UsdShade
 
 from .assets import TextureCatalog, asset_attribute_path
-from .types import Material, TextureRef, Warnings
+from .types import Material, PrimvarInput, TextureRef, Warnings
 
 # UsdPreviewSurface input -> Material field
 PREVIEW_INPUTS = {
@@ -17,6 +19,7 @@ PREVIEW_INPUTS = {
     "metallic": "metallic",
     "roughness": "roughness",
     "opacity": "opacity",
+    "opacityThreshold": "opacity_threshold",
     "ior": "ior",
     "specularColor": "specular_color",
     "useSpecularWorkflow": "use_specular_workflow",
@@ -28,13 +31,16 @@ IGNORED_INPUTS = {
     "occlusion": 1.0,
     "clearcoat": 0.0,
     "clearcoatRoughness": 0.01,
-    "opacityThreshold": 0.0,
     "opacityMode": "transparent",
     "displacement": 0.0,
 }
 # UsdUVTexture wrap modes the GPU sampler draws as another
 APPROXIMATED_WRAPS = {"mirror": "repeat", "black": "clamp"}
 TEXTURE_CHANNELS = ("rgb", "r", "g", "b", "a")
+# the readers of numeric primvars (UsdPrimvarReader_string yields no surface value)
+PRIMVAR_READERS = tuple(f"UsdPrimvarReader_{kind}" for kind in ("float", "float2", "float3", "float4", "int",
+                                                                 "normal", "point", "vector"))
+COLOR_FIELDS = ("diffuse", "emissive", "specular_color")
 WRAP_MODES = ("repeat", "clamp", "mirror", "black")
 COLOR_SPACES = ("auto", "sRGB", "raw")
 
@@ -76,7 +82,7 @@ def _same(value, default) -> bool:
 def _as_field(field: str, value):
     """The Material field's value from an input's, or None when the input holds the wrong type (an
     unknown type name reads as an unregistered value), the wrong length, or a non-finite number."""
-    if field in ("diffuse", "emissive", "specular_color"):
+    if field in COLOR_FIELDS:
         try:
             colour = tuple(float(c) for c in value)
         except (TypeError, ValueError):
@@ -123,6 +129,14 @@ class MaterialReader:
         self.read(material, Usd.TimeCode.Default())
         return self._uv_primvar.get(str(material.GetPath()), "st")
 
+    def vertex_primvar(self, material: UsdShade.Material | None) -> str:
+        """The primvar the geometry carries per vertex: the first one a reader of the material's
+        reads (by input name), else displayColor."""
+        if material is None:
+            return "displayColor"
+        read = self.read(material, Usd.TimeCode.Default())
+        return next((read.primvars[name].primvar for name in sorted(read.primvars)), "displayColor")
+
     def _read(self, material: UsdShade.Material, time) -> Material:
         path = str(material.GetPath())
         shader, _, _ = material.ComputeSurfaceSource()
@@ -140,15 +154,22 @@ class MaterialReader:
                 self.warnings.add(where, "shader-input", f"inputs:{name} is not a valid value; default used")
                 fields[field] = getattr(defaults, field)
         self._check_ignored_inputs(shader, time)
-        textures = {}
+        textures, primvars = {}, {}
         for name in TEXTURABLE_INPUTS:
             inp = shader.GetInput(name)
             source = _source(inp) if inp else None
-            if isinstance(source, tuple):
+            if isinstance(source, tuple) and source[0].GetShaderId() in PRIMVAR_READERS:
+                primvars[name] = self._primvar_input(source[0], time)
+            elif isinstance(source, tuple):
                 texture = self._texture(*source, time, path, name)
                 if texture is not None:
                     textures[name] = texture
-        return Material(path=path, textures=textures, **fields)
+        return Material(path=path, textures=textures, primvars=primvars, **fields)
+
+    @staticmethod
+    def _primvar_input(reader: UsdShade.Shader, time) -> PrimvarInput:
+        fallback = np.atleast_1d(np.asarray(_value(reader, "fallback", time, 0.0), np.float64))
+        return PrimvarInput(primvar=str(_value(reader, "varname", time, "")), fallback=tuple(float(v) for v in fallback))
 
     def _check_ignored_inputs(self, shader: UsdShade.Shader, time) -> None:
         """One warning naming the shader's inputs that change the look and are not drawn: the
@@ -225,9 +246,42 @@ class MaterialReader:
         self._uv_primvar.setdefault(material_path, name)
 
 
+def _field_value(field: str, values) -> object:
+    """A primvar's value (1 to 4 numbers) as a Material field's: colours take its first three
+    (a scalar for all three), scalars its first; None when it is not finite."""
+    values = [float(v) for v in np.atleast_1d(np.asarray(values, np.float64)).ravel()]
+    if not values:
+        return None
+    if field in COLOR_FIELDS:
+        return _as_field(field, (values * 3)[:3] if len(values) == 1 else (values + [0.0, 0.0])[:3])
+    return _as_field(field, values[0])
+
+
+def with_primvars(material: Material, gprim: UsdGeom.Gprim, time, per_vertex: str | None) -> Material:
+    """`material` on one gprim: the input whose reader reads the primvar the geometry carries per
+    vertex (`per_vertex`, None when it carries none) takes the vertex values; every other reader
+    input the primvar's first value, or the reader's fallback where the gprim has no such primvar."""
+    if not material.primvars:
+        return material
+    values: dict[str, object] = {}
+    vertex_input = None
+    primvars = UsdGeom.PrimvarsAPI(gprim.GetPrim())
+    for name, reader in sorted(material.primvars.items()):
+        if reader.primvar == per_vertex and vertex_input is None:
+            vertex_input = name
+            continue
+        primvar = primvars.FindPrimvarWithInheritance(reader.primvar) if reader.primvar else None
+        found = primvar.ComputeFlattened(time) if primvar and primvar.HasValue() else None
+        value = _field_value(PREVIEW_INPUTS[name], found[0]) if found is not None and len(found) else None
+        values[PREVIEW_INPUTS[name]] = value if value is not None else _field_value(PREVIEW_INPUTS[name], reader.fallback)
+    return dataclasses.replace(material, vertex_input=vertex_input,
+                               **{k: v for k, v in values.items() if v is not None})
+
+
 def display_color_material(gprim: UsdGeom.Gprim, time, vertex_colors: bool) -> Material:
-    """No bound material: diffuse is the displayColor, white when the geometry carries it per
-    vertex (`vertex_colors`), else its first value; opacity is a constant displayOpacity."""
+    """No bound material: diffuse is the displayColor, per vertex when the geometry carries it
+    (`vertex_colors`; the constant is then white), else its first value; opacity is a constant
+    displayOpacity."""
     primvars = UsdGeom.PrimvarsAPI(gprim.GetPrim())
     diffuse, opacity = Material.diffuse, Material.opacity
     color = primvars.GetPrimvar("displayColor")
@@ -240,4 +294,4 @@ def display_color_material(gprim: UsdGeom.Gprim, time, vertex_colors: bool) -> M
         values = alpha.Get(time)
         if values is not None and len(values) and np.isfinite(values[0]):
             opacity = float(values[0])
-    return Material(diffuse=diffuse, opacity=opacity, from_display_color=True)
+    return Material(diffuse=diffuse, opacity=opacity, vertex_input="diffuseColor" if vertex_colors else None)

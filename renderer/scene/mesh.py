@@ -217,8 +217,21 @@ def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, warnings: Warnings, w
     return normals
 
 
-def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) -> GeometryArrays:
-    """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn."""
+def _three(values: np.ndarray) -> np.ndarray | None:
+    """(N, 3) from a primvar of 1 to 4 numbers each: a scalar in all three, the first three of
+    four, zero after two; None for anything else."""
+    values = values.reshape(len(values), -1)
+    if values.shape[1] == 1:
+        return np.repeat(values, 3, axis=1)
+    if values.shape[1] in (2, 3, 4):
+        return np.pad(values, ((0, 0), (0, 1)))[:, :3] if values.shape[1] == 2 else values[:, :3]
+    return None
+
+
+def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
+               color_primvar: str = "displayColor") -> GeometryArrays:
+    """Triangulated arrays of a Mesh at `time`, carrying `color_primvar` (the primvar a material
+    reads, or displayColor) per vertex unless it is constant; raises SkipGprim when it cannot be drawn."""
     points = mesh.GetPointsAttr().Get(time)
     if points is None or len(points) == 0:
         raise SkipGprim("has no points")
@@ -241,9 +254,11 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) ->
     if uvs is not None and uvs.values.shape[1:] != (2,):
         warnings.add(where, "primvar", f"primvar {uv_primvar} is not float2; ignored")
         uvs = None
-    colors = read_primvar(primvars.GetPrimvar("displayColor"), time, topo, warnings, where)
-    if colors is not None and (colors.interpolation == "constant" or colors.values.shape[1:] != (3,)):
-        colors = None  # a constant displayColor is the material's diffuse (materials.py)
+    colors = read_primvar(primvars.FindPrimvarWithInheritance(color_primvar), time, topo, warnings, where)
+    if colors is not None and colors.interpolation != "constant":
+        colors = Primvar(_three(colors.values), colors.interpolation)
+    if colors is not None and (colors.interpolation == "constant" or colors.values is None):
+        colors = None  # a constant primvar is the material's value (materials.py)
 
     attributes = [a for a in (normals, uvs, colors) if a is not None]
     per_corner = any(a.interpolation in ("uniform", "faceVarying") for a in attributes)

@@ -45,6 +45,7 @@ class GprimSource:
     animated: bool  # geometry attributes carry time samples
     material: UsdShade.Material | None
     uv_primvar: str
+    color_primvar: str  # carried per vertex (MaterialReader.vertex_primvar)
     purpose: str  # computed: default | render | proxy | guide
     subsets: list[SubsetSource] = field(default_factory=list)  # meshes: faces drawn with another material
 
@@ -151,6 +152,7 @@ class StageScanner:
             animated=geometry_animated(source),
             material=material,
             uv_primvar=self.materials.uv_primvar(material),
+            color_primvar=self.materials.vertex_primvar(material),
             purpose=purpose(prim),
             subsets=self._subsets(prim, source) if is_mesh else [],
         )

@@ -59,6 +59,15 @@ class TextureRef:
 
 
 @dataclass(frozen=True)
+class PrimvarInput:
+    """A UsdPrimvarReader_* feeding an input: the primvar it reads and its `fallback` (where the
+    gprim has no such primvar; the schema's default is 0)."""
+
+    primvar: str
+    fallback: tuple[float, ...] = (0.0,)
+
+
+@dataclass(frozen=True)
 class Material:
     """UsdPreviewSurface inputs (defaults are UsdPreviewSurface's own)."""
 
@@ -68,13 +77,17 @@ class Material:
     metallic: float = 0.0
     roughness: float = 0.5
     opacity: float = 1.0
+    opacity_threshold: float = 0.0  # > 0: a cutout, coverage 1 where opacity >= it and 0 elsewhere
     ior: float = 1.5
     specular_color: Vec3 = (0.0, 0.0, 0.0)
     use_specular_workflow: bool = False
     # input name ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity") -> texture
     textures: dict[str, TextureRef] = field(default_factory=dict)
-    # True when no material is bound: diffuse comes from the gprim's displayColor
-    from_display_color: bool = False
+    # input name -> the primvar reader feeding it (materials.with_primvars resolves them per gprim)
+    primvars: dict[str, PrimvarInput] = field(default_factory=dict)
+    # the input the geometry's per-vertex primvar (MeshGeometry.colors) feeds: the displayColor of a
+    # gprim with no material, or the primvar a reader reads; None: no input reads it
+    vertex_input: str | None = None
 
 
 @dataclass
@@ -95,7 +108,7 @@ class MeshGeometry:
     normals: np.ndarray  # (V, 3) float32, unit length
     indices: np.ndarray  # (T, 3) uint32, counter-clockwise front faces (right-handed)
     uvs: np.ndarray | None = None  # (V, 2) float32
-    colors: np.ndarray | None = None  # (V, 3) float32 displayColor per vertex
+    colors: np.ndarray | None = None  # (V, 3) float32 per vertex: displayColor, or the primvar a material reads
     version: int = 0
     bounds_min: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))
     bounds_max: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))

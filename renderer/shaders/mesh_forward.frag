@@ -9,11 +9,13 @@ in Surface {
 out vec4 fragColor;
 
 #if SHADE_PER_VERTEX
-uniform float u_opacity;
+#include "common_math.glsl"
+#include "surface_material.glsl"
 
 void main() {
     // coverage from the material, not interpolated: opaque geometry writes exactly 1
-    fragColor = vec4(fs_in.v.shaded, clamp(u_opacity, 0.0, 1.0));
+    fragColor = vec4(fs_in.v.shaded, coverage(u_opacity));
+    if (fragColor.a == 0.0 && u_opacityThreshold > 0.0) discard;
 }
 #else
 #include "surface_shading.glsl"
@@ -23,6 +25,7 @@ void main() {
     if (!gl_FrontFacing) N = -N;
     vec3 P = fs_in.v.worldPos;
     fragColor = shadeSurface(P, N, fs_in.v.uv, fs_in.v.color);
+    if (fragColor.a == 0.0 && u_opacityThreshold > 0.0) discard;  // a cutout's uncovered texel
 #if DEBUG_VIEW == DEBUG_VIEW_WEIGHTS
     fragColor = vec4(debugProbeWeights(P), 1.0);
 #elif DEBUG_VIEW == DEBUG_VIEW_COVERAGE

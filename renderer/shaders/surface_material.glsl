@@ -14,10 +14,12 @@ uniform vec3 u_emissive;
 uniform float u_metallic;
 uniform float u_roughness;
 uniform float u_opacity;
+uniform float u_opacityThreshold;   // > 0: a cutout (UsdPreviewSurface opacityThreshold)
 uniform float u_ior;
 uniform vec3 u_specularColor;
 uniform bool u_useSpecularWorkflow;
-uniform bool u_useVertexColor;      // displayColor when no material is bound
+uniform int u_vertexInput;          // the slot (SLOT_*) the per-vertex primvar feeds: displayColor
+                                    // with no material, or a primvar reader's; -1: none
 
 // Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
 // variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
@@ -41,16 +43,29 @@ vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
     return vec4(scalar);
 }
 
+// Coverage of an opacity: itself, or for a cutout 1 at or above the threshold and 0 below (the
+// fragment shader discards 0: no blending, no depth).
+float coverage(float opacity) {
+    return u_opacityThreshold > 0.0 ? step(u_opacityThreshold, opacity) : saturate(opacity);
+}
+
 bool hasTexture(int slot) { return (MATERIAL_TEXTURES & (1 << slot)) != 0; }
+
+// an input's constant, or the vertex primvar where it feeds that slot (scalars read its first component)
+vec3 constantOr(int slot, vec3 value, vec3 vertexColor) { return u_vertexInput == slot ? vertexColor : value; }
 
 SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
     SurfaceMaterial m;
-    m.diffuse = u_useVertexColor ? vertexColor : u_diffuse;
+    m.diffuse = constantOr(SLOT_DIFFUSE_COLOR, u_diffuse, vertexColor);
     if (hasTexture(SLOT_DIFFUSE_COLOR)) m.diffuse = sampleSlot(u_texDiffuse, SLOT_DIFFUSE_COLOR, uv).rgb;
-    m.emissive = hasTexture(SLOT_EMISSIVE_COLOR) ? sampleSlot(u_texEmissive, SLOT_EMISSIVE_COLOR, uv).rgb : u_emissive;
-    m.metallic = saturate(hasTexture(SLOT_METALLIC) ? sampleSlot(u_texMetallic, SLOT_METALLIC, uv).r : u_metallic);
-    m.roughness = saturate(hasTexture(SLOT_ROUGHNESS) ? sampleSlot(u_texRoughness, SLOT_ROUGHNESS, uv).r : u_roughness);
-    m.opacity = saturate(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r : u_opacity);
+    m.emissive = hasTexture(SLOT_EMISSIVE_COLOR) ? sampleSlot(u_texEmissive, SLOT_EMISSIVE_COLOR, uv).rgb
+                                                 : constantOr(SLOT_EMISSIVE_COLOR, u_emissive, vertexColor);
+    m.metallic = saturate(hasTexture(SLOT_METALLIC) ? sampleSlot(u_texMetallic, SLOT_METALLIC, uv).r
+                                                    : constantOr(SLOT_METALLIC, vec3(u_metallic), vertexColor).r);
+    m.roughness = saturate(hasTexture(SLOT_ROUGHNESS) ? sampleSlot(u_texRoughness, SLOT_ROUGHNESS, uv).r
+                                                      : constantOr(SLOT_ROUGHNESS, vec3(u_roughness), vertexColor).r);
+    m.opacity = coverage(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r
+                                                  : constantOr(SLOT_OPACITY, vec3(u_opacity), vertexColor).r);
     if (u_useSpecularWorkflow) {
         m.F0 = u_specularColor;
         m.albedo = m.diffuse;

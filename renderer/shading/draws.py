@@ -85,5 +85,9 @@ def draw_order(draws: list[CaptureDraw], eye) -> list[CaptureDraw]:
 
 
 def is_transparent(item: DrawItem) -> bool:
-    """Blended (premultiplied) rather than opaque: opacity below 1 or an opacity texture."""
-    return item.material.opacity < 1.0 or "opacity" in item.material.textures
+    """Blended (premultiplied) rather than opaque: opacity below 1, an opacity texture or per-vertex
+    opacity, unless opacityThreshold makes it a cutout (coverage 0 or 1, drawn opaque)."""
+    material = item.material
+    if material.opacity_threshold > 0.0:
+        return False
+    return material.opacity < 1.0 or "opacity" in material.textures or material.vertex_input == "opacity"

@@ -188,7 +188,8 @@ def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool
     set_uniform(program, "u_model", item.gl_world)
     set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
     bind_material(program, item.material, textures, dummy)
-    set_uniform(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
+    vertex_input = item.material.vertex_input if has_vertex_colors else None
+    set_uniform(program, "u_vertexInput", TEXTURE_SLOTS.index(vertex_input) if vertex_input in TEXTURE_SLOTS else -1)
     set_uniform(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
     set_uniform(program, "u_probeSpecular", item.reflective)
     bind_probes(program, probes, dummy)
@@ -200,6 +201,7 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     set_uniform(program, "u_metallic", float(material.metallic))
     set_uniform(program, "u_roughness", float(material.roughness))
     set_uniform(program, "u_opacity", float(material.opacity))
+    set_uniform(program, "u_opacityThreshold", float(material.opacity_threshold))
     set_uniform(program, "u_ior", float(material.ior))
     set_uniform(program, "u_specularColor", tuple(material.specular_color))
     set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
