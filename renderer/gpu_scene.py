@@ -136,8 +136,8 @@ class GpuScene:
             texture = self.ctx.texture((width, height), 4, pixels.astype(np.float16).tobytes(), dtype="f2")
             texture.build_mipmaps()
             texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            texture.repeat_x = ref.wrap_s in ("repeat", "mirror")
-            texture.repeat_y = ref.wrap_t in ("repeat", "mirror")
+            texture.repeat_x = ref.wrap_s == "repeat"  # mirror folds st in the shader, within [0, 1]
+            texture.repeat_y = ref.wrap_t == "repeat"
             self.textures[key] = texture
         return self.textures[key]
 

@@ -149,3 +149,45 @@ def test_a_cutout_covers_where_opacity_reaches_its_threshold(engine, tmp_path):
     colours = face_colours(engine.render(path, UNLIT).image)
     assert np.array_equal(np.array(colours), [(0.0, 0.0, 0.0), (1.0, 0.5, 0.25), (1.0, 0.5, 0.25)])
     assert not open_scene(path).info()["warnings"]
+
+
+@pytest.mark.parametrize("wrap, expected", [
+    ("repeat", (1.0, 0.0, 0.0)),  # s 1.125 -> 0.125: the first texel
+    ("mirror", (1.0, 1.0, 1.0)),  # s 1.125 -> 0.875: the last
+    ("clamp", (1.0, 1.0, 1.0)),  # the edge texel
+    ("black", (0.0, 0.0, 0.0)),
+])
+def test_wrap_modes_past_the_texture(engine, tmp_path, wrap, expected):
+    import OpenImageIO as oiio
+
+    texels = np.array([[(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]], np.float32)
+    image = str(tmp_path / "columns.png")
+    out = oiio.ImageOutput.create(image)
+    out.open(image, oiio.ImageSpec(4, 1, 3, "uint8"))
+    out.write_image(texels)
+    out.close()
+    stage = new_stage(tmp_path / "wrap.usda")
+    mesh = strip(stage, "/World/Strip", faces=2)  # x in [-1, 1]: st = (x + 1, y + 0.5)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+        [Gf.Vec2f(i, row) for row in (0, 1) for i in range(3)])
+    material = emissive(stage, "/World/Tex", (0.0, 0.0, 0.0))
+    texture = UsdShade.Shader.Define(stage, "/World/Tex/Columns")
+    texture.CreateIdAttr("UsdUVTexture")
+    texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("./columns.png")
+    texture.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
+    texture.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set(wrap)
+    surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Tex/Surface"))
+    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        texture.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+    bind(mesh, material)
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "wrap.usda")
+    result = engine.render(path, UNLIT).image
+    width, height = result.shape[1], result.shape[0]
+    per_unit = 35.0 / 36.0 / 4.0 * width
+    inside = result[height // 2, int(round(width / 2 - 0.625 * per_unit)), :3]  # s 0.375: the second texel
+    past = result[height // 2, int(round(width / 2 + 0.125 * per_unit)), :3]
+    # within a pixel of the texel centres: bilinear filtering mixes in at most 0.15 of a neighbour
+    assert np.allclose(inside, (0.0, 1.0, 0.0), atol=0.15) and np.allclose(past, expected, atol=0.15), (inside, past)
+    assert not open_scene(path).info()["warnings"]

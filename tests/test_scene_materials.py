@@ -107,7 +107,7 @@ def test_preview_surface_inputs_and_texture_refs(tmp_path):
     assert set(material.textures) == {"diffuseColor", "metallic"}
     # the primvar reader's varname picks primvars:uv as the mesh's texture coordinates
     assert frame.geometries["/M"].uvs.tolist() == [[0, 0], [3, 0], [3, 3], [0, 3]]
-    assert scene.problems == [] and [w.line for w in scene.warnings] == ["/Mat/Tex: texture-wrap: wrapT mirror drawn as repeat"]
+    assert scene.problems == [] and scene.warnings == []
 
 
 def test_texture_defaults(tmp_path):
@@ -122,7 +122,7 @@ def test_texture_defaults(tmp_path):
 def test_texture_over_the_size_limit_is_refused(tmp_path):
     texture = write_image(tmp_path / "tex" / "albedo.png", 8, 4)
     path = write(tmp_path, TEXTURED)
-    assert [w.feature for w in open_scene(path, max_texture_size=8).warnings] == ["texture-wrap"]
+    assert open_scene(path, max_texture_size=8).warnings == []
     with pytest.raises(InvalidScene) as caught:
         open_scene(path, max_texture_size=4)
     assert caught.value.message == f"texture {texture} is 8x4, over the limit of 4 texels a side"
@@ -335,7 +335,7 @@ def test_texture_inside_a_usdz_package_is_copied_out(tmp_path):
     image = oiio.ImageInput.open(texture.file)
     assert (image.spec().width, image.spec().height) == (8, 4)
     image.close()
-    assert scene.problems == [] and [w.line for w in scene.warnings] == ["/Mat/Tex: texture-wrap: wrapT mirror drawn as repeat"]
+    assert scene.problems == [] and scene.warnings == []
     with pytest.raises(InvalidScene, match=r"pkg\.usdz\[tex/albedo\.png\] is 8x4"):
         open_scene(str(tmp_path / "pkg.usdz"), max_texture_size=4)
 

@@ -74,6 +74,15 @@ class TextureChannel(IntEnum):
     A = 4
 
 
+class TextureWrap(IntEnum):
+    """A UsdUVTexture wrap mode (scene/materials.py WRAP_MODES), applied to st in the shader."""
+
+    REPEAT = 0
+    CLAMP = 1
+    MIRROR = 2
+    BLACK = 3
+
+
 class TextureUnit(IntEnum):
     """Fixed texture units: MATERIAL + slot (TEXTURE_SLOTS), PROBE + k, POINT_SHADOW + k."""
 
@@ -88,7 +97,7 @@ class TextureUnit(IntEnum):
 # every enum's members are GLSL names (the options' strings, spelled as identifiers)
 GLSL_ENUMS = {"CAPTURE_TARGET": CaptureTarget, "REFLECTION": ReflectionMode, "LIGHTING": LightingMode,
               "DEBUG_VIEW": DebugView, "CHANNEL": TextureChannel,
-              "UNIT": TextureUnit}
+              "WRAP": TextureWrap, "UNIT": TextureUnit}
 
 
 def shader_defines() -> dict[str, int]:

@@ -34,8 +34,6 @@ IGNORED_INPUTS = {
     "opacityMode": "transparent",
     "displacement": 0.0,
 }
-# UsdUVTexture wrap modes the GPU sampler draws as another
-APPROXIMATED_WRAPS = {"mirror": "repeat", "black": "clamp"}
 TEXTURE_CHANNELS = ("rgb", "r", "g", "b", "a")
 # the readers of numeric primvars (UsdPrimvarReader_string yields no surface value)
 PRIMVAR_READERS = tuple(f"UsdPrimvarReader_{kind}" for kind in ("float", "float2", "float3", "float4", "int",
@@ -220,10 +218,7 @@ class MaterialReader:
     def _wrap(self, shader: UsdShade.Shader, name: str, time) -> str:
         if str(_value(shader, name, time, "useMetadata")) == "useMetadata":
             return "repeat"
-        mode = self._token(shader, name, time, "repeat", WRAP_MODES)
-        if mode in APPROXIMATED_WRAPS:
-            self.warnings.add(shader.GetPath(), "texture-wrap", f"{name} {mode} drawn as {APPROXIMATED_WRAPS[mode]}")
-        return mode
+        return self._token(shader, name, time, "repeat", WRAP_MODES)
 
     def _token(self, shader: UsdShade.Shader, name: str, time, default: str, allowed: tuple[str, ...]) -> str:
         value = str(_value(shader, name, time, default))

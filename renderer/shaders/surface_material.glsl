@@ -33,10 +33,23 @@ uniform sampler2D u_texOpacity;
 uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
 uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
 uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
+uniform ivec2 u_texWrap[TEXTURE_SLOT_COUNT];         // wrapS, wrapT: WRAP_REPEAT … WRAP_BLACK
+
+// st under a wrap mode: mirror folds it, 1 - |mod(x, 2) - 1|; repeat and clamp are the sampler's.
+vec2 wrapST(vec2 st, ivec2 wrap) {
+    vec2 folded = 1.0 - abs(mod(st, 2.0) - 1.0);
+    return vec2(wrap.x == WRAP_MIRROR ? folded.x : st.x, wrap.y == WRAP_MIRROR ? folded.y : st.y);
+}
 
 vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
+    ivec2 wrap = u_texWrap[slot];
+    vec2 st = wrapST(uv, wrap);
+    // black: texel (0, 0, 0, 0) outside [0, 1]
+    bvec2 outside = bvec2(st.x < 0.0 || st.x > 1.0, st.y < 0.0 || st.y > 1.0);
+    bool black = (wrap.x == WRAP_BLACK && outside.x) || (wrap.y == WRAP_BLACK && outside.y);
     // USD's st has v up; GL textures have row 0 at t = 0, and images are uploaded top row first.
-    vec4 value = texture(tex, vec2(uv.x, 1.0 - uv.y)) * u_texScale[slot] + u_texBias[slot];
+    vec4 texel = black ? vec4(0.0) : texture(tex, vec2(st.x, 1.0 - st.y));
+    vec4 value = texel * u_texScale[slot] + u_texBias[slot];
     int channel = u_texChannel[slot];
     if (channel == CHANNEL_RGB) return value;
     float scalar = channel == CHANNEL_R ? value.r : channel == CHANNEL_G ? value.g : channel == CHANNEL_B ? value.b : value.a;

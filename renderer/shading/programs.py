@@ -15,7 +15,8 @@ import moderngl
 import numpy as np
 
 from ..gl.constants import (MAX_DRAW_PROBES, MAX_LIGHTS, MAX_POINT_SHADOWS, SH_COEFFICIENTS, TEXTURE_SLOTS,
-                            CaptureTarget, DebugView, LightingMode, ReflectionMode, TextureChannel, TextureUnit)
+                            CaptureTarget, DebugView, LightingMode, ReflectionMode, TextureChannel, TextureUnit,
+                            TextureWrap)
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, set_sampler_units, set_uniform, set_uniform_array
 from ..options import PROBE_MODES
@@ -207,7 +208,7 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
     if not material.textures:  # its variant reads no texture slot
         return
-    scales, biases, channels = [], [], []
+    scales, biases, channels, wraps = [], [], [], []
     for slot, name in enumerate(TEXTURE_SLOTS):
         ref = material.textures.get(name)
         texture = textures(ref) if ref is not None else None
@@ -215,9 +216,11 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
         scales.append(tuple(ref.scale) if ref else (1.0, 1.0, 1.0, 1.0))
         biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
         channels.append(int(TextureChannel[ref.channel.upper()] if ref else TextureChannel.RGB))
+        wraps.append((int(TextureWrap[ref.wrap_s.upper()]), int(TextureWrap[ref.wrap_t.upper()])) if ref else (0, 0))
     set_uniform_array(program, "u_texScale", scales, len(TEXTURE_SLOTS), (1.0, 1.0, 1.0, 1.0))
     set_uniform_array(program, "u_texBias", biases, len(TEXTURE_SLOTS), (0.0, 0.0, 0.0, 0.0))
     set_uniform_array(program, "u_texChannel", channels, len(TEXTURE_SLOTS), 0)
+    set_uniform_array(program, "u_texWrap", wraps, len(TEXTURE_SLOTS), (0, 0))
 
 
 def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:
