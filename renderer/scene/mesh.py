@@ -26,18 +26,26 @@ class GeometryArrays:
     indices: np.ndarray  # (T, 3) uint32, counter-clockwise front faces
     uvs: np.ndarray | None = None  # (V, 2) float32
     colors: np.ndarray | None = None  # (V, 3) float32
+    triangle_faces: np.ndarray | None = None  # (T,) the USD face of each triangle (meshes: GeomSubsets)
     segments: int = 0  # implicit round shapes: segments around the axis (shapes.py)
     revolution_radius: float = 0.0  # implicit round shapes: largest distance from the axis
 
-    def to_geometry(self, key: str, version: int) -> MeshGeometry:
-        used = self.positions[self.indices.ravel()] if self.indices.size else self.positions
+    def to_geometry(self, key: str, version: int, triangles: np.ndarray | None = None) -> MeshGeometry:
+        """`triangles`: a mask of the triangles to keep (a GeomSubset's faces), with only the vertices
+        they use; all of them if None."""
+        indices, vertices = self.indices, slice(None)
+        if triangles is not None:
+            vertices, remapped = np.unique(self.indices[triangles], return_inverse=True)
+            indices = remapped.reshape(-1, 3).astype(np.uint32)
+        positions = self.positions[vertices]
+        used = positions[indices.ravel()] if indices.size else positions
         return MeshGeometry(
             key=key,
-            positions=self.positions,
-            normals=self.normals,
-            indices=self.indices,
-            uvs=self.uvs,
-            colors=self.colors,
+            positions=positions,
+            normals=self.normals[vertices],
+            indices=indices,
+            uvs=None if self.uvs is None else self.uvs[vertices],
+            colors=None if self.colors is None else self.colors[vertices],
             version=version,
             bounds_min=used.min(axis=0).astype(np.float32),
             bounds_max=used.max(axis=0).astype(np.float32),
@@ -209,8 +217,21 @@ def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, warnings: Warnings, w
     return normals
 
 
-def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) -> GeometryArrays:
-    """Triangulated arrays of a Mesh at `time`; raises SkipGprim when it cannot be drawn."""
+def _three(values: np.ndarray) -> np.ndarray | None:
+    """(N, 3) from a primvar of 1 to 4 numbers each: a scalar in all three, the first three of
+    four, zero after two; None for anything else."""
+    values = values.reshape(len(values), -1)
+    if values.shape[1] == 1:
+        return np.repeat(values, 3, axis=1)
+    if values.shape[1] in (2, 3, 4):
+        return np.pad(values, ((0, 0), (0, 1)))[:, :3] if values.shape[1] == 2 else values[:, :3]
+    return None
+
+
+def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
+               color_primvar: str = "displayColor") -> GeometryArrays:
+    """Triangulated arrays of a Mesh at `time`, carrying `color_primvar` (the primvar a material
+    reads, or displayColor) per vertex unless it is constant; raises SkipGprim when it cannot be drawn."""
     points = mesh.GetPointsAttr().Get(time)
     if points is None or len(points) == 0:
         raise SkipGprim("has no points")
@@ -233,9 +254,11 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) ->
     if uvs is not None and uvs.values.shape[1:] != (2,):
         warnings.add(where, "primvar", f"primvar {uv_primvar} is not float2; ignored")
         uvs = None
-    colors = read_primvar(primvars.GetPrimvar("displayColor"), time, topo, warnings, where)
-    if colors is not None and (colors.interpolation == "constant" or colors.values.shape[1:] != (3,)):
-        colors = None  # a constant displayColor is the material's diffuse (materials.py)
+    colors = read_primvar(primvars.FindPrimvarWithInheritance(color_primvar), time, topo, warnings, where)
+    if colors is not None and colors.interpolation != "constant":
+        colors = Primvar(_three(colors.values), colors.interpolation)
+    if colors is not None and (colors.interpolation == "constant" or colors.values is None):
+        colors = None  # a constant primvar is the material's value (materials.py)
 
     attributes = [a for a in (normals, uvs, colors) if a is not None]
     per_corner = any(a.interpolation in ("uniform", "faceVarying") for a in attributes)
@@ -257,6 +280,7 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings) ->
         indices=indices.astype(np.uint32),
         uvs=None if uvs is None else _per_vertex(uvs, topo, per_corner).astype(np.float32),
         colors=None if colors is None else _per_vertex(colors, topo, per_corner).astype(np.float32),
+        triangle_faces=topo.corner_face[topo.triangles[:, 0]],
     )
 
 

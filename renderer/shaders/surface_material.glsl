@@ -14,10 +14,12 @@ uniform vec3 u_emissive;
 uniform float u_metallic;
 uniform float u_roughness;
 uniform float u_opacity;
+uniform float u_opacityThreshold;   // > 0: a cutout (UsdPreviewSurface opacityThreshold)
 uniform float u_ior;
 uniform vec3 u_specularColor;
 uniform bool u_useSpecularWorkflow;
-uniform bool u_useVertexColor;      // displayColor when no material is bound
+uniform int u_vertexInput;          // the slot (SLOT_*) the per-vertex primvar feeds: displayColor
+                                    // with no material, or a primvar reader's; -1: none
 
 // Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
 // variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
@@ -31,26 +33,52 @@ uniform sampler2D u_texOpacity;
 uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
 uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
 uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
+uniform ivec2 u_texWrap[TEXTURE_SLOT_COUNT];         // wrapS, wrapT: WRAP_REPEAT … WRAP_BLACK
+
+// st under a wrap mode: mirror folds it, 1 - |mod(x, 2) - 1|; repeat and clamp are the sampler's.
+vec2 wrapST(vec2 st, ivec2 wrap) {
+    vec2 folded = 1.0 - abs(mod(st, 2.0) - 1.0);
+    return vec2(wrap.x == WRAP_MIRROR ? folded.x : st.x, wrap.y == WRAP_MIRROR ? folded.y : st.y);
+}
 
 vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
+    ivec2 wrap = u_texWrap[slot];
+    vec2 st = wrapST(uv, wrap);
+    // black: texel (0, 0, 0, 0) outside [0, 1]
+    bvec2 outside = bvec2(st.x < 0.0 || st.x > 1.0, st.y < 0.0 || st.y > 1.0);
+    bool black = (wrap.x == WRAP_BLACK && outside.x) || (wrap.y == WRAP_BLACK && outside.y);
     // USD's st has v up; GL textures have row 0 at t = 0, and images are uploaded top row first.
-    vec4 value = texture(tex, vec2(uv.x, 1.0 - uv.y)) * u_texScale[slot] + u_texBias[slot];
+    vec4 texel = black ? vec4(0.0) : texture(tex, vec2(st.x, 1.0 - st.y));
+    vec4 value = texel * u_texScale[slot] + u_texBias[slot];
     int channel = u_texChannel[slot];
     if (channel == CHANNEL_RGB) return value;
     float scalar = channel == CHANNEL_R ? value.r : channel == CHANNEL_G ? value.g : channel == CHANNEL_B ? value.b : value.a;
     return vec4(scalar);
 }
 
+// Coverage of an opacity: itself, or for a cutout 1 at or above the threshold and 0 below (the
+// fragment shader discards 0: no blending, no depth).
+float coverage(float opacity) {
+    return u_opacityThreshold > 0.0 ? step(u_opacityThreshold, opacity) : saturate(opacity);
+}
+
 bool hasTexture(int slot) { return (MATERIAL_TEXTURES & (1 << slot)) != 0; }
+
+// an input's constant, or the vertex primvar where it feeds that slot (scalars read its first component)
+vec3 constantOr(int slot, vec3 value, vec3 vertexColor) { return u_vertexInput == slot ? vertexColor : value; }
 
 SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
     SurfaceMaterial m;
-    m.diffuse = u_useVertexColor ? vertexColor : u_diffuse;
+    m.diffuse = constantOr(SLOT_DIFFUSE_COLOR, u_diffuse, vertexColor);
     if (hasTexture(SLOT_DIFFUSE_COLOR)) m.diffuse = sampleSlot(u_texDiffuse, SLOT_DIFFUSE_COLOR, uv).rgb;
-    m.emissive = hasTexture(SLOT_EMISSIVE_COLOR) ? sampleSlot(u_texEmissive, SLOT_EMISSIVE_COLOR, uv).rgb : u_emissive;
-    m.metallic = saturate(hasTexture(SLOT_METALLIC) ? sampleSlot(u_texMetallic, SLOT_METALLIC, uv).r : u_metallic);
-    m.roughness = saturate(hasTexture(SLOT_ROUGHNESS) ? sampleSlot(u_texRoughness, SLOT_ROUGHNESS, uv).r : u_roughness);
-    m.opacity = saturate(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r : u_opacity);
+    m.emissive = hasTexture(SLOT_EMISSIVE_COLOR) ? sampleSlot(u_texEmissive, SLOT_EMISSIVE_COLOR, uv).rgb
+                                                 : constantOr(SLOT_EMISSIVE_COLOR, u_emissive, vertexColor);
+    m.metallic = saturate(hasTexture(SLOT_METALLIC) ? sampleSlot(u_texMetallic, SLOT_METALLIC, uv).r
+                                                    : constantOr(SLOT_METALLIC, vec3(u_metallic), vertexColor).r);
+    m.roughness = saturate(hasTexture(SLOT_ROUGHNESS) ? sampleSlot(u_texRoughness, SLOT_ROUGHNESS, uv).r
+                                                      : constantOr(SLOT_ROUGHNESS, vec3(u_roughness), vertexColor).r);
+    m.opacity = coverage(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r
+                                                  : constantOr(SLOT_OPACITY, vec3(u_opacity), vertexColor).r);
     if (u_useSpecularWorkflow) {
         m.F0 = u_specularColor;
         m.albedo = m.diffuse;

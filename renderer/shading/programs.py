@@ -26,6 +26,7 @@ from ..gl.constants import (
     ReflectionMode,
     TextureChannel,
     TextureUnit,
+    TextureWrap,
 )
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, set_sampler_units, set_uniform, set_uniform_array
@@ -200,7 +201,8 @@ def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool
     set_uniform(program, "u_model", item.gl_world)
     set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
     bind_material(program, item.material, textures, dummy)
-    set_uniform(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
+    vertex_input = item.material.vertex_input if has_vertex_colors else None
+    set_uniform(program, "u_vertexInput", TEXTURE_SLOTS.index(vertex_input) if vertex_input in TEXTURE_SLOTS else -1)
     set_uniform(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
     set_uniform(program, "u_probeSpecular", item.reflective)
     bind_probes(program, probes, dummy)
@@ -212,12 +214,13 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     set_uniform(program, "u_metallic", float(material.metallic))
     set_uniform(program, "u_roughness", float(material.roughness))
     set_uniform(program, "u_opacity", float(material.opacity))
+    set_uniform(program, "u_opacityThreshold", float(material.opacity_threshold))
     set_uniform(program, "u_ior", float(material.ior))
     set_uniform(program, "u_specularColor", tuple(material.specular_color))
     set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
     if not material.textures:  # its variant reads no texture slot
         return
-    scales, biases, channels = [], [], []
+    scales, biases, channels, wraps = [], [], [], []
     for slot, name in enumerate(TEXTURE_SLOTS):
         ref = material.textures.get(name)
         texture = textures(ref) if ref is not None else None
@@ -225,9 +228,11 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
         scales.append(tuple(ref.scale) if ref else (1.0, 1.0, 1.0, 1.0))
         biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
         channels.append(int(TextureChannel[ref.channel.upper()] if ref else TextureChannel.RGB))
+        wraps.append((int(TextureWrap[ref.wrap_s.upper()]), int(TextureWrap[ref.wrap_t.upper()])) if ref else (0, 0))
     set_uniform_array(program, "u_texScale", scales, len(TEXTURE_SLOTS), (1.0, 1.0, 1.0, 1.0))
     set_uniform_array(program, "u_texBias", biases, len(TEXTURE_SLOTS), (0.0, 0.0, 0.0, 0.0))
     set_uniform_array(program, "u_texChannel", channels, len(TEXTURE_SLOTS), 0)
+    set_uniform_array(program, "u_texWrap", wraps, len(TEXTURE_SLOTS), (0, 0))
 
 
 def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:

@@ -1,0 +1,193 @@
+"""SPEC §2's UsdPreviewSurface row drawn, checked by value: generated scenes of emissive (unlit)
+surfaces, so each pixel is the input's value exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Gf, Sdf, UsdGeom, UsdShade
+
+from renderer.options import RenderOptions
+from renderer.scene import open_scene
+from tests.usd_builders import bind, camera, new_stage, preview_material
+
+pytestmark = pytest.mark.gl
+
+UNLIT = RenderOptions(width=160, height=90, reflections="sky", fallback_light="none", msaa=1)
+
+
+def strip(stage, path: str, faces: int = 3) -> UsdGeom.Mesh:
+    """`faces` unit squares side by side along x, centred on the origin, facing +Z."""
+    x0 = -faces / 2.0
+    points = [(x0 + i, y, 0.0) for y in (-0.5, 0.5) for i in range(faces + 1)]
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr(points)
+    mesh.CreateFaceVertexCountsAttr([4] * faces)
+    mesh.CreateFaceVertexIndicesAttr([k for i in range(faces) for k in (i, i + 1, faces + 2 + i, faces + 1 + i)])
+    return mesh
+
+
+def emissive(stage, path: str, colour) -> UsdShade.Material:
+    return preview_material(stage, path, diffuseColor=(0.0, 0.0, 0.0), emissiveColor=colour, ior=1.0)
+
+
+def face_colours(image: np.ndarray, faces: int = 3) -> list[np.ndarray]:
+    """The pixel at each face's centre of a strip seen by camera_on_strip()."""
+    width, height = image.shape[1], image.shape[0]
+    # camera 4 units away, focal 35, aperture 36: a world unit spans 35 / 36 / 4 * width pixels
+    per_unit = 35.0 / 36.0 / 4.0 * width
+    return [image[height // 2, int(width / 2 + (i - (faces - 1) / 2) * per_unit), :3] for i in range(faces)]
+
+
+def camera_on_strip(stage) -> None:
+    camera(stage, "/World/Camera", (0.0, 0.0, 4.0))
+
+
+def test_geom_subsets_bind_their_materials_to_their_faces(engine, tmp_path):
+    stage = new_stage(tmp_path / "subsets.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, emissive(stage, "/World/Red", (1.0, 0.0, 0.0)))
+    binding = UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim())
+    green = binding.CreateMaterialBindSubset("Green", [2], UsdGeom.Tokens.face)
+    blue = binding.CreateMaterialBindSubset("Blue", [0], UsdGeom.Tokens.face)
+    bind(green, emissive(stage, "/World/Green", (0.0, 1.0, 0.0)))
+    bind(blue, emissive(stage, "/World/Blue", (0.0, 0.0, 1.0)))
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "subsets.usda")
+    colours = face_colours(engine.render(path, UNLIT).image)
+    assert np.array_equal(np.array(colours), [(0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
+    scene = open_scene(path)
+    items = {item.path: item for item in scene.evaluate().items}
+    assert set(items) == {"/World/Strip", "/World/Strip/Green", "/World/Strip/Blue"}
+    assert not scene.info()["warnings"]
+    geometries = scene.evaluate().geometries
+    assert [geometries[items[p].geometry_key].triangle_count for p in sorted(items)] == [2, 2, 2]
+
+
+def reader_material(stage, path: str, kind: str, primvar: str, fallback=None, input_name: str = "emissiveColor"):
+    """Emission (or another input) read from `primvar` by a UsdPrimvarReader_<kind>."""
+    material = emissive(stage, path, (0.0, 0.0, 0.0))
+    reader = UsdShade.Shader.Define(stage, f"{path}/Reader")
+    reader.CreateIdAttr(f"UsdPrimvarReader_{kind}")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set(primvar)
+    value_type = {"float": Sdf.ValueTypeNames.Float, "float3": Sdf.ValueTypeNames.Float3}[kind]
+    if fallback is not None:
+        reader.CreateInput("fallback", value_type).Set(Gf.Vec3f(*fallback) if kind == "float3" else fallback)
+    output = reader.CreateOutput("result", value_type)
+    surface = UsdShade.Shader(stage.GetPrimAtPath(f"{path}/Surface"))
+    surface.CreateInput(input_name, Sdf.ValueTypeNames.Color3f).ConnectToSource(output)
+    return material
+
+
+COLUMNS = [(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 0.0)]
+FACES = COLUMNS[:3]
+
+
+@pytest.mark.parametrize("interpolation, values, expected", [
+    ("constant", [(0.25, 0.5, 1.0)], [(0.25, 0.5, 1.0)] * 3),
+    ("uniform", FACES, FACES),
+    # points: the bottom row's four columns, then the top row's; a face's centre is the mean of its two
+    # diagonal corners' colours
+    ("vertex", COLUMNS * 2, [np.mean(COLUMNS[i:i + 2], axis=0) for i in range(3)]),
+    ("varying", COLUMNS * 2, [np.mean(COLUMNS[i:i + 2], axis=0) for i in range(3)]),
+    ("faceVarying", [c for c in FACES for _ in range(4)], FACES),
+])
+def test_a_primvar_reader_feeds_its_input_at_every_interpolation(engine, tmp_path, interpolation, values, expected):
+    stage = new_stage(tmp_path / "reader.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, reader_material(stage, "/World/Tinted", "float3", "tint", fallback=(0.5, 0.5, 0.5)))
+    primvar = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("tint", Sdf.ValueTypeNames.Color3fArray, interpolation)
+    primvar.Set([Gf.Vec3f(*c) for c in values])
+    camera_on_strip(stage)
+    stage.Save()
+    colours = face_colours(engine.render(str(tmp_path / "reader.usda"), UNLIT).image)
+    assert np.allclose(colours, expected, atol=0.03), colours
+
+
+def test_a_primvar_reader_without_its_primvar_reads_its_fallback(engine, tmp_path):
+    stage = new_stage(tmp_path / "fallback.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, reader_material(stage, "/World/Tinted", "float3", "absent", fallback=(0.25, 0.5, 0.75)))
+    other = strip(stage, "/World/Other")
+    UsdGeom.XformCommonAPI(other).SetTranslate(Gf.Vec3d(0.0, 2.0, 0.0))
+    bind(other, reader_material(stage, "/World/Grey", "float", "absent", fallback=0.5))
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "fallback.usda")
+    assert np.allclose(face_colours(engine.render(path, UNLIT).image), [(0.25, 0.5, 0.75)] * 3)
+    materials = {item.path: item.material for item in open_scene(path).evaluate().items}
+    assert materials["/World/Other"].emissive == (0.5, 0.5, 0.5)  # a float's fallback in all three
+
+
+def test_display_color_through_a_reader_is_the_diffuse(tmp_path):
+    stage = new_stage(tmp_path / "display.usda")
+    mesh = strip(stage, "/World/Strip")
+    bind(mesh, reader_material(stage, "/World/Shown", "float3", "displayColor", input_name="diffuseColor"))
+    mesh.CreateDisplayColorAttr([Gf.Vec3f(0.1, 0.2, 0.3)])
+    stage.Save()
+    scene = open_scene(str(tmp_path / "display.usda"))
+    (item,) = scene.evaluate().items
+    assert item.material.diffuse == pytest.approx((0.1, 0.2, 0.3)) and item.material.vertex_input is None
+    assert not scene.info()["warnings"]
+
+
+def test_a_cutout_covers_where_opacity_reaches_its_threshold(engine, tmp_path):
+    """opacityThreshold 0.5 over per-face opacities 0.3, 0.5, 0.7: coverage 0, 1, 1, unblended."""
+    stage = new_stage(tmp_path / "cutout.usda")
+    mesh = strip(stage, "/World/Strip")
+    material = reader_material(stage, "/World/Cut", "float", "coverage", input_name="opacity")
+    surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Cut/Surface"))
+    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(1.0, 0.5, 0.25))
+    surface.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(0.5)
+    bind(mesh, material)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("coverage", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.uniform).Set([0.3, 0.5, 0.7])
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "cutout.usda")
+    # the black sky where uncovered; the full emission (not times its opacity) where covered
+    colours = face_colours(engine.render(path, UNLIT).image)
+    assert np.array_equal(np.array(colours), [(0.0, 0.0, 0.0), (1.0, 0.5, 0.25), (1.0, 0.5, 0.25)])
+    assert not open_scene(path).info()["warnings"]
+
+
+@pytest.mark.parametrize("wrap, expected", [
+    ("repeat", (1.0, 0.0, 0.0)),  # s 1.125 -> 0.125: the first texel
+    ("mirror", (1.0, 1.0, 1.0)),  # s 1.125 -> 0.875: the last
+    ("clamp", (1.0, 1.0, 1.0)),  # the edge texel
+    ("black", (0.0, 0.0, 0.0)),
+])
+def test_wrap_modes_past_the_texture(engine, tmp_path, wrap, expected):
+    import OpenImageIO as oiio
+
+    texels = np.array([[(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]], np.float32)
+    image = str(tmp_path / "columns.png")
+    out = oiio.ImageOutput.create(image)
+    out.open(image, oiio.ImageSpec(4, 1, 3, "uint8"))
+    out.write_image(texels)
+    out.close()
+    stage = new_stage(tmp_path / "wrap.usda")
+    mesh = strip(stage, "/World/Strip", faces=2)  # x in [-1, 1]: st = (x + 1, y + 0.5)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+        [Gf.Vec2f(i, row) for row in (0, 1) for i in range(3)])
+    material = emissive(stage, "/World/Tex", (0.0, 0.0, 0.0))
+    texture = UsdShade.Shader.Define(stage, "/World/Tex/Columns")
+    texture.CreateIdAttr("UsdUVTexture")
+    texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("./columns.png")
+    texture.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
+    texture.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set(wrap)
+    surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Tex/Surface"))
+    surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
+        texture.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+    bind(mesh, material)
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / "wrap.usda")
+    result = engine.render(path, UNLIT).image
+    width, height = result.shape[1], result.shape[0]
+    per_unit = 35.0 / 36.0 / 4.0 * width
+    inside = result[height // 2, int(round(width / 2 - 0.625 * per_unit)), :3]  # s 0.375: the second texel
+    past = result[height // 2, int(round(width / 2 + 0.125 * per_unit)), :3]
+    # within a pixel of the texel centres: bilinear filtering mixes in at most 0.15 of a neighbour
+    assert np.allclose(inside, (0.0, 1.0, 0.0), atol=0.15) and np.allclose(past, expected, atol=0.15), (inside, past)
+    assert not open_scene(path).info()["warnings"]
