@@ -67,7 +67,8 @@ def parse_position(text: str) -> tuple[float, float, float]:
     parts = text.split(",")
     if len(parts) != 3:
         raise BadOption(f"--position must be X,Y,Z (got {text!r})")
-    return tuple(parse_number(p, "--position") for p in parts)
+    x, y, z = (parse_number(p, "--position") for p in parts)
+    return x, y, z
 
 
 def parse_purposes(text: str) -> tuple[str, ...]:
@@ -213,7 +214,10 @@ def command_render(args) -> None:
     if args.repeat < 1:
         raise BadOption(f"--repeat must be at least 1 (got {args.repeat})")
     sequence = args.time is not None and ":" in args.time
-    times = parse_time_range(args.time) if sequence else [None if args.time is None else parse_number(args.time, "--time")]
+    if sequence:
+        times: list[float | None] = [*parse_time_range(args.time)]
+    else:
+        times = [None if args.time is None else parse_number(args.time, "--time")]
     if sequence and "%" not in args.out:
         raise BadOption("a --time A:B:STEP sequence needs an --out pattern such as frames/frame_%04d.exr")
     engine = RenderEngine()

@@ -4,24 +4,38 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import Literal, get_args
 
 from .errors import BadOption, TooLarge
 
-REFLECTION_MODES = ("none", "sky", "probes", "parallax")
+# Each choice is a Literal type (the service's request schemas use it) and the tuple of its values.
+ReflectionMode = Literal["none", "sky", "probes", "parallax"]
+REFLECTION_MODES: tuple[str, ...] = get_args(ReflectionMode)
 PROBE_MODES = ("probes", "parallax")  # the reflection modes that read probes
-LIGHTING_MODES = ("lights", "lights+probes")
-CAPTURE_STRATEGIES = ("gs", "instanced", "multipass")  # capture/cube.py
-STRATEGIES = CAPTURE_STRATEGIES + ("auto",)  # auto: the fastest, measured per scene
-TONEMAPS = ("none", "aces", "reinhard")
-DEBUG_VIEWS = ("boxes", "weights", "coverage")
-LAYOUTS = ("faces", "cube", "latlong", "cross")
-BAKE_FORMATS = ("exr", "png")
-PRESETS = ("raw", "three", "blender")  # SPEC §4 engine presets; conventions in cubemap/presets.py
-BAKE_TONEMAP = "none"  # SPEC §4: a bake's PNGs are sRGB radiance, no tone map unless asked
-FALLBACK_LIGHTS = ("auto", "none")
-CONFORMS = ("fit", "crop", "horizontal", "vertical")  # CameraUtil's conform policies (SPEC §2)  # SPEC §2: auto lights a stage that has no UsdLux light
-PURPOSES = ("default", "render", "proxy", "guide")  # UsdGeom purposes, in this order in options
-DEFAULT_PURPOSES = ("default", "render")  # SPEC §2: final quality
+LightingMode = Literal["lights", "lights+probes"]
+LIGHTING_MODES: tuple[str, ...] = get_args(LightingMode)
+CaptureStrategy = Literal["gs", "instanced", "multipass"]  # capture/cube.py
+CAPTURE_STRATEGIES: tuple[str, ...] = get_args(CaptureStrategy)
+Strategy = Literal[CaptureStrategy, "auto"]  # auto: the fastest, measured per scene
+STRATEGIES: tuple[str, ...] = get_args(Strategy)
+Tonemap = Literal["none", "aces", "reinhard"]
+TONEMAPS: tuple[str, ...] = get_args(Tonemap)
+DebugViewName = Literal["boxes", "weights", "coverage"]
+DEBUG_VIEWS: tuple[str, ...] = get_args(DebugViewName)
+Layout = Literal["faces", "cube", "latlong", "cross"]
+LAYOUTS: tuple[str, ...] = get_args(Layout)
+BakeFormat = Literal["exr", "png"]
+BAKE_FORMATS: tuple[str, ...] = get_args(BakeFormat)
+Preset = Literal["raw", "three", "blender"]  # SPEC §4 engine presets; conventions in cubemap/presets.py
+PRESETS: tuple[str, ...] = get_args(Preset)
+BAKE_TONEMAP: Tonemap = "none"  # SPEC §4: a bake's PNGs are sRGB radiance, no tone map unless asked
+FallbackLight = Literal["auto", "none"]  # SPEC §2: auto lights a stage that has no UsdLux light
+FALLBACK_LIGHTS: tuple[str, ...] = get_args(FallbackLight)
+Conform = Literal["fit", "crop", "horizontal", "vertical"]  # CameraUtil's conform policies (SPEC §2)
+CONFORMS: tuple[str, ...] = get_args(Conform)
+Purpose = Literal["default", "render", "proxy", "guide"]  # UsdGeom purposes, in this order in options
+PURPOSES: tuple[str, ...] = get_args(Purpose)
+DEFAULT_PURPOSES: tuple[Purpose, ...] = ("default", "render")  # SPEC §2: final quality
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
@@ -144,7 +158,8 @@ class BakeOptions:
             pos = tuple(self.position)
             if len(pos) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pos):
                 raise BadOption(f"position must be three finite numbers X,Y,Z (got {self.position!r})")
-            self.position = tuple(float(v) for v in pos)
+            x, y, z = pos
+            self.position = (float(x), float(y), float(z))
         self.time = check_time(self.time)
         if self.size is not None:
             _int_range("size", self.size, 1, max_size)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -149,7 +150,7 @@ def install_error_handlers(app: FastAPI) -> None:
         return error_response(500, "internal", "internal error; the server log has the details")
 
 
-def error_responses(*statuses: int) -> dict:
+def error_responses(*statuses: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI `responses=` entries documenting the error shape for the given statuses."""
     descriptions = {
         400: "bad option or malformed body", 401: "API key missing or wrong", 404: "no such scene, prim or bake",

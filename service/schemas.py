@@ -9,35 +9,24 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from renderer.options import (
-    BAKE_FORMATS,
     BAKE_TONEMAP,
-    CONFORMS,
-    DEBUG_VIEWS,
     DEFAULT_PURPOSES,
-    FALLBACK_LIGHTS,
-    LAYOUTS,
-    LIGHTING_MODES,
     MAX_BOUNCES,
-    PRESETS,
-    PURPOSES,
-    REFLECTION_MODES,
-    STRATEGIES,
-    TONEMAPS,
+    BakeFormat,
+    Conform,
+    DebugViewName as DebugView,
+    FallbackLight,
+    Layout,
+    LightingMode as Lighting,
+    Preset,
+    Purpose,
+    ReflectionMode as Reflections,
+    Strategy as Strategy,
+    Tonemap,
 )
 
-Reflections = Literal[REFLECTION_MODES]
-Lighting = Literal[LIGHTING_MODES]
-Strategy = Literal[STRATEGIES]
-Tonemap = Literal[TONEMAPS]
-DebugView = Literal[DEBUG_VIEWS]
-Layout = Literal[LAYOUTS]
-BakeFormat = Literal[BAKE_FORMATS]
-Preset = Literal[PRESETS]
 FrameFormat = Literal["png", "exr"]
 FaceName = Literal["px", "nx", "py", "ny", "pz", "nz"]
-FallbackLight = Literal[FALLBACK_LIGHTS]
-Conform = Literal[CONFORMS]
-Purpose = Literal[PURPOSES]
 CONFORM_HELP = "how the camera's aperture meets the image's aspect: fit shows all of it (CameraUtil's policies)"
 FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neutral environment; none: unlit"
 PURPOSES_HELP = "the UsdGeom purposes drawn (in a query string: one purposes= per purpose)"

@@ -16,7 +16,7 @@ import numpy as np
 from pxr import Usd, UsdLux
 
 from .assets import TextureCatalog, asset_attribute_path
-from .types import Light, Sky
+from .types import Light, Sky, vec3
 from .xform import axis_scales, transform_direction, transform_points
 
 LIGHT_TYPES = {"DistantLight": "distant", "SphereLight": "sphere", "RectLight": "rect", "DomeLight": "dome", "DomeLight_1": "dome"}
@@ -42,7 +42,7 @@ def camera_light(camera_world: np.ndarray) -> Light:
     irradiance 1 on a surface facing it, casting no shadow."""
     direction = transform_direction(camera_world, (0.0, 0.0, -1.0))
     return Light(path="<camera light>", type="distant", radiance=(1.0, 1.0, 1.0),
-                 direction=tuple(float(c) for c in direction), angle=0.0, shadow=False)
+                 direction=vec3(direction), angle=0.0, shadow=False)
 
 
 def _radiance(light: UsdLux.LightAPI, time) -> np.ndarray:
@@ -83,6 +83,7 @@ def dome_texture(prim: Usd.Prim, time, textures: TextureCatalog) -> str | None:
 def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: TextureCatalog) -> Light | Sky:
     """A supported light (see light_type) with `world` its local -> render-world matrix."""
     kind = light_type(prim)
+    assert kind is not None, "read_light is only called for a supported light"
     api = UsdLux.LightAPI(prim)
     radiance = _radiance(api, time)
     normalize = bool(api.GetNormalizeAttr().Get(time))
@@ -94,7 +95,7 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
             rotation = rotation @ _POLE_Y_TO_Z
         return Sky(
             path=path,
-            radiance=tuple(float(c) for c in radiance),
+            radiance=vec3(radiance),
             texture_file=dome_texture(prim, time, textures),
             diffuse=_multiplier(api, "diffuse", time),
             world_to_local=rotation.T.astype(np.float32),
@@ -104,8 +105,8 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
         path=path,
         type=kind,
         radiance=(0.0, 0.0, 0.0),
-        position=tuple(float(c) for c in transform_points(world, np.zeros((1, 3)))[0]),
-        direction=tuple(float(c) for c in transform_direction(world, (0.0, 0.0, -1.0))),
+        position=vec3(transform_points(world, np.zeros((1, 3)))[0]),
+        direction=vec3(transform_direction(world, (0.0, 0.0, -1.0))),
         world=world.astype(np.float32),
         diffuse=_multiplier(api, "diffuse", time),
         specular=_multiplier(api, "specular", time),
@@ -125,5 +126,5 @@ def read_light(prim: Usd.Prim, world: np.ndarray, time, up_axis: str, textures: 
             radiance = radiance * cone_solid_angle(light.angle)  # -> irradiance
     if normalize and area > 0:
         radiance = radiance / area
-    light.radiance = tuple(float(c) for c in radiance)
+    light.radiance = vec3(radiance)
     return light

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 from pxr import Usd, UsdGeom, UsdShade
 
 from .assets import TextureCatalog, asset_attribute_path
-from .types import Material, PrimvarInput, TextureRef, Warnings
+from .types import Material, PrimvarInput, TextureRef, Warnings, vec3, vec4
 
 # UsdPreviewSurface input -> Material field
 PREVIEW_INPUTS = {
@@ -43,7 +44,7 @@ WRAP_MODES = ("repeat", "clamp", "mirror", "black")
 COLOR_SPACES = ("auto", "sRGB", "raw")
 
 
-def _source(shader_input: UsdShade.Input):
+def _source(shader_input: UsdShade.Input) -> tuple[UsdShade.Shader, str] | Usd.Attribute | None:
     """What produces an input's value: (shader, output name) for a connection, else the attribute
     holding the value (the input itself or a material interface input it is connected to)."""
     attrs = shader_input.GetValueProducingAttributes(shaderOutputsOnly=False)
@@ -159,7 +160,7 @@ class MaterialReader:
             if isinstance(source, tuple) and source[0].GetShaderId() in PRIMVAR_READERS:
                 primvars[name] = self._primvar_input(source[0], time)
             elif isinstance(source, tuple):
-                texture = self._texture(*source, time, path, name)
+                texture = self._texture(source[0], source[1], time, path, name)
                 if texture is not None:
                     textures[name] = texture
         return Material(path=path, textures=textures, primvars=primvars, **fields)
@@ -210,8 +211,8 @@ class MaterialReader:
             # "useMetadata" (the schema default) reads as repeat
             wrap_s=self._wrap(shader, "wrapS", time),
             wrap_t=self._wrap(shader, "wrapT", time),
-            scale=tuple(float(c) for c in _value(shader, "scale", time, (1.0, 1.0, 1.0, 1.0))),
-            bias=tuple(float(c) for c in _value(shader, "bias", time, (0.0, 0.0, 0.0, 0.0))),
+            scale=vec4(_value(shader, "scale", time, (1.0, 1.0, 1.0, 1.0))),
+            bias=vec4(_value(shader, "bias", time, (0.0, 0.0, 0.0, 0.0))),
             channel=output,
         )
 
@@ -258,7 +259,7 @@ def with_primvars(material: Material, gprim: UsdGeom.Gprim, time, per_vertex: st
     input the primvar's first value, or the reader's fallback where the gprim has no such primvar."""
     if not material.primvars:
         return material
-    values: dict[str, object] = {}
+    values: dict[str, Any] = {}
     vertex_input = None
     primvars = UsdGeom.PrimvarsAPI(gprim.GetPrim())
     for name, reader in sorted(material.primvars.items()):
@@ -283,7 +284,7 @@ def display_color_material(gprim: UsdGeom.Gprim, time, vertex_colors: bool) -> M
     if color and color.HasValue():
         values = color.ComputeFlattened(time)
         if values is not None and len(values):
-            diffuse = (1.0, 1.0, 1.0) if vertex_colors else tuple(float(c) for c in values[0])
+            diffuse = (1.0, 1.0, 1.0) if vertex_colors else vec3(values[0])
     alpha = primvars.GetPrimvar("displayOpacity")
     if alpha and alpha.HasValue() and alpha.GetInterpolation() == UsdGeom.Tokens.constant:
         values = alpha.Get(time)

@@ -128,7 +128,7 @@ def probe_info(probe: ProbeDef, world_to_stage: np.ndarray) -> dict:
     bounds of the proxy box (exact unless the probe is rotated)."""
     position = transform_points(world_to_stage, probe.position[None, :].astype(np.float64))[0]
     box_min = box_max = None
-    if probe.box_min is not None:
+    if probe.box_min is not None and probe.box_max is not None:
         to_stage = world_to_stage @ probe.world.astype(np.float64)
         lo, hi = transform_bounds(to_stage, probe.box_min, probe.box_max)
         box_min, box_max = _rounded(lo), _rounded(hi)

@@ -127,7 +127,10 @@ def capsule(bottom_radius: float, top_radius: float, height: float, axis: str, s
 def cube(size: float) -> GeometryArrays:
     """Six faces of an axis-aligned cube of edge `size`, 4 vertices each, flat normals."""
     h = size / 2
-    positions, normals, uvs, indices = [], [], [], []
+    positions: list[np.ndarray] = []
+    normals: list[np.ndarray] = []
+    uvs: list[tuple[int, int]] = []
+    indices: list[tuple[int, int, int]] = []
     for axis in range(3):
         for sign in (1.0, -1.0):
             n = np.zeros(3)

@@ -14,6 +14,18 @@ from functools import cached_property
 import numpy as np
 
 Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
+
+
+def vec3(values) -> Vec3:
+    """Three Python floats from any sequence of three numbers (a Gf vector, a numpy row)."""
+    x, y, z = values
+    return float(x), float(y), float(z)
+
+
+def vec4(values) -> Vec4:
+    x, y, z, w = values
+    return float(x), float(y), float(z), float(w)
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,11 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
                        code="bad_option")
     render = RenderOptions(reflections=body.reflections, lighting=body.lighting, bounces=body.bounces,
                            fallback_light=body.fallback_light, conform=body.conform, purposes=tuple(body.purposes))
-    options = BakeOptions(probe=body.probe, position=tuple(body.position) if body.position is not None else None,
+    position = None
+    if body.position is not None:
+        x, y, z = body.position  # the schema takes exactly three
+        position = (x, y, z)
+    options = BakeOptions(probe=body.probe, position=position,
                           time=body.time, size=body.size, layout=body.layout, format=body.format, mips=body.mips,
                           strategy=body.strategy, float32=body.float32, preset=body.preset, exposure=body.exposure,
                           tonemap=body.tonemap, render=render)
@@ -104,6 +108,9 @@ class _Chunks:
         return len(data)
 
     def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
         pass
 
     def take(self) -> bytes:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import json
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
 
@@ -20,7 +20,7 @@ from ..settings import Settings
 router = APIRouter(tags=["frames"])
 
 MEDIA_TYPES = {"png": "image/png", "exr": "image/x-exr"}
-IMAGE_RESPONSE = {
+IMAGE_RESPONSE: dict[int | str, dict[str, Any]] = {
     200: {"content": {"image/png": {}, "image/x-exr": {}},
           "description": "the frame: PNG (tone-mapped 8-bit sRGB) or EXR (linear half RGBA); "
                          "`Server-Timing` has queue, each render phase, encode, worker and total (ms); "

@@ -30,8 +30,9 @@ async def scene_entries(services: Services, refs: list[SceneRef], request_id: st
         by_id = {ref.id: ref for ref in missing}
         for answer in result.value["scenes"]:
             if "info" in answer:
-                infos[answer["key"]] = public_info(answer["info"], by_id[answer["key"]].asset_root)
-                services.catalog.remember_info(by_id[answer["key"]], infos[answer["key"]])
+                info = public_info(answer["info"], by_id[answer["key"]].asset_root)
+                infos[answer["key"]] = info
+                services.catalog.remember_info(by_id[answer["key"]], info)
             else:
                 errors[answer["key"]] = answer["error"]
     return [SceneEntry(id=ref.id, source=ref.source, **(infos[ref.id] or {}),
