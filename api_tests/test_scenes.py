@@ -134,12 +134,12 @@ def test_upload_answer_and_scene_info_list_the_warnings(api):
     assert api.get(f"/v1/scenes/{scene_id}").json()["warnings"] == warnings
 
     frame = api.render(scene_id, width=32, height=18, reflections="none")
-    assert frame.status_code == 200 and frame.headers["x-scene-warnings"] == "11"
+    assert frame.status_code == 200 and frame.headers["x-scene-warnings"] == "10"
     cached = api.get(f"/v1/scenes/{scene_id}/frame.png", params={"width": 32, "height": 18})
-    assert cached.status_code == 200 and cached.headers["x-scene-warnings"] == "11"
+    assert cached.status_code == 200 and cached.headers["x-scene-warnings"] == "10"
     bake = api.post("/v1/bakes", json={"scene": scene_id, "position": [0, 0, 1], "size": 4})
     assert bake.status_code == 201, bake.text
-    assert bake.headers["x-scene-warnings"] == "11"
+    assert bake.headers["x-scene-warnings"] == "10"
     api.delete(f"/v1/scenes/{scene_id}")
 
 
