@@ -31,6 +31,9 @@ needs_chromium = pytest.mark.skipif(not CHROMIUM.exists(), reason="headless Chro
                                     "(/usr/bin/chromium; `make system-deps` installs Debian's chromium)")
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                   "--disable-sync", "--no-first-run"]
+# WebGL2 on the CPU (SwiftShader through ANGLE), for pages that render with three.js.
+WEBGL_CHROMIUM_FLAGS = [flag for flag in CHROMIUM_FLAGS if flag != "--disable-gpu"] + [
+    "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"]
 
 
 def free_port() -> int:
@@ -59,7 +62,7 @@ class LocalServer:
     def log_path(self) -> Path:
         return self.folder / "server.log"
 
-    def start(self) -> "LocalServer":
+    def start(self) -> LocalServer:
         env = dict(os.environ, EGL_PLATFORM=os.environ.get("EGL_PLATFORM", "surfaceless"))
         env.update({"PROBE_DATA_DIR": str(self.folder / "data"), "PROBE_LOG_LEVEL": "info"})
         env.update({f"PROBE_{name.upper()}": str(value) for name, value in self.settings.items()})

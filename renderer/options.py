@@ -4,22 +4,38 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import Literal, get_args
 
 from .errors import BadOption, TooLarge
 
-REFLECTION_MODES = ("none", "sky", "probes", "parallax")
+# Each choice is a Literal type (the service's request schemas use it) and the tuple of its values.
+ReflectionMode = Literal["none", "sky", "probes", "parallax"]
+REFLECTION_MODES: tuple[str, ...] = get_args(ReflectionMode)
 PROBE_MODES = ("probes", "parallax")  # the reflection modes that read probes
-LIGHTING_MODES = ("lights", "lights+probes")
-CAPTURE_STRATEGIES = ("gs", "instanced", "multipass")  # capture/cube.py
-STRATEGIES = CAPTURE_STRATEGIES + ("auto",)  # auto: the fastest, measured per scene
-TONEMAPS = ("none", "aces", "reinhard")
-DEBUG_VIEWS = ("boxes", "weights", "coverage")
-LAYOUTS = ("faces", "cube", "latlong", "cross")
-BAKE_FORMATS = ("exr", "png")
-FALLBACK_LIGHTS = ("auto", "none")
-CONFORMS = ("fit", "crop", "horizontal", "vertical")  # CameraUtil's conform policies (SPEC §2)  # SPEC §2: auto lights a stage that has no UsdLux light
-PURPOSES = ("default", "render", "proxy", "guide")  # UsdGeom purposes, in this order in options
-DEFAULT_PURPOSES = ("default", "render")  # SPEC §2: final quality
+LightingMode = Literal["lights", "lights+probes"]
+LIGHTING_MODES: tuple[str, ...] = get_args(LightingMode)
+CaptureStrategy = Literal["gs", "instanced", "multipass"]  # capture/cube.py
+CAPTURE_STRATEGIES: tuple[str, ...] = get_args(CaptureStrategy)
+Strategy = Literal[CaptureStrategy, "auto"]  # auto: the fastest, measured per scene
+STRATEGIES: tuple[str, ...] = get_args(Strategy)
+Tonemap = Literal["none", "aces", "reinhard"]
+TONEMAPS: tuple[str, ...] = get_args(Tonemap)
+DebugViewName = Literal["boxes", "weights", "coverage"]
+DEBUG_VIEWS: tuple[str, ...] = get_args(DebugViewName)
+Layout = Literal["faces", "cube", "latlong", "cross"]
+LAYOUTS: tuple[str, ...] = get_args(Layout)
+BakeFormat = Literal["exr", "png"]
+BAKE_FORMATS: tuple[str, ...] = get_args(BakeFormat)
+Preset = Literal["raw", "three", "blender"]  # SPEC §4 engine presets; conventions in cubemap/presets.py
+PRESETS: tuple[str, ...] = get_args(Preset)
+BAKE_TONEMAP: Tonemap = "none"  # SPEC §4: a bake's PNGs are sRGB radiance, no tone map unless asked
+FallbackLight = Literal["auto", "none"]  # SPEC §2: auto lights a stage that has no UsdLux light
+FALLBACK_LIGHTS: tuple[str, ...] = get_args(FallbackLight)
+Conform = Literal["fit", "crop", "horizontal", "vertical"]  # CameraUtil's conform policies (SPEC §2)
+CONFORMS: tuple[str, ...] = get_args(Conform)
+Purpose = Literal["default", "render", "proxy", "guide"]  # UsdGeom purposes, in this order in options
+PURPOSES: tuple[str, ...] = get_args(Purpose)
+DEFAULT_PURPOSES: tuple[Purpose, ...] = ("default", "render")  # SPEC §2: final quality
 
 MAX_IMAGE_SIDE = 16384  # hard ceiling; the service configures a lower one
 MAX_BOUNCES = 4
@@ -53,6 +69,15 @@ def check_purposes(value) -> tuple[str, ...]:
     return tuple(p for p in PURPOSES if p in value)
 
 
+def check_exposure(value) -> float:
+    """An exposure in EV: a finite number within +-MAX_EXPOSURE_EV."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise BadOption(f"exposure must be a finite number (got {value!r})")
+    if abs(value) > MAX_EXPOSURE_EV:
+        raise BadOption(f"exposure must be between {-MAX_EXPOSURE_EV} and {MAX_EXPOSURE_EV} EV (got {value:g})")
+    return float(value)
+
+
 def check_time(value) -> float | None:
     """A time code: None (the stage's start) or a finite number."""
     if value is None:
@@ -83,7 +108,7 @@ class RenderOptions:
     conform: str = "fit"
     purposes: tuple[str, ...] = DEFAULT_PURPOSES  # the UsdGeom purposes drawn
 
-    def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> "RenderOptions":
+    def validate(self, max_side: int = MAX_IMAGE_SIDE, max_probe_size: int = 4096) -> RenderOptions:
         self.time = check_time(self.time)
         for name in ("width", "height"):
             if getattr(self, name) is not None:
@@ -95,10 +120,7 @@ class RenderOptions:
         if self.probe_size is not None:
             _int_range("probe_size", self.probe_size, 1, max_probe_size)
         _choice("strategy", self.strategy, STRATEGIES)
-        if isinstance(self.exposure, bool) or not isinstance(self.exposure, (int, float)) or not math.isfinite(self.exposure):
-            raise BadOption(f"exposure must be a finite number (got {self.exposure!r})")
-        if abs(self.exposure) > MAX_EXPOSURE_EV:
-            raise BadOption(f"exposure must be between {-MAX_EXPOSURE_EV} and {MAX_EXPOSURE_EV} EV (got {self.exposure:g})")
+        self.exposure = check_exposure(self.exposure)
         _choice("tonemap", self.tonemap, TONEMAPS)
         if self.debug is not None:
             _choice("debug", self.debug, DEBUG_VIEWS)
@@ -124,16 +146,20 @@ class BakeOptions:
     mips: bool = False
     strategy: str = "auto"
     float32: bool = False  # EXR pixel type: half by default
+    preset: str = "raw"  # engine files written beside the raw faces (cubemap/presets.py)
+    exposure: float = 0.0  # EV, PNG files only: radiance * 2^exposure before the tonemap and sRGB
+    tonemap: str = BAKE_TONEMAP  # PNG files only
     render: RenderOptions = field(default_factory=RenderOptions)  # reflections/bounces/lighting
 
-    def validate(self, max_size: int = 4096) -> "BakeOptions":
+    def validate(self, max_size: int = 4096) -> BakeOptions:
         if (self.probe is None) == (self.position is None):
             raise BadOption("give exactly one of probe or position")
         if self.position is not None:
             pos = tuple(self.position)
             if len(pos) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pos):
                 raise BadOption(f"position must be three finite numbers X,Y,Z (got {self.position!r})")
-            self.position = tuple(float(v) for v in pos)
+            x, y, z = pos
+            self.position = (float(x), float(y), float(z))
         self.time = check_time(self.time)
         if self.size is not None:
             _int_range("size", self.size, 1, max_size)
@@ -142,6 +168,9 @@ class BakeOptions:
         if self.format == "png" and self.layout in ("cube", "latlong"):
             raise BadOption(f"layout {self.layout} is EXR only")
         _choice("strategy", self.strategy, STRATEGIES)
+        _choice("preset", self.preset, PRESETS)
+        self.exposure = check_exposure(self.exposure)
+        _choice("tonemap", self.tonemap, TONEMAPS)
         self.render.time = self.time
         self.render.strategy = self.strategy
         self.render.validate()

@@ -95,7 +95,7 @@ def test_preview_surface_inputs_and_texture_refs(tmp_path):
     scene = open_scene(write(tmp_path, TEXTURED), asset_root=str(tmp_path))
     frame = scene.evaluate(0)
     material = frame.items[0].material
-    assert material.path == "/Mat" and not material.from_display_color
+    assert material.path == "/Mat" and material.vertex_input is None
     assert material.emissive == (1, 2, 3) and material.opacity == 0.5
     assert material.roughness == pytest.approx(0.3)  # through the material's interface input
     assert material.ior == pytest.approx(1.33) and material.use_specular_workflow
@@ -107,7 +107,7 @@ def test_preview_surface_inputs_and_texture_refs(tmp_path):
     assert set(material.textures) == {"diffuseColor", "metallic"}
     # the primvar reader's varname picks primvars:uv as the mesh's texture coordinates
     assert frame.geometries["/M"].uvs.tolist() == [[0, 0], [3, 0], [3, 3], [0, 3]]
-    assert scene.problems == [] and [w.line for w in scene.warnings] == ["/Mat/Tex: texture-wrap: wrapT mirror drawn as repeat"]
+    assert scene.problems == [] and scene.warnings == []
 
 
 def test_texture_defaults(tmp_path):
@@ -122,7 +122,7 @@ def test_texture_defaults(tmp_path):
 def test_texture_over_the_size_limit_is_refused(tmp_path):
     texture = write_image(tmp_path / "tex" / "albedo.png", 8, 4)
     path = write(tmp_path, TEXTURED)
-    assert [w.feature for w in open_scene(path, max_texture_size=8).warnings] == ["texture-wrap"]
+    assert open_scene(path, max_texture_size=8).warnings == []
     with pytest.raises(InvalidScene) as caught:
         open_scene(path, max_texture_size=4)
     assert caught.value.message == f"texture {texture} is 8x4, over the limit of 4 texels a side"
@@ -335,7 +335,7 @@ def test_texture_inside_a_usdz_package_is_copied_out(tmp_path):
     image = oiio.ImageInput.open(texture.file)
     assert (image.spec().width, image.spec().height) == (8, 4)
     image.close()
-    assert scene.problems == [] and [w.line for w in scene.warnings] == ["/Mat/Tex: texture-wrap: wrapT mirror drawn as repeat"]
+    assert scene.problems == [] and scene.warnings == []
     with pytest.raises(InvalidScene, match=r"pkg\.usdz\[tex/albedo\.png\] is 8x4"):
         open_scene(str(tmp_path / "pkg.usdz"), max_texture_size=4)
 
@@ -362,3 +362,18 @@ def test_animated_material_inputs_are_read_at_the_time(tmp_path):
     assert scene.evaluate(4).items[0].material.emissive == pytest.approx((4, 0, 0))
     static = open_scene(write(tmp_path, TEXTURED, name="static.usda"))
     assert static.evaluate(0).items[0].material is static.evaluate(4).items[0].material
+
+
+def test_texture_with_partial_alpha_keeps_its_rgb(tmp_path):
+    from renderer.gpu_scene import load_texture_pixels
+
+    path = str(tmp_path / "decal.png")
+    rgba = np.zeros((2, 2, 4), np.float32)
+    rgba[..., 0], rgba[..., 3] = 1.0, np.array([[1.0, 0.5], [0.2, 0.0]])
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(2, 2, 4, "uint8"))
+    out.write_image(rgba)
+    out.close()
+    pixels = load_texture_pixels(path, "raw")
+    assert np.allclose(pixels[..., 0], 1.0)  # unassociated: red stays red where alpha < 1 (even at 0)
+    assert np.allclose(pixels[..., 3], np.round(rgba[..., 3] * 255) / 255)

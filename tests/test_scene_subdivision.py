@@ -56,7 +56,7 @@ def test_a_refined_cube_approaches_its_limit_surface(tmp_path):
     limit = quad_limit(CUBE_POINTS, np.full(6, 4), CUBE_FACES.ravel(), 7)
     steps = refine(np.full(6, 4), CUBE_FACES.ravel(), 8, "catmullClark", REFINE_LEVEL + 1)
     points = CUBE_POINTS
-    for level, step in enumerate(steps, 1):
+    for step in steps:
         points = step.refine_points(points)
         # the corner's limit is the same from every level (the limit rule and the refinement agree)
         np.testing.assert_allclose(quad_limit(points, step.counts, step.indices, 7), limit, atol=1e-12)

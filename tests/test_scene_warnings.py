@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from pxr import Gf, UsdGeom
+from pxr import Gf
 
 from renderer.errors import BadOption
 from renderer.options import RenderOptions
@@ -20,7 +20,6 @@ EXPECTED = {
     ("/World/Disk", "light"),
     ("/World/Subdivided", "subdivision"),
     ("/World/Skinned", "skinning"),
-    ("/World/Parts", "geom-subset"),
     ("/World/Looks/Bumpy/Surface", "shader-input"),
     ("/World/Looks/Mtlx", "shader"),
     ("/World/Hair", "prim-type"),

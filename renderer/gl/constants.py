@@ -37,7 +37,7 @@ class ReflectionMode(IntEnum):
     PARALLAX = 3
 
     @classmethod
-    def of(cls, name: str) -> "ReflectionMode":
+    def of(cls, name: str) -> ReflectionMode:
         return cls[name.upper()]
 
 
@@ -48,7 +48,7 @@ class LightingMode(IntEnum):
     LIGHTS_PROBES = 1  # "lights+probes": diffuse from the probes' SH9 as well
 
     @classmethod
-    def of(cls, name: str) -> "LightingMode":
+    def of(cls, name: str) -> LightingMode:
         return cls[name.upper().replace("+", "_")]
 
 
@@ -60,7 +60,7 @@ class DebugView(IntEnum):
     COVERAGE = 2  # the weighted coverage the reflection sees
 
     @classmethod
-    def of(cls, name: str | None) -> "DebugView":
+    def of(cls, name: str | None) -> DebugView:
         return cls[name.upper()] if name is not None and name.upper() in cls.__members__ else cls.NONE
 
 
@@ -72,6 +72,15 @@ class TextureChannel(IntEnum):
     G = 2
     B = 3
     A = 4
+
+
+class TextureWrap(IntEnum):
+    """A UsdUVTexture wrap mode (scene/materials.py WRAP_MODES), applied to st in the shader."""
+
+    REPEAT = 0
+    CLAMP = 1
+    MIRROR = 2
+    BLACK = 3
 
 
 class TextureUnit(IntEnum):
@@ -88,7 +97,7 @@ class TextureUnit(IntEnum):
 # every enum's members are GLSL names (the options' strings, spelled as identifiers)
 GLSL_ENUMS = {"CAPTURE_TARGET": CaptureTarget, "REFLECTION": ReflectionMode, "LIGHTING": LightingMode,
               "DEBUG_VIEW": DebugView, "CHANNEL": TextureChannel,
-              "UNIT": TextureUnit}
+              "WRAP": TextureWrap, "UNIT": TextureUnit}
 
 
 def shader_defines() -> dict[str, int]:

@@ -32,7 +32,11 @@ class Stencil:
         return out
 
 
-def _stencil(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], count: int) -> Stencil:
+# (rows, columns, weights) of one rule, each an index array or a scalar that broadcasts against them
+StencilPart = tuple[np.ndarray | int, np.ndarray | int, np.ndarray | float]
+
+
+def _stencil(parts: list[StencilPart], count: int) -> Stencil:
     rows, cols, weights = (np.concatenate([np.broadcast_to(p[i], np.broadcast(*p).shape) for p in parts]) for i in range(3))
     return Stencil(rows.astype(np.int64), cols.astype(np.int64), weights.astype(np.float64), count)
 
@@ -87,14 +91,14 @@ def _step(counts: np.ndarray, indices: np.ndarray, point_count: int, scheme: str
     e0 = point_count + f0  # edge points after them
 
     # face points (Catmull-Clark): centroids, 1/n each
-    no_faces = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    no_faces: StencilPart = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     faces = _stencil([no_faces if loop else (corner_face, indices, 1.0 / counts[corner_face])], f0)
 
     # edge points: boundary midpoints; interior (v0 + v1 + fp0 + fp1)/4 (CC), 3/8 (v0 + v1) + 1/8 opposite (Loop)
     inner = ~boundary_edge[corner_edge]  # corners whose edge is interior, one per adjacent face
     rows = e0 + np.arange(edge_count)
     end_weight = np.where(boundary_edge, 0.5, 0.375 if loop else 0.25)
-    parts = [(rows, edges[:, 0], end_weight), (rows, edges[:, 1], end_weight)]
+    parts: list[StencilPart] = [(rows, edges[:, 0], end_weight), (rows, edges[:, 1], end_weight)]
     if loop:
         parts.append((e0 + corner_edge[inner], indices[prv[inner]], 0.125))
     else:
@@ -138,7 +142,7 @@ def _step(counts: np.ndarray, indices: np.ndarray, point_count: int, scheme: str
     half = 0.5 * np.ones(corner_count)
     if loop:
         new = np.concatenate([np.stack([v, e, ep], axis=1).ravel(), e.reshape(-1, 3).ravel()])
-        corner_parts = [(3 * c, c, 1.0), (3 * c + 1, c, half), (3 * c + 1, nxt, half), (3 * c + 2, prv, half),
+        corner_parts: list[StencilPart] = [(3 * c, c, 1.0), (3 * c + 1, c, half), (3 * c + 1, nxt, half), (3 * c + 2, prv, half),
                         (3 * c + 2, c, half), (3 * corner_count + c, c, half), (3 * corner_count + c, nxt, half)]
         parent = np.concatenate([corner_face, np.arange(face_count)])
         return Step(np.full(parent.size, 3), new, parent, faces, points,

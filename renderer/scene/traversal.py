@@ -30,6 +30,15 @@ TRAVERSAL = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 
 
 @dataclass
+class SubsetSource:
+    """A GeomSubset of family materialBind (its bound material is the mesh's where it has none)."""
+
+    subset: UsdGeom.Subset  # in the prototype for an instance proxy: its indices are read from there
+    path: str  # the subset prim as drawn (under the instance proxy)
+    material: UsdShade.Material | None
+
+
+@dataclass
 class GprimSource:
     prim: Usd.Prim  # the prim drawn (an instance proxy inside a native instance)
     source: Usd.Prim  # whose attributes build the geometry: the prototype's prim for an instance proxy
@@ -38,14 +47,16 @@ class GprimSource:
     animated: bool  # geometry attributes carry time samples
     material: UsdShade.Material | None
     uv_primvar: str
+    color_primvar: str  # carried per vertex (MaterialReader.vertex_primvar)
     purpose: str  # computed: default | render | proxy | guide
     skin: Skin | None = None  # a UsdSkel skinned mesh: its points are skinned at each time
+    subsets: list[SubsetSource] = field(default_factory=list)  # meshes: faces drawn with another material
 
 
 @dataclass
 class InstancerSource:
     instancer: UsdGeom.PointInstancer
-    prototypes: list[tuple[Usd.Prim, "Subtree"] | None]  # per protoIndex: root and contents (None: missing)
+    prototypes: list[tuple[Usd.Prim, Subtree] | None]  # per protoIndex: root and contents (None: missing)
     purpose: str
 
 
@@ -144,9 +155,17 @@ class StageScanner:
             animated=skin is not None or geometry_animated(source),
             material=material,
             uv_primvar=self.materials.uv_primvar(material),
+            color_primvar=self.materials.vertex_primvar(material),
             purpose=purpose(prim),
             skin=skin,
+            subsets=self._subsets(prim, source) if is_mesh else [],
         )
+
+    def _subsets(self, prim: Usd.Prim, source: Usd.Prim) -> list[SubsetSource]:
+        """The mesh's materialBind GeomSubsets, each with its bound material, in authored order."""
+        return [SubsetSource(subset=subset, path=str(prim.GetPath().AppendChild(subset.GetPrim().GetName())),
+                             material=self.materials.bound_material(subset.GetPrim()))
+                for subset in UsdShade.MaterialBindingAPI(source).GetMaterialBindSubsets()]
 
     def _check_display_opacity(self, prim: Usd.Prim) -> None:
         """Without a material only a constant displayOpacity is drawn (materials.display_color_material)."""
@@ -157,8 +176,8 @@ class StageScanner:
 
     def _check_mesh(self, prim: Usd.Prim, source: Usd.Prim) -> Skin | None:
         """Warnings for what a mesh authors and the renderer does not do: subdivision (a bilinear
-        scheme: the cage is drawn; creases and corners: drawn smooth), a skeleton binding UsdSkel cannot skin, GeomSubset
-        material bindings. Returns the mesh's skinning, if any."""
+        scheme: the cage is drawn; creases and corners: drawn smooth), a skeleton binding UsdSkel
+        cannot skin. Returns the mesh's skinning, if any."""
         mesh = UsdGeom.Mesh(source)
         scheme = mesh.GetSubdivisionSchemeAttr()
         if scheme.HasAuthoredValue() and scheme.Get() not in (UsdGeom.Tokens.none,) + REFINED_SCHEMES:
@@ -169,12 +188,6 @@ class StageScanner:
         skin = self.skins.find(prim)
         if skin is None and source.HasAPI(UsdSkel.BindingAPI) and UsdSkel.BindingAPI(source).GetInheritedSkeleton():
             self.warnings.add(prim.GetPath(), "skinning", "no SkelRoot or joint influences; the authored points are drawn")
-        subsets = [s for s in UsdShade.MaterialBindingAPI(source).GetMaterialBindSubsets()
-                   if not UsdShade.MaterialBindingAPI(s.GetPrim()).GetDirectBinding().GetMaterialPath().isEmpty]
-        if subsets:
-            names = ", ".join(s.GetPrim().GetName() for s in subsets)
-            self.warnings.add(prim.GetPath(), "geom-subset",
-                              f"material bindings of GeomSubsets {names} are ignored; the mesh's own material is drawn")
         return skin
 
     def _instancer(self, instancer: UsdGeom.PointInstancer, instancers_above: tuple[str, ...]) -> InstancerSource | None:
@@ -182,7 +195,7 @@ class StageScanner:
         if path in instancers_above:
             self.warnings.add(path, "instancing", "PointInstancer instances itself through its prototypes; the inner one is skipped")
             return None
-        prototypes = []
+        prototypes: list[tuple[Usd.Prim, Subtree] | None] = []
         for target in instancer.GetPrototypesRel().GetForwardedTargets():
             root = instancer.GetPrim().GetStage().GetPrimAtPath(target)
             if not root or not root.IsActive():

@@ -14,8 +14,20 @@ from collections import OrderedDict
 import moderngl
 import numpy as np
 
-from ..gl.constants import (MAX_DRAW_PROBES, MAX_LIGHTS, MAX_POINT_SHADOWS, SH_COEFFICIENTS, TEXTURE_SLOTS,
-                            CaptureTarget, DebugView, LightingMode, ReflectionMode, TextureChannel, TextureUnit)
+from ..gl.constants import (
+    MAX_DRAW_PROBES,
+    MAX_LIGHTS,
+    MAX_POINT_SHADOWS,
+    SH_COEFFICIENTS,
+    TEXTURE_SLOTS,
+    CaptureTarget,
+    DebugView,
+    LightingMode,
+    ReflectionMode,
+    TextureChannel,
+    TextureUnit,
+    TextureWrap,
+)
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, set_sampler_units, set_uniform, set_uniform_array
 from ..options import PROBE_MODES
@@ -156,17 +168,18 @@ def bind_environment(program: moderngl.Program, env: Environment, packed: Packed
     """Lights (`packed` from env.packed_lights()), sky, shadow and eye: the uniforms that stay
     fixed for a whole pass."""
     lights = packed.lights
-    set_uniform_array(program, "u_lightPos", [tuple(l.position) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
-    set_uniform_array(program, "u_lightDir", [tuple(l.direction) for l in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
-    set_uniform_array(program, "u_lightRadiance", [tuple(l.radiance) for l in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
-    set_uniform_array(program, "u_lightSize", [(l.radius if l.type == "sphere" else l.width, l.height, 0.0) for l in lights],
+    set_uniform_array(program, "u_lightPos", [tuple(light.position) for light in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightDir", [tuple(light.direction) for light in lights], MAX_LIGHTS, (0.0, -1.0, 0.0))
+    set_uniform_array(program, "u_lightRadiance", [tuple(light.radiance) for light in lights], MAX_LIGHTS, (0.0, 0.0, 0.0))
+    set_uniform_array(program, "u_lightSize", [(light.radius if light.type == "sphere" else light.width, light.height, 0.0) for light in lights],
                MAX_LIGHTS, (0.0, 0.0, 0.0))
-    set_uniform_array(program, "u_lightResponse", [(l.diffuse, l.specular) for l in lights], MAX_LIGHTS, (1.0, 1.0))
+    set_uniform_array(program, "u_lightResponse", [(light.diffuse, light.specular) for light in lights], MAX_LIGHTS, (1.0, 1.0))
     env.dummy.brdf_lut.use(TextureUnit.BRDF_LUT)
     env.sky_cube.use(TextureUnit.SKY)
     set_uniform(program, "u_skyLevels", float(env.sky_levels))
     set_uniform_array(program, "u_skySH", [tuple(c) for c in env.sky_sh], SH_COEFFICIENTS, (0.0, 0.0, 0.0))
     if packed.shadow_index is not None:
+        assert env.shadow is not None  # packed_lights() gives a shadow index only with a shadow
         env.shadow.texture.use(TextureUnit.SHADOW)
         set_uniform(program, "u_shadowViewProj", gl_matrix(env.shadow.view_projection))
         set_uniform(program, "u_shadowTexelWorld", env.shadow.texel_world)
@@ -188,7 +201,8 @@ def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool
     set_uniform(program, "u_model", item.gl_world)
     set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
     bind_material(program, item.material, textures, dummy)
-    set_uniform(program, "u_useVertexColor", bool(item.material.from_display_color and has_vertex_colors))
+    vertex_input = item.material.vertex_input if has_vertex_colors else None
+    set_uniform(program, "u_vertexInput", TEXTURE_SLOTS.index(vertex_input) if vertex_input in TEXTURE_SLOTS else -1)
     set_uniform(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
     set_uniform(program, "u_probeSpecular", item.reflective)
     bind_probes(program, probes, dummy)
@@ -200,12 +214,13 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     set_uniform(program, "u_metallic", float(material.metallic))
     set_uniform(program, "u_roughness", float(material.roughness))
     set_uniform(program, "u_opacity", float(material.opacity))
+    set_uniform(program, "u_opacityThreshold", float(material.opacity_threshold))
     set_uniform(program, "u_ior", float(material.ior))
     set_uniform(program, "u_specularColor", tuple(material.specular_color))
     set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
     if not material.textures:  # its variant reads no texture slot
         return
-    scales, biases, channels = [], [], []
+    scales, biases, channels, wraps = [], [], [], []
     for slot, name in enumerate(TEXTURE_SLOTS):
         ref = material.textures.get(name)
         texture = textures(ref) if ref is not None else None
@@ -213,9 +228,11 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
         scales.append(tuple(ref.scale) if ref else (1.0, 1.0, 1.0, 1.0))
         biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
         channels.append(int(TextureChannel[ref.channel.upper()] if ref else TextureChannel.RGB))
+        wraps.append((int(TextureWrap[ref.wrap_s.upper()]), int(TextureWrap[ref.wrap_t.upper()])) if ref else (0, 0))
     set_uniform_array(program, "u_texScale", scales, len(TEXTURE_SLOTS), (1.0, 1.0, 1.0, 1.0))
     set_uniform_array(program, "u_texBias", biases, len(TEXTURE_SLOTS), (0.0, 0.0, 0.0, 0.0))
     set_uniform_array(program, "u_texChannel", channels, len(TEXTURE_SLOTS), 0)
+    set_uniform_array(program, "u_texWrap", wraps, len(TEXTURE_SLOTS), (0, 0))
 
 
 def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:

@@ -22,7 +22,8 @@ router = APIRouter(tags=["bakes"])
 
 BakeId = Annotated[str, PathParam(pattern=BAKE_ID_PATTERN, description="32 hex digits",
                                   examples=["0123456789abcdef0123456789abcdef"])]
-FILE_TYPES = {".exr": "image/x-exr", ".png": "image/png", ".json": "application/json"}
+FILE_TYPES = {".exr": "image/x-exr", ".png": "image/png", ".hdr": "image/vnd.radiance", ".json": "application/json",
+              ".txt": "text/plain; charset=utf-8"}
 ZIP_CHUNK = 1024 * 1024
 
 
@@ -34,9 +35,14 @@ def bake_options(body: BakeRequest, settings) -> BakeOptions:
                        code="bad_option")
     render = RenderOptions(reflections=body.reflections, lighting=body.lighting, bounces=body.bounces,
                            fallback_light=body.fallback_light, conform=body.conform, purposes=tuple(body.purposes))
-    options = BakeOptions(probe=body.probe, position=tuple(body.position) if body.position is not None else None,
+    position = None
+    if body.position is not None:
+        x, y, z = body.position  # the schema takes exactly three
+        position = (x, y, z)
+    options = BakeOptions(probe=body.probe, position=position,
                           time=body.time, size=body.size, layout=body.layout, format=body.format, mips=body.mips,
-                          strategy=body.strategy, float32=body.float32, render=render)
+                          strategy=body.strategy, float32=body.float32, preset=body.preset, exposure=body.exposure,
+                          tonemap=body.tonemap, render=render)
     return options.validate(max_size=settings.max_probe_size)
 
 
@@ -102,6 +108,9 @@ class _Chunks:
         return len(data)
 
     def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
         pass
 
     def take(self) -> bytes:
