@@ -29,24 +29,40 @@ def inside(path: str, root: str) -> bool:
 
 def confine(path: str, root: str | None, what: str) -> None:
     if root is not None and not inside(path, root):
-        raise InvalidScene(f"{what} {path} is outside the scene folder {os.path.realpath(root)}",
-                           problems=[f"{path}: outside the scene folder"])
+        raise InvalidScene(f"{what} {path} is outside the scene folder", problems=[f"{path}: outside the scene folder"])
 
 
-def asset_paths(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> list[str]:
-    """Absolute paths of an asset or asset[] attribute's value: USD's resolved path, or, for a file
-    that does not exist, the authored path anchored to the layer that authored it."""
+def anchored(layer: Sdf.Layer, written: str) -> str:
+    """The absolute path of an asset path as written in `layer`. USD leaves a bare name it cannot
+    find ("tex.png") as it is; it is then the one beside the layer, never one in the working directory."""
+    path = layer.ComputeAbsolutePath(written)
+    if os.path.isabs(outer_file(path)):
+        return path
+    return os.path.join(os.path.dirname(outer_file(layer.realPath or layer.identifier)), path)
+
+
+def authored_assets(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> list[tuple[str, str, str]]:
+    """(absolute path, path as written, identifier of the layer that wrote it) of each path in an asset
+    or asset[] attribute's value: USD's resolved path, or, for a file that does not exist, the authored
+    path anchored to the layer that authored it."""
     value = attr.Get(time)
     assets = [value] if isinstance(value, Sdf.AssetPath) else list(value or [])
     stack = attr.GetPropertyStack(time)
-    paths = []
+    layer = stack[0].layer if stack else None
+    found = []
     for asset in assets:
+        source = layer.identifier if layer is not None else ""
         if asset.resolvedPath:
-            paths.append(asset.resolvedPath)
+            found.append((asset.resolvedPath, asset.path, source))
         elif asset.path:
-            anchored = stack and not os.path.isabs(asset.path)
-            paths.append(stack[0].layer.ComputeAbsolutePath(asset.path) if anchored else asset.path)
-    return paths
+            absolute = anchored(layer, asset.path) if layer is not None and not os.path.isabs(asset.path) else asset.path
+            found.append((absolute, asset.path, source))
+    return found
+
+
+def asset_paths(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> list[str]:
+    """Absolute paths of an asset or asset[] attribute's value (see authored_assets)."""
+    return [path for path, _, _ in authored_assets(attr, time)]
 
 
 def asset_attribute_path(attr: Usd.Attribute, time=Usd.TimeCode.Default()) -> str | None:

@@ -16,7 +16,7 @@ from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdUtils
 
 from ..errors import InvalidScene, NotFound
 from ..options import DEFAULT_PURPOSES, check_time
-from .assets import TextureCatalog, asset_paths, confine
+from .assets import TextureCatalog, anchored, authored_assets, confine, inside, outer_file
 from .frame import FrameBuilder, GeometryStore
 from .lights import dome_texture, is_light, light_type
 from .materials import MaterialReader
@@ -104,6 +104,7 @@ class StageScene:
         self.problems: list[str] = ProblemList()
         self.warnings = Warnings()  # SPEC §2: what the loader skipped or approximated, growing as times are evaluated
         self.asset_root = asset_root
+        self.missing_assets: list[str] = []  # "layer L: path not found", when confined to asset_root
         self.max_triangles = max_triangles
         if not os.path.isfile(self.path):
             raise NotFound(f"scene file {path} not found")
@@ -175,24 +176,38 @@ class StageScene:
     def _check_confined(self) -> None:
         """Every layer the stage composed (sublayers, references, payloads, clips), every layer one
         of them names whether or not it could be opened, and every asset path authored on any prim
-        must lie inside asset_root."""
-        if self.asset_root is None:
+        must lie inside asset_root. Those that name no file are kept in missing_assets."""
+        root = self.asset_root
+        if root is None:
             return
         for layer in self._stage.GetUsedLayers():
             if not layer.anonymous:
                 confine(layer.realPath or layer.identifier, self.asset_root, "layer")
                 for named in filter(None, layer.GetCompositionAssetDependencies()):
-                    confine(layer.ComputeAbsolutePath(named), self.asset_root, "layer")
+                    self._check_asset(root, anchored(layer, named), named, f"layer {layer.identifier}")
         everything = Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)
         for prim in Usd.PrimRange.Stage(self._stage, everything):
             for attr in prim.GetAttributes():
                 if attr.GetTypeName() in _ASSET_TYPES:
-                    self._confine_asset_attribute(attr)
+                    for time in [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]:
+                        for path, written, layer_name in authored_assets(attr, time):
+                            self._check_asset(root, path, written, f"asset {attr.GetPath()} in {layer_name}")
 
-    def _confine_asset_attribute(self, attr: Usd.Attribute) -> None:
-        for time in [Usd.TimeCode.Default()] + [Usd.TimeCode(t) for t in attr.GetTimeSamples()]:
-            for path in asset_paths(attr, time):
-                confine(path, self.asset_root, f"asset {attr.GetPath()}")
+    def _check_asset(self, root: str, path: str, written: str, where: str) -> None:
+        """`path` (`written` where `where` says) is inside `root`, else InvalidScene; missing_assets
+        gains it when it names no file."""
+        if not inside(path, root):
+            raise InvalidScene(f"{where}: {written} is outside the scene folder",
+                               problems=[f"{where}: {written} is outside the scene folder"])
+        missing = f"{where}: {written} not found"
+        if "<UDIM>" not in path and not os.path.isfile(outer_file(path)) and missing not in self.missing_assets:
+            self.missing_assets.append(missing)
+
+    def require_assets(self) -> None:
+        """InvalidScene when an asset path names no file (an upload must be complete)."""
+        if self.missing_assets:
+            raise InvalidScene(f"{len(self.missing_assets)} asset path(s) name no file: {self.missing_assets[0]}",
+                               problems=list(self.missing_assets))
 
     def _note_composition_errors(self) -> None:
         """A reference, payload or sublayer USD could not compose (a missing file, a cycle): a
