@@ -122,11 +122,13 @@ SKIPPED_FEATURES = {"asset", "light", "subdivision", "skinning", "shader-input",
 
 
 def test_upload_answer_and_scene_info_list_the_warnings(api):
-    content = SKIPPED.read_text().replace("\n", f"\n# upload {uuid.uuid4().hex}\n", 1).encode()
-    answer = upload(api, content)
+    text = SKIPPED.read_text().replace("\n", f"\n# upload {uuid.uuid4().hex}\n", 1)
+    missing = upload(api, text.encode())
+    assert missing.status_code == 422 and "./gone.usda not found" in missing.json()["detail"], missing.text
+    answer = upload(api, text.replace("prepend references = @./gone.usda@", "").encode())  # an upload must be complete
     assert answer.status_code == 201, answer.text
     warnings = answer.json()["warnings"]
-    assert {w["feature"] for w in warnings} == SKIPPED_FEATURES and len(warnings) == 10
+    assert {w["feature"] for w in warnings} == SKIPPED_FEATURES - {"asset"} and len(warnings) == 9
     assert {"prim": "/World/Subdivided", "feature": "subdivision", "detail": "catmullClark drawn as its cage"} in warnings
     for warning in warnings:
         assert_no_server_paths(warning["detail"])
@@ -134,12 +136,12 @@ def test_upload_answer_and_scene_info_list_the_warnings(api):
     assert api.get(f"/v1/scenes/{scene_id}").json()["warnings"] == warnings
 
     frame = api.render(scene_id, width=32, height=18, reflections="none")
-    assert frame.status_code == 200 and frame.headers["x-scene-warnings"] == "10"
+    assert frame.status_code == 200 and frame.headers["x-scene-warnings"] == "9"
     cached = api.get(f"/v1/scenes/{scene_id}/frame.png", params={"width": 32, "height": 18})
-    assert cached.status_code == 200 and cached.headers["x-scene-warnings"] == "10"
+    assert cached.status_code == 200 and cached.headers["x-scene-warnings"] == "9"
     bake = api.post("/v1/bakes", json={"scene": scene_id, "position": [0, 0, 1], "size": 4})
     assert bake.status_code == 201, bake.text
-    assert bake.headers["x-scene-warnings"] == "10"
+    assert bake.headers["x-scene-warnings"] == "9"
     api.delete(f"/v1/scenes/{scene_id}")
 
 

@@ -41,7 +41,7 @@ class SceneCatalog:
         if scene_id.startswith("u-"):
             record = self.uploads.find(scene_id)
             if record is not None:
-                return SceneRef(scene_id, "uploaded", record[0], record[0].parent)
+                return SceneRef(scene_id, "uploaded", record[0], self.uploads.root / scene_id)
         else:
             path = self.bundled().get(scene_id)
             if path is not None:
@@ -50,7 +50,8 @@ class SceneCatalog:
 
     def all(self) -> list[SceneRef]:
         refs = [SceneRef(stem, "bundled", path, self.scenes_dir) for stem, path in self.bundled().items()]
-        refs += [SceneRef(upload_id, "uploaded", path, path.parent) for upload_id, path, _ in self.uploads.list()]
+        refs += [SceneRef(upload_id, "uploaded", path, self.uploads.root / upload_id)
+                 for upload_id, path, _ in self.uploads.list()]
         return refs
 
     def version(self, ref: SceneRef) -> str:

@@ -49,7 +49,7 @@ class Settings(BaseSettings):
     max_probe_size: int = Field(1024, ge=1, le=4096, description="cubemap face size limit, frames and bakes")
     max_bounces: int = Field(MAX_BOUNCES, ge=1, le=MAX_BOUNCES)
     max_body_bytes: int = Field(1 * MiB, ge=1024, description="JSON request bodies")
-    max_upload_bytes: int = Field(64 * MiB, ge=1024, description="an uploaded USD file")
+    max_upload_bytes: int = Field(64 * MiB, ge=1024, description="an uploaded USD file or .zip archive")
     max_triangles: int = Field(5_000_000, ge=1, description="per scene, checked when a scene is opened")
     max_texture_size: int = Field(8192, ge=1, le=8192, description="texels per side")
 

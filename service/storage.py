@@ -1,7 +1,7 @@
 """What the service keeps on disk under the data folder:
 
   data/bakes/<32 hex>/        one finished bake: its files and manifest.json
-  data/uploads/u-<16 hex>/    one uploaded scene: scene.<ext> and info.json
+  data/uploads/u-<16 hex>/    one uploaded scene: info.json and scene.<ext>, or files/ (an unpacked .zip)
   data/*/.staging-*/          work in progress, never listed; renamed into place when complete
 
 A bake or upload appears only by an atomic rename of its complete folder, so nothing partial is ever
@@ -19,8 +19,10 @@ import os
 import re
 import secrets
 import shutil
+import stat
 import time
-from pathlib import Path
+import zipfile
+from pathlib import Path, PurePosixPath
 
 from .errors import ApiError
 
@@ -28,7 +30,14 @@ log = logging.getLogger("service.storage")
 
 BAKE_ID_PATTERN = r"^[0-9a-f]{32}$"
 UPLOAD_ID_PATTERN = r"^u-[0-9a-f]{16}$"
-SCENE_EXTENSIONS = (".usda", ".usdc", ".usdz")
+SCENE_EXTENSIONS = (".usda", ".usdc", ".usdz", ".usd")
+UPLOAD_EXTENSIONS = (*SCENE_EXTENSIONS, ".zip")
+UNPACKED_FOLDER = "files"
+# A .zip upload: at most this many entries, unpacked to at most this many times the upload limit in all,
+# and no entry over a MiB unpacked more than MAX_RATIO times its compressed size.
+MAX_ARCHIVE_ENTRIES = 1000
+UNPACKED_FACTOR = 8
+MAX_RATIO = 200
 FACE_NAMES = ("px", "nx", "py", "ny", "pz", "nz")
 STAGING_PREFIX = ".staging-"
 COPY_CHUNK = 1024 * 1024
@@ -219,6 +228,31 @@ class UploadStore:
             raise ApiError(400, "the uploaded file is empty", code="bad_request")
         return "u-" + digest.hexdigest()[:16], staging, target
 
+    def unpack(self, staging: Path, archive: Path, root: str | None, limit: int) -> Path:
+        """Unpack a .zip upload into staging/files and remove it; returns its root layer: `root` (a name
+        in the archive), else the one layer at the top (of the one folder everything is in, if any).
+        Refuses (400, 413; the staging folder removed) unsafe names, links and other non-files,
+        duplicates, names equal but for case, and archives too large unpacked."""
+        try:
+            with zipfile.ZipFile(archive) as opened:
+                names = _checked_members(opened, limit * UNPACKED_FACTOR)
+                root_name = _root_layer(names, root)
+                for info in opened.infolist():
+                    _extract(opened, info, staging / UNPACKED_FOLDER)
+            archive.unlink()
+        except zipfile.BadZipFile as error:
+            remove_tree(staging)
+            raise ApiError(400, f"the upload is not a readable .zip archive ({error})", code="bad_request") from None
+        except OSError as error:
+            remove_tree(staging)
+            if error.errno == errno.ENOSPC:
+                raise no_space_error(error, "the upload") from None
+            raise
+        except ApiError:
+            remove_tree(staging)
+            raise
+        return staging / UNPACKED_FOLDER / root_name
+
     def find(self, upload_id: str) -> tuple[Path, dict] | None:
         """(scene file, stored info) of a committed upload, or None."""
         if not re.match(UPLOAD_ID_PATTERN, upload_id):
@@ -228,15 +262,18 @@ class UploadStore:
             record = json.loads((folder / "info.json").read_text())
         except (OSError, ValueError):
             return None
-        scene_names = {f"scene{extension}" for extension in SCENE_EXTENSIONS}
-        if folder.is_symlink() or record.get("file") not in scene_names or not _plain_file(folder / record["file"]):
+        file = record.get("file")
+        if folder.is_symlink() or not isinstance(file, str) or not _scene_name(file):
             return None
-        return folder / record["file"], record["info"]
+        path = folder / file
+        if not _plain_file(path) or not os.path.realpath(path).startswith(os.path.realpath(folder) + os.sep):
+            return None
+        return path, record["info"]
 
     def commit(self, upload_id: str, staging: Path, scene_file: Path, info: dict) -> bool:
         """Move a validated upload into place; False when the same file was already there."""
         try:
-            write_json_atomically(staging / "info.json", {"file": scene_file.name, "info": info})
+            write_json_atomically(staging / "info.json", {"file": scene_file.relative_to(staging).as_posix(), "info": info})
             os.rename(staging, self.root / upload_id)
         except OSError as error:
             remove_tree(staging)
@@ -266,3 +303,88 @@ class UploadStore:
             raise ApiError(404, f"no uploaded scene {upload_id}") from None
         remove_tree(doomed)
         return record[0]
+
+
+def _scene_name(name: str) -> bool:
+    """A stored record's scene file: scene.<ext>, or a relative name under files/ without `..`."""
+    path = PurePosixPath(name)
+    if path.suffix.lower() not in SCENE_EXTENSIONS:
+        return False
+    if len(path.parts) == 1:
+        return path.stem == "scene"
+    return path.parts[0] == UNPACKED_FOLDER and not path.is_absolute() and ".." not in path.parts
+
+
+def _bad_archive(detail: str) -> ApiError:
+    return ApiError(400, f"the archive {detail}", code="bad_request")
+
+
+def _checked_members(archive: zipfile.ZipFile, total_limit: int) -> list[str]:
+    """The archive's file names, once every entry is known safe to unpack (see UploadStore.unpack)."""
+    entries = archive.infolist()
+    if len(entries) > MAX_ARCHIVE_ENTRIES:
+        raise ApiError(413, f"the archive has {len(entries)} entries, over the limit of {MAX_ARCHIVE_ENTRIES}")
+    seen: dict[str, str] = {}
+    files: list[str] = []
+    total = 0
+    for info in entries:
+        name = info.filename
+        parts = PurePosixPath(name).parts
+        if (not name or name.startswith("/") or "\\" in name or "\0" in name or (len(name) > 1 and name[1] == ":")
+                or any(part in ("..", ".") for part in parts)):
+            raise _bad_archive(f"entry {name!r} is not a plain relative name")
+        mode = info.external_attr >> 16
+        if stat.S_ISLNK(mode) or (stat.S_IFMT(mode) and not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))):
+            raise _bad_archive(f"entry {name!r} is a link or special file; only files and folders are unpacked")
+        if info.flag_bits & 0x1:
+            raise _bad_archive(f"entry {name!r} is encrypted")
+        key = name.rstrip("/").casefold()
+        if key in seen:
+            same = seen[key] == name
+            raise _bad_archive(f"entry {name!r} {'appears twice' if same else 'differs only in case from ' + repr(seen[key])}")
+        seen[key] = name
+        if info.is_dir():
+            continue
+        total += info.file_size
+        if total > total_limit:
+            raise ApiError(413, f"the archive unpacks to more than the limit of {total_limit} bytes")
+        if info.file_size > COPY_CHUNK and info.file_size > MAX_RATIO * max(info.compress_size, 1):
+            raise ApiError(413, f"entry {name!r} unpacks to over {MAX_RATIO} times its compressed size")
+        files.append(name)
+    folders = {str(parent).casefold() for name in files for parent in PurePosixPath(name).parents}
+    for name in files:
+        if name.casefold() in folders:
+            raise _bad_archive(f"entry {name!r} is both a file and a folder")
+    return files
+
+
+def _root_layer(files: list[str], root: str | None) -> str:
+    if root is not None:
+        if root not in files or PurePosixPath(root).suffix.lower() not in SCENE_EXTENSIONS:
+            raise ApiError(400, f"root {root!r} is not a USD layer in the archive", code="bad_request")
+        return root
+    tops = {PurePosixPath(name).parts[0] for name in files}
+    depth = 1 if len(tops) == 1 and not any("/" not in name for name in files) else 0
+    layers = [name for name in files if len(PurePosixPath(name).parts) == depth + 1
+              and PurePosixPath(name).suffix.lower() in SCENE_EXTENSIONS]
+    if len(layers) != 1:
+        found = ", ".join(layers) if layers else "none"
+        raise ApiError(400, f"the archive must have one USD layer at its top, or the field root naming one (found {found})",
+                       code="bad_request")
+    return layers[0]
+
+
+def _extract(archive: zipfile.ZipFile, info: zipfile.ZipInfo, folder: Path) -> None:
+    """One checked entry, never more bytes than its header declares."""
+    target = folder / info.filename
+    if info.is_dir():
+        target.mkdir(parents=True, exist_ok=True)
+        return
+    target.parent.mkdir(parents=True, exist_ok=True)
+    written = 0
+    with archive.open(info) as source, open(target, "xb") as out:
+        while chunk := source.read(COPY_CHUNK):
+            written += len(chunk)
+            if written > info.file_size:
+                raise _bad_archive(f"entry {info.filename!r} is larger than its header says")
+            out.write(chunk)

@@ -108,10 +108,12 @@ class JobRunner:
         return {"scenes": answers}
 
     def validate(self, payload: dict) -> dict:
-        """Open an upload under the configured limits, confined to its folder; the stage is not kept
+        """Open an upload under the configured limits, confined to its folder and with every asset path
+        naming a file; the stage is not kept
         (it lives in a staging folder until it is accepted)."""
         path = payload["scene_path"]
         try:
+            self.engine.load(path, payload["asset_root"]).stage.require_assets()
             return {"info": self.engine.info(path, asset_root=payload["asset_root"])}
         finally:
             self.engine.evict(path)

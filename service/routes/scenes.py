@@ -7,13 +7,13 @@ import asyncio
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, File, Response, UploadFile
+from fastapi import APIRouter, File, Form, Response, UploadFile
 
 from ..deps import ClientGone, RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses, strip_folder
 from ..scenes import SceneRef
 from ..schemas import SceneEntry, SceneList, UploadAnswer
-from ..storage import SCENE_EXTENSIONS, remove_tree
+from ..storage import UPLOAD_EXTENSIONS, remove_tree
 
 router = APIRouter(tags=["scenes"])
 
@@ -70,25 +70,30 @@ async def get_scene(scene: str, services: ServicesDep, request_id: RequestId):
 
 
 @router.post("/v1/scenes", status_code=201, response_model=UploadAnswer, response_model_exclude_none=True,
-             summary="Upload a scene (.usda, .usdc, .usdz)",
+             summary="Upload a scene (.usd, .usda, .usdc, .usdz, or a .zip of an asset folder)",
              description="The id is `u-` and the first 16 hex digits of the file's SHA-256. A new upload answers "
                          "201; the same file again answers 200 with `created: false`. The scene may only reach "
-                         "files in its own folder, so a lone file must be self-contained (a .usdz may package "
-                         "its textures and layers).",
+                         "files in its own folder: a lone file must be self-contained (a .usdz may package "
+                         "its textures and layers); a .zip is unpacked into that folder and its root layer is "
+                         "the one USD layer at its top, or `root`. Every asset path must name a file there "
+                         "(422 lists those that do not).",
              responses={200: {"model": UploadAnswer, "description": "this file was uploaded before"},
                         **error_responses(400, 401, 413, 422, 429, 503, 504, 507)})
-async def upload_scene(file: Annotated[UploadFile, File(description="the USD file")], services: ServicesDep,
-                       request_id: RequestId, response: Response, client_gone: ClientGone):
+async def upload_scene(file: Annotated[UploadFile, File(description="the USD file or .zip archive")],
+                       services: ServicesDep, request_id: RequestId, response: Response, client_gone: ClientGone,
+                       root: Annotated[str | None, Form(description="a .zip's root layer, as named in the archive")] = None):
     extension = Path(file.filename or "").suffix.lower()
-    if extension not in SCENE_EXTENSIONS:
-        raise ApiError(400, f"the file must end in {', '.join(SCENE_EXTENSIONS)} (got {file.filename!r})")
-    upload_id, staging, scene_file = await asyncio.to_thread(
-        services.uploads.receive, file.file, extension, services.settings.max_upload_bytes)
+    if extension not in UPLOAD_EXTENSIONS:
+        raise ApiError(400, f"the file must end in {', '.join(UPLOAD_EXTENSIONS)} (got {file.filename!r})")
+    limit = services.settings.max_upload_bytes
+    upload_id, staging, scene_file = await asyncio.to_thread(services.uploads.receive, file.file, extension, limit)
     existing = services.uploads.find(upload_id)
     if existing is not None:
         await asyncio.to_thread(remove_tree, staging)
         response.status_code = 200
         return UploadAnswer(id=upload_id, source="uploaded", created=False, **existing[1])
+    if extension == ".zip":
+        scene_file = await asyncio.to_thread(services.uploads.unpack, staging, scene_file, root, limit)
     try:
         result = await services.run("validate", {"scene_path": str(scene_file), "asset_root": str(staging)}, request_id,
                                     client_gone)
