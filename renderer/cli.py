@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import statistics
 import sys
 import time
@@ -33,6 +34,9 @@ from .options import (
 )
 
 EXIT_USAGE = 2
+
+
+NEGATIVE_VALUE = re.compile(r"^-\.?\d")
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -87,61 +91,73 @@ def add_scene_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no warning lines on stderr")
 
 
+def attach_negative_values(argv: list[str]) -> list[str]:
+    """`--position -0.2,0.67,0` as `--position=-0.2,0.67,0`: argparse reads a value that starts with
+    `-` and is not one plain number as another option."""
+    attached: list[str] = []
+    for arg in argv:
+        if attached and attached[-1].startswith("--") and "=" not in attached[-1] and NEGATIVE_VALUE.match(arg):
+            attached[-1] = f"{attached[-1]}={arg}"
+        else:
+            attached.append(arg)
+    return attached
+
+
 def build_parser() -> OneLineParser:
     parser = OneLineParser(prog="python -m renderer", description="Headless renderer of USD scenes with dynamic reflection probes.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     render = commands.add_parser("render", help="render a frame or a sequence")
-    render.add_argument("scene")
+    render.add_argument("scene", help="a .usd, .usda, .usdc or .usdz file")
     render.add_argument("--time", help="a time code, or A:B:STEP for a sequence (with --out pattern_%%04d.exr)")
-    render.add_argument("--camera")
+    render.add_argument("--camera", metavar="PRIM", help="a UsdGeom.Camera prim path (default: the first camera, else a view of the whole stage)")
     render.add_argument("--width", type=int, help="default 1280, or from --height and the camera's aspect")
     render.add_argument("--height", type=int, help="default 720, or from --width and the camera's aspect")
-    render.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
-    render.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
-    render.add_argument("--bounces", type=int, default=1)
-    render.add_argument("--probe-size", type=int)
-    render.add_argument("--strategy", choices=STRATEGIES, default="auto")
-    render.add_argument("--exposure", type=float, default=0.0)
-    render.add_argument("--tonemap", choices=TONEMAPS, default="aces")
-    render.add_argument("--debug", choices=DEBUG_VIEWS)
-    render.add_argument("--repeat", type=int, default=1, help="render K times, report the median (benchmarks)")
-    render.add_argument("--stats", help="write timing stats as JSON")
+    render.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax", help="%(default)s by default")
+    render.add_argument("--lighting", choices=LIGHTING_MODES, default="lights", help="%(default)s by default")
+    render.add_argument("--bounces", type=int, default=1, help="probe capture bounces (default %(default)s)")
+    render.add_argument("--probe-size", type=int, metavar="N", help="face size of every probe (default: each probe's own resolution)")
+    render.add_argument("--strategy", choices=STRATEGIES, default="auto", help="cube capture; %(default)s (the default) measures the fastest")
+    render.add_argument("--exposure", type=float, default=0.0, metavar="EV", help="PNG only: EV before the tonemap (default %(default)s)")
+    render.add_argument("--tonemap", choices=TONEMAPS, default="aces", help="PNG only (default %(default)s)")
+    render.add_argument("--debug", choices=DEBUG_VIEWS, help="an overlay instead of the shaded frame (default none)")
+    render.add_argument("--repeat", type=int, default=1, metavar="K", help="render K times, report the median (benchmarks; default %(default)s)")
+    render.add_argument("--stats", metavar="FILE.json", help="write timing stats as JSON")
     render.add_argument("--out", required=True, help="FILE.png or FILE.exr")
     add_scene_options(render)
 
     bake = commands.add_parser("bake", help="bake a probe's cubemap")
-    bake.add_argument("scene")
+    bake.add_argument("scene", help="a .usd, .usda, .usdc or .usdz file")
     where = bake.add_mutually_exclusive_group(required=True)
-    where.add_argument("--probe")
-    where.add_argument("--position")
-    bake.add_argument("--time")
-    bake.add_argument("--size", type=int)
-    bake.add_argument("--layout", choices=LAYOUTS, default="faces")
-    bake.add_argument("--format", choices=BAKE_FORMATS, default="exr")
-    bake.add_argument("--mips", action="store_true")
+    where.add_argument("--probe", metavar="PRIM", help="the probe prim to bake")
+    where.add_argument("--position", metavar="X,Y,Z", help="bake at this world position, e.g. -0.2,0.67,0")
+    bake.add_argument("--time", help="a time code (default: the stage's startTimeCode)")
+    bake.add_argument("--size", type=int, metavar="N", help="face size (default: the probe's resolution)")
+    bake.add_argument("--layout", choices=LAYOUTS, default="faces", help="%(default)s by default; cube and latlong: EXR only")
+    bake.add_argument("--format", choices=BAKE_FORMATS, default="exr", help="%(default)s by default")
+    bake.add_argument("--mips", action="store_true", help="also write the prefiltered mip levels")
     bake.add_argument("--float", action="store_true", help="32-bit float EXR (default half)")
-    bake.add_argument("--strategy", choices=STRATEGIES, default="auto")
-    bake.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
-    bake.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
-    bake.add_argument("--bounces", type=int, default=1)
+    bake.add_argument("--strategy", choices=STRATEGIES, default="auto", help="cube capture; %(default)s (the default) measures the fastest")
+    bake.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax", help="%(default)s by default")
+    bake.add_argument("--lighting", choices=LIGHTING_MODES, default="lights", help="%(default)s by default")
+    bake.add_argument("--bounces", type=int, default=1, help="probe capture bounces (default %(default)s)")
     bake.add_argument("--exposure", type=float, default=0.0, help="PNG files only: EV before the tonemap and sRGB")
     bake.add_argument("--tonemap", choices=TONEMAPS, default=BAKE_TONEMAP, help="PNG files only (default none)")
     bake.add_argument("--preset", choices=PRESETS, default="raw",
                       help="also write what an engine loads with no fix-up (raw: the SPEC §4 files only)")
-    bake.add_argument("--stats", help="write timing stats as JSON")
+    bake.add_argument("--stats", metavar="FILE.json", help="write timing stats as JSON")
     bake.add_argument("--out", required=True, help="output folder")
     add_scene_options(bake)
 
     info = commands.add_parser("info", help="print what a scene holds, as JSON")
-    info.add_argument("scene")
+    info.add_argument("scene", help="a .usd, .usda, .usdc or .usdz file")
     add_scene_options(info)
 
     batch = commands.add_parser("batch", help="render a sequence (or bake probes over time) on local workers or Ray")
-    batch.add_argument("scene")
-    batch.add_argument("--time", required=True, help="A:B:STEP")
+    batch.add_argument("scene", help="a .usd, .usda, .usdc or .usdz file")
+    batch.add_argument("--time", required=True, help="A:B:STEP, the time codes A, A + STEP, ... up to B")
     batch.add_argument("--probe", nargs="+", help="bake these probes at every time instead of rendering frames")
-    batch.add_argument("--executor", choices=("local", "ray"), default="local")
+    batch.add_argument("--executor", choices=("local", "ray"), default="local", help="%(default)s by default")
     batch.add_argument("--address", help="Ray cluster address (default $RAY_ADDRESS, else a local Ray instance)")
     batch.add_argument("--ray-token-file", metavar="PATH",
                        help="the Ray cluster's authentication token (default Ray's own: $RAY_AUTH_TOKEN, "
@@ -150,14 +166,14 @@ def build_parser() -> OneLineParser:
     batch.add_argument("--max-chunk", type=int, help="at most this many items per chunk")
     batch.add_argument("--width", type=int, help="default 1280, or from --height and the camera's aspect")
     batch.add_argument("--height", type=int, help="default 720, or from --width and the camera's aspect")
-    batch.add_argument("--camera")
-    batch.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax")
-    batch.add_argument("--lighting", choices=LIGHTING_MODES, default="lights")
-    batch.add_argument("--bounces", type=int, default=1)
+    batch.add_argument("--camera", metavar="PRIM", help="a UsdGeom.Camera prim path (default: the first camera, else a view of the whole stage)")
+    batch.add_argument("--reflections", choices=REFLECTION_MODES, default="parallax", help="%(default)s by default")
+    batch.add_argument("--lighting", choices=LIGHTING_MODES, default="lights", help="%(default)s by default")
+    batch.add_argument("--bounces", type=int, default=1, help="probe capture bounces (default %(default)s)")
     batch.add_argument("--probe-size", type=int, help="frames: face size of every probe")
     batch.add_argument("--size", type=int, help="bakes: face size")
-    batch.add_argument("--layout", choices=LAYOUTS, default="faces")
-    batch.add_argument("--strategy", choices=STRATEGIES, default="auto")
+    batch.add_argument("--layout", choices=LAYOUTS, default="faces", help="bakes: %(default)s by default; cube and latlong: EXR only")
+    batch.add_argument("--strategy", choices=STRATEGIES, default="auto", help="cube capture; %(default)s (the default) measures the fastest")
     batch.add_argument("--out", required=True, help="output folder: frame_%%04d.exr, or <probe-name>/t<time>/ per bake")
     add_scene_options(batch)
     return parser
@@ -345,7 +361,7 @@ COMMANDS = {"render": command_render, "bake": command_bake, "info": command_info
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(attach_negative_values(sys.argv[1:] if argv is None else argv))
         COMMANDS[args.command](args)
     except RenderError as exc:
         print(f"error: {exc.message}", file=sys.stderr)

@@ -47,7 +47,7 @@ class DrainingServer(uvicorn.Server):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m service", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m service", description=" ".join(__doc__.split()))
     parser.add_argument("--host", help="listen address (PROBE_HOST, default 127.0.0.1)")
     parser.add_argument("--port", type=int, help="listen port (PROBE_PORT, default 8000)")
     args = parser.parse_args(argv)

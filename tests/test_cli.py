@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -139,3 +140,28 @@ def test_warnings_are_listed_by_info_and_printed_on_stderr_unless_quiet(tmp_path
                     "--out", str(tmp_path / "bake"))
     assert baked.returncode == 0 and baked.stderr == "", baked.stderr
     assert json.loads(stats.read_text())["warnings"] == len(warnings)
+
+
+@pytest.mark.parametrize("command", ["render", "bake", "info", "batch"])
+def test_every_option_of_every_command_has_help(command):
+    from renderer.cli import build_parser
+
+    [commands] = [action for action in build_parser()._actions if action.dest == "command"]
+    parser = commands.choices[command]
+    undocumented = [action.option_strings or action.dest for action in parser._actions if not action.help]
+    assert undocumented == []
+    help_text = parser.format_help()
+    for action in parser._actions:
+        if action.default not in (None, False, argparse.SUPPRESS) and action.option_strings:
+            assert str(action.default) in help_text, action.option_strings  # the help names the default
+
+
+def test_a_negative_position_parses(tmp_path):
+    result = run_cli("bake", str(ROOM), "--position", "-0.2,0.67,0", "--size", "4", "--out", str(tmp_path / "bake"))
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "bake" / "px.exr").exists()
+
+
+def test_service_help_is_the_whole_description():
+    result = subprocess.run([sys.executable, "-m", "service", "--help"], capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert result.returncode == 0 and "a second signal exits at once." in " ".join(result.stdout.split())
