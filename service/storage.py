@@ -388,3 +388,42 @@ def _extract(archive: zipfile.ZipFile, info: zipfile.ZipInfo, folder: Path) -> N
             if written > info.file_size:
                 raise _bad_archive(f"entry {info.filename!r} is larger than its header says")
             out.write(chunk)
+
+
+# ---- streamed zips -------------------------------------------------------------------------------
+
+ZIP_CHUNK = 1024 * 1024
+
+
+class _Chunks:
+    """A write-only file for zipfile whose bytes are taken out as they are written (no seek: zipfile
+    then writes data descriptors after each entry)."""
+
+    def __init__(self):
+        self.pending = bytearray()
+
+    def write(self, data) -> int:
+        self.pending += data
+        return len(data)
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def take(self) -> bytes:
+        data, self.pending = bytes(self.pending), bytearray()
+        return data
+
+
+def zip_stream(folder: Path, names: list[str]):
+    chunks = _Chunks()
+    with zipfile.ZipFile(chunks, "w", compression=zipfile.ZIP_STORED) as archive:
+        for name in names:
+            with open(folder / name, "rb") as source, archive.open(name, "w") as entry:
+                while block := source.read(ZIP_CHUNK):
+                    entry.write(block)
+                    yield chunks.take()
+            yield chunks.take()
+    yield chunks.take()

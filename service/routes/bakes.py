@@ -4,19 +4,17 @@ and download the manifest, one face, any listed file, or everything as a streame
 from __future__ import annotations
 
 import asyncio
-import zipfile
 from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, Path as PathParam, Response
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
-from renderer.options import BakeOptions, RenderOptions
-
 from ..deps import ClientGone, RequestId, ServicesDep
-from ..errors import ApiError, error_responses
+from ..errors import error_responses
+from ..options import bake_options
 from ..schemas import BakeList, BakeManifest, BakeRequest, BakeSummary, FaceName
-from ..storage import BAKE_ID_PATTERN, remove_tree
+from ..storage import BAKE_ID_PATTERN, remove_tree, zip_stream
 
 router = APIRouter(tags=["bakes"])
 
@@ -25,25 +23,6 @@ BakeId = Annotated[str, PathParam(pattern=BAKE_ID_PATTERN, description="32 hex d
 FILE_TYPES = {".exr": "image/x-exr", ".png": "image/png", ".hdr": "image/vnd.radiance", ".json": "application/json",
               ".txt": "text/plain; charset=utf-8"}
 ZIP_CHUNK = 1024 * 1024
-
-
-def bake_options(body: BakeRequest, settings) -> BakeOptions:
-    if body.size is not None and body.size > settings.max_probe_size:
-        raise ApiError(413, f"size {body.size} is larger than the limit {settings.max_probe_size}")
-    if body.bounces > settings.max_bounces:
-        raise ApiError(400, f"bounces must be between 1 and {settings.max_bounces} on this server (got {body.bounces})",
-                       code="bad_option")
-    render = RenderOptions(reflections=body.reflections, lighting=body.lighting, bounces=body.bounces,
-                           fallback_light=body.fallback_light, conform=body.conform, purposes=tuple(body.purposes))
-    position = None
-    if body.position is not None:
-        x, y, z = body.position  # the schema takes exactly three
-        position = (x, y, z)
-    options = BakeOptions(probe=body.probe, position=position,
-                          time=body.time, size=body.size, layout=body.layout, format=body.format, mips=body.mips,
-                          strategy=body.strategy, float32=body.float32, preset=body.preset, exposure=body.exposure,
-                          tonemap=body.tonemap, render=render)
-    return options.validate(max_size=settings.max_probe_size)
 
 
 @router.post("/v1/bakes", status_code=201, response_model=BakeManifest, summary="Bake a probe's cubemap",
@@ -94,40 +73,6 @@ async def bake_face(bake_id: BakeId, face: FaceName, services: ServicesDep):
 async def bake_file(bake_id: BakeId, name: str, services: ServicesDep):
     path = services.bakes.file(bake_id, name)
     return FileResponse(path, media_type=FILE_TYPES.get(Path(name).suffix, "application/octet-stream"))
-
-
-class _Chunks:
-    """A write-only file for zipfile whose bytes are taken out as they are written (no seek: zipfile
-    then writes data descriptors after each entry)."""
-
-    def __init__(self):
-        self.pending = bytearray()
-
-    def write(self, data) -> int:
-        self.pending += data
-        return len(data)
-
-    def flush(self) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-    def take(self) -> bytes:
-        data, self.pending = bytes(self.pending), bytearray()
-        return data
-
-
-def zip_stream(folder: Path, names: list[str]):
-    chunks = _Chunks()
-    with zipfile.ZipFile(chunks, "w", compression=zipfile.ZIP_STORED) as archive:
-        for name in names:
-            with open(folder / name, "rb") as source, archive.open(name, "w") as entry:
-                while block := source.read(ZIP_CHUNK):
-                    entry.write(block)
-                    yield chunks.take()
-            yield chunks.take()
-    yield chunks.take()
 
 
 @router.get("/v1/bakes/{bake_id}.zip", response_class=StreamingResponse, summary="Everything, as a zip",

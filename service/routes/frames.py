@@ -10,12 +10,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 
 from renderer.gl.timing import FRAME_PHASES
-from renderer.options import RenderOptions, check_image_size
+from renderer.options import RenderOptions
 
 from ..deps import ClientGone, RequestId, Services, ServicesDep
-from ..errors import ApiError, error_responses
-from ..schemas import FrameFormat, FrameQuery, RenderParameters, RenderRequest
-from ..settings import Settings
+from ..errors import error_responses
+from ..options import render_options
+from ..schemas import FrameFormat, FrameQuery, RenderRequest
 
 router = APIRouter(tags=["frames"])
 
@@ -27,20 +27,6 @@ IMAGE_RESPONSE: dict[int | str, dict[str, Any]] = {
                          "`X-Scene-Warnings` counts the scene's warnings (GET /v1/scenes/{scene} lists them)"},
 }
 FRAME_ERRORS = error_responses(400, 401, 404, 413, 422, 429, 503, 504)
-
-
-def render_options(params: RenderParameters, settings: Settings) -> RenderOptions:
-    """Request fields → validated RenderOptions, with the server's limits: 413 for sizes over them (a side
-    left to the camera's aspect is checked by the worker, which knows the camera)."""
-    check_image_size(params.width, params.height, settings.max_width, settings.max_height)
-    if params.probe_size is not None and params.probe_size > settings.max_probe_size:
-        raise ApiError(413, f"probe_size {params.probe_size} is larger than the limit {settings.max_probe_size}")
-    if params.bounces > settings.max_bounces:
-        raise ApiError(400, f"bounces must be between 1 and {settings.max_bounces} on this server (got {params.bounces})",
-                       code="bad_option")
-    fields = params.model_dump(include=set(RenderParameters.model_fields))
-    return RenderOptions(**fields).validate(max_side=max(settings.max_width, settings.max_height),
-                                            max_probe_size=settings.max_probe_size)
 
 
 def server_timing(queue_wait_ms: float, stats: dict, worker_ms: float, total_ms: float) -> str:

@@ -19,10 +19,10 @@ from renderer.options import BAKE_TONEMAP
 from ..deps import RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses
 from ..jobs import JOB_ID_PATTERN, JobManager, JobPlan, make_plan, request_digest
+from ..options import bake_options, render_options
+from ..scene_info import scene_entry
 from ..schemas import PRESET_HELP, BakeFormat, BakeRequest, Layout, Preset, RenderParameters
-from .bakes import bake_options, zip_stream
-from .frames import render_options
-from .scenes import get_scene
+from ..storage import zip_stream
 
 
 @contextlib.asynccontextmanager
@@ -93,7 +93,7 @@ async def job_plan(body: JobRequest, services: Services, request_id: str) -> Job
     if wrong:
         raise ApiError(400, f"{', '.join(wrong)} {'does' if len(wrong) == 1 else 'do'} not apply to a {body.kind} job",
                        code="bad_option")
-    info = await get_scene(body.scene, services, request_id)
+    info = await scene_entry(body.scene, services, request_id)
     probes = [probe.path for probe in info.probes]
     if body.kind == "frames":
         if body.camera is not None and body.camera not in info.cameras:

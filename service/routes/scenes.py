@@ -9,47 +9,13 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Form, Response, UploadFile
 
-from ..deps import ClientGone, RequestId, Services, ServicesDep
-from ..errors import ApiError, error_responses, strip_folder
-from ..scenes import SceneRef
+from ..deps import ClientGone, RequestId, ServicesDep
+from ..errors import ApiError, error_responses
+from ..scene_info import public_info, scene_entries, scene_entry
 from ..schemas import SceneEntry, SceneList, UploadAnswer
 from ..storage import UPLOAD_EXTENSIONS, remove_tree
 
 router = APIRouter(tags=["scenes"])
-
-
-async def scene_entries(services: Services, refs: list[SceneRef], request_id: str) -> list[SceneEntry]:
-    """Entries with `info`, asking one worker (in one job) for the scenes not cached yet."""
-    infos = {ref.id: services.catalog.cached_info(ref) for ref in refs}
-    missing = [ref for ref in refs if infos[ref.id] is None]
-    errors: dict[str, dict] = {}
-    if missing:
-        result = await services.run("info", {"scenes": [
-            {"key": ref.id, "scene_path": str(ref.path), "asset_root": str(ref.asset_root)} for ref in missing]},
-            request_id)
-        by_id = {ref.id: ref for ref in missing}
-        for answer in result.value["scenes"]:
-            if "info" in answer:
-                info = public_info(answer["info"], by_id[answer["key"]].asset_root)
-                infos[answer["key"]] = info
-                services.catalog.remember_info(by_id[answer["key"]], info)
-            else:
-                errors[answer["key"]] = answer["error"]
-    return [SceneEntry(id=ref.id, source=ref.source, **(infos[ref.id] or {}),
-                       error=_error_body(errors[ref.id], ref) if ref.id in errors else None) for ref in refs]
-
-
-def public_info(info: dict, folder: Path) -> dict:
-    """A worker's `info` with the scene's folder left out of the warnings: answers name no server paths."""
-    warnings = [{**warning, "detail": strip_folder(warning["detail"], str(folder))} for warning in info["warnings"]]
-    return {**info, "warnings": warnings}
-
-
-def _error_body(error: dict, ref: SceneRef) -> dict:
-    body = ApiError.from_worker(error["category"], error["message"], error.get("problems"))
-    folder = str(ref.asset_root)
-    return {"error": body.code, "detail": strip_folder(body.detail, folder), "status": body.status,
-            "problems": [strip_folder(problem, folder) for problem in body.problems or []]}
 
 
 @router.get("/v1/scenes", response_model=SceneList, response_model_exclude_none=True,
@@ -62,11 +28,7 @@ async def list_scenes(services: ServicesDep, request_id: RequestId):
 @router.get("/v1/scenes/{scene}", response_model=SceneEntry, response_model_exclude_none=True,
             summary="One scene's info", responses=error_responses(401, 404, 422, 429, 503, 504))
 async def get_scene(scene: str, services: ServicesDep, request_id: RequestId):
-    [entry] = await scene_entries(services, [services.catalog.resolve(scene)], request_id)
-    if entry.error:
-        raise ApiError(entry.error["status"], entry.error["detail"], code=entry.error["error"],
-                       problems=entry.error["problems"] or None)
-    return entry
+    return await scene_entry(scene, services, request_id)
 
 
 @router.post("/v1/scenes", status_code=201, response_model=UploadAnswer, response_model_exclude_none=True,
