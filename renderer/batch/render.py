@@ -29,7 +29,7 @@ def render_chunk(engine: RenderEngine, spec: BatchSpec, indices: list[int], stop
 
 
 def _frames_chunk(engine: RenderEngine, spec: BatchSpec, indices: list[int], stop: Callable[[], bool]) -> Iterator[ItemOutput]:
-    from ..encode import encode_exr
+    from ..encode import encode_frame
 
     times = [spec.times[i] for i in indices]
     frames = engine.render_sequence(spec.scene_path, times, replace(spec.render), spec.asset_root)
@@ -38,11 +38,10 @@ def _frames_chunk(engine: RenderEngine, spec: BatchSpec, indices: list[int], sto
         while position < len(indices) and not stop():
             started = time.perf_counter()
             result = next(frames)
-            encode_start = time.perf_counter()
             attributes = {"probe:scene": Path(spec.scene_path).name, "probe:time": float(result.stats["time"]),
                           "probe:camera": result.stats["camera"], "probe:gl_renderer": engine.gl_renderer}
-            data = encode_exr(result.image, attributes)
-            encode_ms = (time.perf_counter() - encode_start) * 1e3
+            data = encode_frame(result.image, result.stats, "exr", attributes=attributes)
+            encode_ms = result.stats["phases_ms"]["encode"]
             index = indices[position]
             yield ItemOutput(index, {frame_name(index): data}, {
                 "item_ms": round((time.perf_counter() - started) * 1e3, 3), "frame_ms": result.stats["frame_ms"],
