@@ -4,7 +4,8 @@
 "use strict";
 
 const REFLECTION_MODES = ["none", "sky", "probes", "parallax"];
-const RENDER_PHASES = ["queue", "load", "animate", "capture", "shade", "readback", "encode"];
+// Server-Timing lists queue and the render phases in order, then these two, which span them.
+const TIMING_ENVELOPE = ["worker", "total"];
 const FACE_NAMES = ["px", "nx", "py", "ny", "pz", "nz"];
 const DEFAULT_FPS = 24;
 const STATS_MIN_INTERVAL_MS = 1500;
@@ -534,7 +535,7 @@ function showFrameTiming(header, roundTripMs) {
     bar.setAttribute("aria-label", "no timing");
     return;
   }
-  const phases = RENDER_PHASES.filter((name) => timing[name] && timing[name].dur !== null)
+  const phases = Object.keys(timing).filter((name) => !TIMING_ENVELOPE.includes(name) && timing[name].dur !== null)
     .map((name) => ({ name, dur: timing[name].dur, desc: timing[name].desc }));
   const accounted = phases.reduce((sum, phase) => sum + phase.dur, 0);
   phases.push({ name: "other", dur: Math.max(0, total - accounted), desc: "" });
