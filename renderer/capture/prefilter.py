@@ -11,7 +11,11 @@ from ..gl.shaders import load_program
 from ..gl.uniforms import uniform
 from ..shading.targets import LAYER_EXTENSION
 
-SAMPLE_COUNT = 32
+# measured against the dense quadrature of tests/ggx_reference.py (bench/prefilter.py): 32 samples
+# with lod bias + 1 fitted 1.03-1.08x the nominal roughness at 33 dB on 128^2; 64 with bias 0 fit
+# within 1.1 % at >= 46 dB on 32^2-128^2
+SAMPLE_COUNT = 64
+LOD_BIAS = 0.0  # added to the source lod of each sample's footprint, 0.5 log2(omega_s / omega_p)
 
 
 def level_roughness(level: int, levels: int) -> float:
@@ -20,10 +24,11 @@ def level_roughness(level: int, levels: int) -> float:
 
 
 class Prefilter:
-    def __init__(self, ctx: moderngl.Context):
+    def __init__(self, ctx: moderngl.Context, sample_count: int = SAMPLE_COUNT, lod_bias: float = LOD_BIAS):
         self.ctx = ctx
+        self.lod_bias = lod_bias
         self.program = load_program(ctx, "cubemap_fill.vert", "cubemap_prefilter.frag",
-                                    defines={"SAMPLE_COUNT": SAMPLE_COUNT}, extensions=LAYER_EXTENSION)
+                                    defines={"SAMPLE_COUNT": sample_count}, extensions=LAYER_EXTENSION)
         self.vao = ctx.vertex_array(self.program, [])
 
     def run(self, source: moderngl.TextureCube, source_size: int, destination: CubeTarget) -> None:
@@ -40,6 +45,7 @@ class Prefilter:
         uniform(self.program, "u_source").value = 0
         uniform(self.program, "u_sourceSize").value = float(source_size)
         uniform(self.program, "u_sourceLevels").value = float(source_levels)
+        uniform(self.program, "u_lodBias").value = self.lod_bias
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         for level in range(levels):
             destination.use(destination.color_level(level), level)

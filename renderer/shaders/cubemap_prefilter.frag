@@ -1,6 +1,6 @@
 // GGX prefiltering of one mip level (split-sum, N = V = R), filtered importance sampling:
 // SAMPLE_COUNT Hammersley samples of D(h) (n.h), each read from the source mip whose texel solid
-// angle matches the sample's: lod = 0.5 log2(omega_s / omega_p) + 1, omega_s = 1 / (N pdf),
+// angle matches the sample's: lod = 0.5 log2(omega_s / omega_p) + bias, omega_s = 1 / (N pdf),
 // pdf = D(h) / 4 (for N = V), omega_p = 4 pi / (6 size^2). Colour and coverage are both filtered,
 // so premultiplied probe colour stays consistent with its alpha.
 #include "common_brdf.glsl"
@@ -12,6 +12,7 @@ uniform samplerCube u_source;
 uniform float u_roughness;       // perceptual roughness of this level
 uniform float u_sourceSize;      // level-0 face size of u_source
 uniform float u_sourceLevels;
+uniform float u_lodBias;         // added to the footprint's lod
 
 out vec4 fragColor;
 
@@ -42,7 +43,7 @@ void main() {
         if (NoL <= 0.0) continue;
         float pdf = D_GGX(cosTheta, alpha) * 0.25;
         float omegaS = 1.0 / (float(SAMPLE_COUNT) * pdf + 1e-6);
-        float lod = clamp(0.5 * log2(omegaS / omegaP) + 1.0, 0.0, u_sourceLevels - 1.0);
+        float lod = clamp(0.5 * log2(omegaS / omegaP) + u_lodBias, 0.0, u_sourceLevels - 1.0);
         sum += textureLod(u_source, L, lod) * NoL;
         weight += NoL;
     }
