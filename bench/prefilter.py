@@ -46,7 +46,8 @@ def main() -> None:
             chain = prefiltered_levels(ctx, prefilter, synthetic_source(size))
             for (level, db, ratio), ref in zip(level_scores(chain, references), references, strict=True):
                 print(f"| {size} | {name} | {level} | {ref.roughness:.3f} | {db:.1f} | {ratio:.3f} |")
-    print("\n| face size | " + " | ".join(f"{v} ms" for v in variants) + " |\n|---" * (len(variants) + 1) + "|")
+    print("\n| face size | " + " | ".join(f"{v} ms" for v in variants) + " |")
+    print("|---" * (len(variants) + 1) + "|")
     for size in (int(s) for s in args.timing_sizes.split(",")):
         source = ctx.texture_cube((size, size), 4, synthetic_source(size).astype("f2").tobytes(), dtype="f2")
         chain = CubeTarget(ctx, size, "bench-prefilter", color_mips=True, with_depth=False)
