@@ -1,6 +1,7 @@
 # Everything a fresh machine needs is installed by these targets.
 PYTHON ?= python3
 VENV   := .venv
+ENGINES := .engines
 PY     := $(VENV)/bin/python
 # uv (pinned with hashes in requirements-uv.txt) in a venv of its own; it installs the rest from uv.lock.
 TOOLS  := .tools
@@ -13,8 +14,10 @@ export EGL_PLATFORM ?= surfaceless
 setup: system-deps venv
 
 # Debian packages the two commands need: Mesa's EGL (llvmpipe) for headless OpenGL, Chromium for the
-# viewer's and docs' page tests and libatomic for Playwright's driver. Only the missing ones are installed.
-SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 chromium libatomic1
+# viewer's and docs' page tests, libatomic for Playwright's driver and the X libraries bpy links
+# (libgl1 too). Only the missing ones are installed.
+SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 chromium libatomic1 \
+  libx11-6 libxext6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6
 system-deps:
 	@missing=$$(for package in $(SYSTEM_PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' $$package 2>/dev/null | grep -q 'install ok installed' || echo $$package; done); \
@@ -30,10 +33,12 @@ $(UV): requirements-uv.txt
 	touch $@
 
 # The virtualenv is exactly uv.lock (with the dev and ray extras and the build group); the project
-# itself is installed editable.
+# itself is installed editable. .engines holds the lock's engines group (bpy, for the Blender preset's
+# test; it pins its own numpy, so it gets a venv of its own).
 venv: $(VENV)/.installed node_modules/.installed
 $(VENV)/.installed: uv.lock pyproject.toml $(UV)
 	$(UV) sync --frozen --extra dev --extra ray --python $(PYTHON)
+	UV_PROJECT_ENVIRONMENT=$(ENGINES) $(UV) sync --frozen --no-install-project --only-group engines --python $(PYTHON)
 	touch $@
 
 # The JavaScript packages the tests load in Chromium (three.js), exactly package-lock.json.
@@ -90,4 +95,4 @@ soak: setup
 	$(PY) bench/soak.py --requests 2000 --engines 200
 
 clean:
-	rm -rf $(VENV) $(TOOLS) dist test-artifacts .pytest_cache
+	rm -rf $(VENV) $(ENGINES) $(TOOLS) dist test-artifacts .pytest_cache
