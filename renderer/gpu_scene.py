@@ -162,8 +162,9 @@ def srgb_to_linear(values: np.ndarray) -> np.ndarray:
 
 def load_texture_pixels(path: str, color_space: str = "auto") -> np.ndarray | None:
     """(H, W, 4) float32 linear pixels, row 0 = the file's top row, RGB unassociated from alpha (as
-    UsdUVTexture reads them: a cutout's or decal's colour is kept where alpha < 1). 8-bit files with
-    `auto` (or `sRGB`) are decoded from sRGB; float files and `raw` are taken as linear."""
+    UsdUVTexture reads them: a cutout's or decal's colour is kept where alpha < 1). `sRGB`, and `auto`
+    for 8-bit files, decode RGB from sRGB; `raw`, and `auto` for 16-bit and float files, take it as
+    linear (Hio's rule); alpha is always linear."""
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     image = oiio.ImageInput.open(path, config)
@@ -177,8 +178,7 @@ def load_texture_pixels(path: str, color_space: str = "auto") -> np.ndarray | No
     if pixels is None:
         return None
     pixels = np.asarray(pixels, np.float32).reshape(spec.height, spec.width, -1)
-    is_float = spec.format.basetype in (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
-    decode_srgb = color_space == "sRGB" or (color_space == "auto" and not is_float)
+    decode_srgb = color_space == "sRGB" or (color_space == "auto" and spec.format.basetype == oiio.UINT8)
     channels = pixels.shape[2]
     if channels == 1:
         pixels = np.repeat(pixels, 3, axis=2)

@@ -151,13 +151,8 @@ def test_a_cutout_covers_where_opacity_reaches_its_threshold(engine, tmp_path):
     assert not open_scene(path).info()["warnings"]
 
 
-@pytest.mark.parametrize("wrap, expected", [
-    ("repeat", (1.0, 0.0, 0.0)),  # s 1.125 -> 0.125: the first texel
-    ("mirror", (1.0, 1.0, 1.0)),  # s 1.125 -> 0.875: the last
-    ("clamp", (1.0, 1.0, 1.0)),  # the edge texel
-    ("black", (0.0, 0.0, 0.0)),
-])
-def test_wrap_modes_past_the_texture(engine, tmp_path, wrap, expected):
+def columns_texture(tmp_path) -> str:
+    """A 4 x 1 image of texels red, green, blue, white (s = 0.125, 0.375, 0.625, 0.875 at their centres)."""
     import OpenImageIO as oiio
 
     texels = np.array([[(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]], np.float32)
@@ -166,28 +161,96 @@ def test_wrap_modes_past_the_texture(engine, tmp_path, wrap, expected):
     out.open(image, oiio.ImageSpec(4, 1, 3, "uint8"))
     out.write_image(texels)
     out.close()
-    stage = new_stage(tmp_path / "wrap.usda")
-    mesh = strip(stage, "/World/Strip", faces=2)  # x in [-1, 1]: st = (x + 1, y + 0.5)
+    return image
+
+
+def textured_strip(stage, file: str = "./columns.png", **inputs) -> UsdShade.Shader:
+    """A two-face strip (x in [-1, 1]: st = (x + 1, y + 0.5)) whose emission is a raw UsdUVTexture
+    of `file` with `inputs` (token or float4 values); its surface and texture under /World/Tex."""
+    mesh = strip(stage, "/World/Strip", faces=2)
     UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
         [Gf.Vec2f(i, row) for row in (0, 1) for i in range(3)])
-    material = emissive(stage, "/World/Tex", (0.0, 0.0, 0.0))
+    emissive(stage, "/World/Tex", (0.0, 0.0, 0.0))
     texture = UsdShade.Shader.Define(stage, "/World/Tex/Columns")
     texture.CreateIdAttr("UsdUVTexture")
-    texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("./columns.png")
+    texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(file)
     texture.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
-    texture.CreateInput("wrapS", Sdf.ValueTypeNames.Token).Set(wrap)
+    for name, value in inputs.items():
+        if isinstance(value, str):
+            texture.CreateInput(name, Sdf.ValueTypeNames.Token).Set(value)
+        else:
+            texture.CreateInput(name, Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*value))
     surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Tex/Surface"))
     surface.CreateInput("emissiveColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(
         texture.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
-    bind(mesh, material)
+    bind(mesh, UsdShade.Material(stage.GetPrimAtPath("/World/Tex")))
     camera_on_strip(stage)
+    return texture
+
+
+def strip_pixel(image: np.ndarray, s: float) -> np.ndarray:
+    """The colour at st = (s, 0.5) of textured_strip() seen by camera_on_strip()."""
+    width, height = image.shape[1], image.shape[0]
+    per_unit = 35.0 / 36.0 / 4.0 * width
+    return image[height // 2, int(round(width / 2 + (s - 1.0) * per_unit)), :3]
+
+
+@pytest.mark.parametrize("wrap, expected", [
+    ("repeat", (1.0, 0.0, 0.0)),  # s 1.125 -> 0.125: the first texel
+    ("mirror", (1.0, 1.0, 1.0)),  # s 1.125 -> 0.875: the last
+    ("clamp", (1.0, 1.0, 1.0)),  # the edge texel
+    ("black", (0.0, 0.0, 0.0)),
+])
+def test_wrap_modes_past_the_texture(engine, tmp_path, wrap, expected):
+    columns_texture(tmp_path)
+    stage = new_stage(tmp_path / "wrap.usda")
+    textured_strip(stage, wrapS=wrap)
     stage.Save()
     path = str(tmp_path / "wrap.usda")
     result = engine.render(path, UNLIT).image
-    width, height = result.shape[1], result.shape[0]
-    per_unit = 35.0 / 36.0 / 4.0 * width
-    inside = result[height // 2, int(round(width / 2 - 0.625 * per_unit)), :3]  # s 0.375: the second texel
-    past = result[height // 2, int(round(width / 2 + 0.125 * per_unit)), :3]
+    inside, past = strip_pixel(result, 0.375), strip_pixel(result, 1.125)  # s 0.375: the second texel
     # within a pixel of the texel centres: bilinear filtering mixes in at most 0.15 of a neighbour
     assert np.allclose(inside, (0.0, 1.0, 0.0), atol=0.15) and np.allclose(past, expected, atol=0.15), (inside, past)
     assert not open_scene(path).info()["warnings"]
+
+
+@pytest.mark.parametrize("rotation, scale, translation, expected", [
+    # s' = 0.5 * 0.375 + 0.4375 = 0.625: blue (translating first would give 0.406: green)
+    (0.0, (0.5, 1.0), (0.4375, 0.0), (0.0, 0.0, 1.0)),
+    # scale (0.375, 0.25), rotate 90 degrees -> (-0.25, 0.375), translate -> s' 0.125: red (rotating
+    # before scaling would give s' -0.125 -> 0.875: white)
+    (90.0, (1.0, 0.5), (0.375, 0.0), (1.0, 0.0, 0.0)),
+])
+def test_a_transform2d_on_st_moves_the_texels(engine, tmp_path, rotation, scale, translation, expected):
+    """st' = R(rotation) (scale * st) + translation between the primvar reader and the texture, at st (0.375, 0.5)."""
+    columns_texture(tmp_path)
+    stage = new_stage(tmp_path / "transform.usda")
+    texture = textured_strip(stage)
+    reader = UsdShade.Shader.Define(stage, "/World/Tex/Reader")
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    transform = UsdShade.Shader.Define(stage, "/World/Tex/Transform")
+    transform.CreateIdAttr("UsdTransform2d")
+    transform.CreateInput("in", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.CreateOutput("result", Sdf.ValueTypeNames.Float2))
+    transform.CreateInput("rotation", Sdf.ValueTypeNames.Float).Set(rotation)
+    transform.CreateInput("scale", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(*scale))
+    transform.CreateInput("translation", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(*translation))
+    texture.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(transform.CreateOutput("result", Sdf.ValueTypeNames.Float2))
+    stage.Save()
+    path = str(tmp_path / "transform.usda")
+    pixel = strip_pixel(engine.render(path, UNLIT).image, 0.375)
+    # within a pixel of the texel centre (a texel spans 0.125 / 0.5 of st here): at most 0.15 of a neighbour
+    assert np.allclose(pixel, expected, atol=0.15), pixel
+    assert not open_scene(path).info()["warnings"]
+
+
+def test_a_missing_texture_reads_its_fallback(engine, tmp_path):
+    """The fallback is the texture's value as it is (no scale or bias), through the output read."""
+    stage = new_stage(tmp_path / "fallback.usda")
+    textured_strip(stage, "./missing.png", fallback=(0.25, 0.5, 0.75, 1.0), scale=(2.0, 2.0, 2.0, 1.0))
+    stage.Save()
+    path = str(tmp_path / "fallback.usda")
+    assert np.allclose(face_colours(engine.render(path, UNLIT).image, faces=2), [(0.25, 0.5, 0.75)] * 2)
+    scene = open_scene(path)
+    assert scene.evaluate().items[0].material.emissive == (0.25, 0.5, 0.75)
+    assert [(w["prim"], w["feature"]) for w in scene.info()["warnings"]] == [("/World/Tex/Columns", "asset")]

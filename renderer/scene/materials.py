@@ -11,7 +11,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdShade
 
 from .assets import TextureCatalog, asset_attribute_path
-from .types import Material, PrimvarInput, TextureRef, Warnings, vec3, vec4
+from .types import IDENTITY_ST, Material, PrimvarInput, TextureRef, Vec3, Warnings, vec3, vec4
 
 # UsdPreviewSurface input -> Material field
 PREVIEW_INPUTS = {
@@ -42,6 +42,7 @@ PRIMVAR_READERS = tuple(f"UsdPrimvarReader_{kind}" for kind in ("float", "float2
 COLOR_FIELDS = ("diffuse", "emissive", "specular_color")
 WRAP_MODES = ("repeat", "clamp", "mirror", "black")
 COLOR_SPACES = ("auto", "sRGB", "raw")
+DEFAULT_FALLBACK = (0.0, 0.0, 0.0, 1.0)  # UsdUVTexture inputs:fallback
 
 
 def _source(shader_input: UsdShade.Input) -> tuple[UsdShade.Shader, str] | Usd.Attribute | None:
@@ -161,8 +162,10 @@ class MaterialReader:
                 primvars[name] = self._primvar_input(source[0], time)
             elif isinstance(source, tuple):
                 texture = self._texture(source[0], source[1], time, path, name)
-                if texture is not None:
+                if isinstance(texture, TextureRef):
                     textures[name] = texture
+                elif texture is not None:
+                    fields[PREVIEW_INPUTS[name]] = texture
         return Material(path=path, textures=textures, primvars=primvars, **fields)
 
     @staticmethod
@@ -186,25 +189,27 @@ class MaterialReader:
         if ignored:
             self.warnings.add(shader.GetPath(), "shader-input", f"{', '.join('inputs:' + name for name in ignored)} ignored")
 
-    def _texture(self, shader: UsdShade.Shader, output: str, time, material_path: str, input_name: str) -> TextureRef | None:
+    def _texture(self, shader: UsdShade.Shader, output: str, time, material_path: str,
+                 input_name: str) -> TextureRef | tuple[float, ...] | float | None:
+        """The texture feeding `input_name`; its `fallback` output (as the input's field value) when
+        it names no file that can be read; None when the node is not a UsdUVTexture."""
         where = str(shader.GetPath())
         if shader.GetShaderId() != "UsdUVTexture":
             self.warnings.add(where, "shader", f"{shader.GetShaderId() or 'an unknown shader'} is not UsdUVTexture; "
                                                f"inputs:{input_name} of {material_path} ignored")
             return None
+        if output not in TEXTURE_CHANNELS:
+            self.warnings.add(where, "texture", f"texture output {output!r} is not one of {', '.join(TEXTURE_CHANNELS)}; rgb used")
+            output = "rgb"
         file_input = shader.GetInput("file")
         source = _source(file_input) if file_input else None
         file = asset_attribute_path(source, time) if isinstance(source, Usd.Attribute) else None
         if file is None:
-            self.warnings.add(where, "texture", "UsdUVTexture has no file; ignored")
-            return None
-        file = self.textures.check(file, where)
+            self.warnings.add(where, "texture", "UsdUVTexture has no file; its fallback used")
+        else:
+            file = self.textures.check(file, where)
         if file is None:
-            return None
-        if output not in TEXTURE_CHANNELS:
-            self.warnings.add(where, "texture", f"texture output {output!r} is not one of {', '.join(TEXTURE_CHANNELS)}; rgb used")
-            output = "rgb"
-        self._note_uv_primvar(shader, material_path, where)
+            return _fallback_value(PREVIEW_INPUTS[input_name], vec4(_value(shader, "fallback", time, DEFAULT_FALLBACK)), output)
         return TextureRef(
             file=file,
             color_space=self._token(shader, "sourceColorSpace", time, "auto", COLOR_SPACES),
@@ -214,6 +219,7 @@ class MaterialReader:
             scale=vec4(_value(shader, "scale", time, (1.0, 1.0, 1.0, 1.0))),
             bias=vec4(_value(shader, "bias", time, (0.0, 0.0, 0.0, 0.0))),
             channel=output,
+            st_transform=self._st_transform(shader, time, material_path, where),
         )
 
     def _wrap(self, shader: UsdShade.Shader, name: str, time) -> str:
@@ -228,18 +234,37 @@ class MaterialReader:
         self.warnings.add(shader.GetPath(), "texture", f"{name} {value!r} unknown; {default} used")
         return default
 
-    def _note_uv_primvar(self, texture: UsdShade.Shader, material_path: str, where: str) -> None:
+    def _st_transform(self, texture: UsdShade.Shader, time, material_path: str, where: str) -> tuple[Vec3, Vec3]:
+        """The affine map of a UsdTransform2d between the texture's st and its primvar reader
+        (identity without one), noting the primvar the reader reads as the material's st."""
         st = texture.GetInput("st")
         source = _source(st) if st else None
+        transform = IDENTITY_ST
+        if isinstance(source, tuple) and source[0].GetShaderId() == "UsdTransform2d":
+            transform = st_transform(_value(source[0], "rotation", time, 0.0), _value(source[0], "scale", time, (1.0, 1.0)),
+                                     _value(source[0], "translation", time, (0.0, 0.0)))
+            st = source[0].GetInput("in")
+            source = _source(st) if st else None
         if not isinstance(source, tuple):
-            return
+            return transform
         reader = source[0]
         if reader.GetShaderId() != "UsdPrimvarReader_float2":
             self.warnings.add(reader.GetPath(), "shader", f"{reader.GetShaderId() or 'an unknown shader'} is not "
                                                           f"UsdPrimvarReader_float2; st of {where} reads primvar st")
-            return
+            return transform
         name = str(_value(reader, "varname", Usd.TimeCode.Default(), "st"))
         self._uv_primvar.setdefault(material_path, name)
+        return transform
+
+
+def st_transform(rotation: float, scale, translation) -> tuple[Vec3, Vec3]:
+    """UsdTransform2d as rows of a 2 x 3 affine map: st' = R(rotation) (scale * st) + translation,
+    rotation in degrees counter-clockwise."""
+    angle = math.radians(float(rotation))
+    cos, sin = math.cos(angle), math.sin(angle)
+    sx, sy = (float(v) for v in scale)
+    tx, ty = (float(v) for v in translation)
+    return (cos * sx, -sin * sy, tx), (sin * sx, cos * sy, ty)
 
 
 def _field_value(field: str, values) -> object:
@@ -251,6 +276,14 @@ def _field_value(field: str, values) -> object:
     if field in COLOR_FIELDS:
         return _as_field(field, (values * 3)[:3] if len(values) == 1 else (values + [0.0, 0.0])[:3])
     return _as_field(field, values[0])
+
+
+def _fallback_value(field: str, fallback: tuple[float, float, float, float], output: str) -> Any:
+    """A UsdUVTexture's fallback (rgba, taken as it is: no scale or bias) through its output, as
+    `field`'s value; the field's default when it is not finite."""
+    values = fallback[:3] if output == "rgb" else (fallback["rgba".index(output)],)
+    value = _field_value(field, values)
+    return getattr(Material(), field) if value is None else value
 
 
 def with_primvars(material: Material, gprim: UsdGeom.Gprim, time, per_vertex: str | None) -> Material:

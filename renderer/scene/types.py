@@ -57,6 +57,9 @@ class Warnings(list[SceneWarning]):
             self.append(SceneWarning(key[0], feature, detail))
 
 
+IDENTITY_ST: tuple[Vec3, Vec3] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # TextureRef.st_transform of no UsdTransform2d
+
+
 @dataclass(frozen=True)
 class TextureRef:
     """A UsdUVTexture input: resolved file path, how to read it, and its scale/bias (rgba)."""
@@ -68,6 +71,8 @@ class TextureRef:
     scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     bias: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     channel: str = "rgb"  # which output the shader input is connected to: rgb | r | g | b | a
+    # st' = (a s + b t + c, d s + e t + f) as rows (a, b, c), (d, e, f): a UsdTransform2d on st, else identity
+    st_transform: tuple[Vec3, Vec3] = IDENTITY_ST
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,9 @@ uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
 uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
 uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
 uniform ivec2 u_texWrap[TEXTURE_SLOT_COUNT];         // wrapS, wrapT: WRAP_REPEAT … WRAP_BLACK
+// UsdTransform2d on st as the rows of a 2 x 3 affine map: s' = dot(S, (s, t, 1)), t' = dot(T, (s, t, 1))
+uniform vec3 u_texTransformS[TEXTURE_SLOT_COUNT];
+uniform vec3 u_texTransformT[TEXTURE_SLOT_COUNT];
 
 // st under a wrap mode: mirror folds it, 1 - |mod(x, 2) - 1|; repeat and clamp are the sampler's.
 vec2 wrapST(vec2 st, ivec2 wrap) {
@@ -43,7 +46,8 @@ vec2 wrapST(vec2 st, ivec2 wrap) {
 
 vec4 sampleSlot(sampler2D tex, int slot, vec2 uv) {
     ivec2 wrap = u_texWrap[slot];
-    vec2 st = wrapST(uv, wrap);
+    vec3 st1 = vec3(uv, 1.0);
+    vec2 st = wrapST(vec2(dot(u_texTransformS[slot], st1), dot(u_texTransformT[slot], st1)), wrap);
     // black: texel (0, 0, 0, 0) outside [0, 1]
     bvec2 outside = bvec2(st.x < 0.0 || st.x > 1.0, st.y < 0.0 || st.y > 1.0);
     bool black = (wrap.x == WRAP_BLACK && outside.x) || (wrap.y == WRAP_BLACK && outside.y);

@@ -31,7 +31,7 @@ from ..gl.constants import (
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, set_sampler_units, set_uniform, set_uniform_array
 from ..options import PROBE_MODES
-from ..scene.types import DrawItem, Material
+from ..scene.types import IDENTITY_ST, DrawItem, Material
 from .environment import DummyTextures, Environment, ProbeBinding
 from .lights import LightLayout, PackedLights
 from .targets import GS_TARGETS, capture_extensions
@@ -220,7 +220,7 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
     if not material.textures:  # its variant reads no texture slot
         return
-    scales, biases, channels, wraps = [], [], [], []
+    scales, biases, channels, wraps, transforms = [], [], [], [], []
     for slot, name in enumerate(TEXTURE_SLOTS):
         ref = material.textures.get(name)
         texture = textures(ref) if ref is not None else None
@@ -229,10 +229,13 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
         biases.append(tuple(ref.bias) if ref else (0.0, 0.0, 0.0, 0.0))
         channels.append(int(TextureChannel[ref.channel.upper()] if ref else TextureChannel.RGB))
         wraps.append((int(TextureWrap[ref.wrap_s.upper()]), int(TextureWrap[ref.wrap_t.upper()])) if ref else (0, 0))
+        transforms.append(ref.st_transform if ref else IDENTITY_ST)
     set_uniform_array(program, "u_texScale", scales, len(TEXTURE_SLOTS), (1.0, 1.0, 1.0, 1.0))
     set_uniform_array(program, "u_texBias", biases, len(TEXTURE_SLOTS), (0.0, 0.0, 0.0, 0.0))
     set_uniform_array(program, "u_texChannel", channels, len(TEXTURE_SLOTS), 0)
     set_uniform_array(program, "u_texWrap", wraps, len(TEXTURE_SLOTS), (0, 0))
+    set_uniform_array(program, "u_texTransformS", [rows[0] for rows in transforms], len(TEXTURE_SLOTS), IDENTITY_ST[0])
+    set_uniform_array(program, "u_texTransformT", [rows[1] for rows in transforms], len(TEXTURE_SLOTS), IDENTITY_ST[1])
 
 
 def bind_probes(program: moderngl.Program, probes: list[ProbeBinding], dummy: DummyTextures) -> None:
