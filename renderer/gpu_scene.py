@@ -12,6 +12,7 @@ import OpenImageIO as oiio
 
 from .culling.clusters import Clusters, build_clusters
 from .culling.shading_rate import mean_triangle_area
+from .scene.mesh import vertex_tangents
 from .scene.types import MeshGeometry, SceneFrame, TextureRef
 
 # Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
@@ -35,6 +36,8 @@ class GpuGeometry:
     segments: int = 0  # round implicit gprims: segments around the axis (scene/shapes.py)
     revolution_radius: float = 0.0  # round implicit gprims: largest distance from the axis
     coarser: list[GpuGeometry] = field(default_factory=list)  # coarser levels, finest first (culling/lod.py)
+    source: MeshGeometry | None = None  # kept for the tangents, made when a normal-mapped program first draws it
+    tangents: moderngl.Buffer | None = None  # (V, 4) float32 in_tangent (mesh.vertex_tangents)
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         """This geometry's vertex array for `program`; rebuilt when a released program's GL name
@@ -48,21 +51,35 @@ class GpuGeometry:
         # attributes a program does not read are skipped as padding ("3f" -> "12x")
         fmt = " ".join(f if name in used else f"{int(f[:-1]) * 4}x"
                        for f, name in zip(VERTEX_FORMAT.split(), VERTEX_ATTRIBUTES))
-        vao = ctx.vertex_array(program, [(self.vbo, fmt, *used)], index_buffer=self.ibo, index_element_size=4)
+        buffers = [(self.vbo, fmt, *used)]
+        if "in_tangent" in program:
+            buffers.append((self.tangent_buffer(ctx), "4f", "in_tangent"))
+        vao = ctx.vertex_array(program, buffers, index_buffer=self.ibo, index_element_size=4)
         self.vaos[program.glo] = (program, vao)
         return vao
+
+    def tangent_buffer(self, ctx: moderngl.Context) -> moderngl.Buffer:
+        """The per-vertex tangents, a buffer of their own: only normal-mapped draws read them."""
+        if self.tangents is None:
+            assert self.source is not None  # upload_geometry keeps it
+            g = self.source
+            self.tangents = ctx.buffer(vertex_tangents(g.positions, g.normals, g.uvs, g.indices).tobytes())
+        return self.tangents
 
     def release(self) -> None:
         for _, vao in self.vaos.values():
             vao.release()
         self.vbo.release()
+        if self.tangents is not None:
+            self.tangents.release()
         self.ibo.release()
         for level in self.coarser:
             level.release()
 
     @property
     def nbytes(self) -> int:
-        return self.vbo.size + self.ibo.size + sum(level.nbytes for level in self.coarser)
+        tangent_bytes = self.tangents.size if self.tangents is not None else 0
+        return self.vbo.size + self.ibo.size + tangent_bytes + sum(level.nbytes for level in self.coarser)
 
 
 def interleave(geometry: MeshGeometry) -> np.ndarray:
@@ -94,6 +111,7 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry) -> GpuGeometr
         segments=geometry.segments,
         revolution_radius=geometry.revolution_radius,
         coarser=[upload_geometry(ctx, level) for level in geometry.coarser],
+        source=geometry,
     )
 
 

@@ -9,7 +9,7 @@ from pxr import Gf, Sdf, UsdGeom, UsdShade
 
 from renderer.options import RenderOptions
 from renderer.scene import open_scene
-from tests.usd_builders import bind, camera, new_stage, preview_material
+from tests.usd_builders import bind, camera, distant_light, new_stage, preview_material
 
 pytestmark = pytest.mark.gl
 
@@ -254,3 +254,53 @@ def test_a_missing_texture_reads_its_fallback(engine, tmp_path):
     scene = open_scene(path)
     assert scene.evaluate().items[0].material.emissive == (0.25, 0.5, 0.75)
     assert [(w["prim"], w["feature"]) for w in scene.info()["warnings"]] == [("/World/Tex/Columns", "asset")]
+
+
+def constant_texture(path, texel) -> None:
+    """A 2 x 2 float (linear) image of one texel."""
+    import OpenImageIO as oiio
+
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(2, 2, 3, "float"))
+    out.write_image(np.tile(np.asarray(texel, np.float32), (2, 2, 1)))
+    out.close()
+
+
+TILT = np.radians(30.0)
+
+
+@pytest.mark.parametrize("axis, green_down", [("x", False), ("y", False), ("y", True)])
+def test_a_normal_map_tilts_the_lambert_term(engine, tmp_path, axis, green_down):
+    """A white Lambert plane (ior 1: no specular) under a DistantLight tilted 30 degrees along the
+    tangent (x, s) or bitangent (y, t): a map encoding n = the light's direction, texel (n + 1) / 2
+    with scale 2 and bias -1 (green down: texel G = (1 - n.y) / 2, scale.g -2, bias.g 1), lights it
+    fully, against cos 30 degrees for the unmapped plane; dot(n, l) = 1 within 1 % (half-float texels)."""
+    n = np.array([np.sin(TILT), 0.0, np.cos(TILT)] if axis == "x" else [0.0, np.sin(TILT), np.cos(TILT)])
+    flip = -1.0 if green_down else 1.0
+    constant_texture(tmp_path / "normal.exr", ((n[0] + 1) / 2, (flip * n[1] + 1) / 2, (n[2] + 1) / 2))
+    shades = []
+    for mapped in (False, True):
+        stage = new_stage(tmp_path / f"normal{mapped}.usda")
+        mesh = strip(stage, "/World/Strip", faces=2)
+        UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+            [Gf.Vec2f(i, row) for row in (0, 1) for i in range(3)])
+        material = preview_material(stage, "/World/Lambert", diffuseColor=(1.0, 1.0, 1.0), ior=1.0)
+        if mapped:
+            texture = UsdShade.Shader.Define(stage, "/World/Lambert/Normal")
+            texture.CreateIdAttr("UsdUVTexture")
+            texture.CreateInput("file", Sdf.ValueTypeNames.Asset).Set("./normal.exr")
+            texture.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
+            texture.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(2.0, 2.0 * flip, 2.0, 1.0))
+            texture.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(-1.0, -flip, -1.0, 0.0))
+            surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Lambert/Surface"))
+            surface.CreateInput("normal", Sdf.ValueTypeNames.Normal3f).ConnectToSource(
+                texture.CreateOutput("rgb", Sdf.ValueTypeNames.Float3))
+        bind(mesh, material)
+        # the light's +Z (where it comes from) rotated onto n: about y by +30 degrees, or about x by -30
+        distant_light(stage, "/World/Sun", (0.0, 30.0, 0.0) if axis == "x" else (-30.0, 0.0, 0.0))
+        camera_on_strip(stage)
+        stage.Save()
+        path = str(tmp_path / f"normal{mapped}.usda")
+        shades.append(np.mean(face_colours(engine.render(path, UNLIT).image, faces=2)))
+        assert not open_scene(path).info()["warnings"]
+    assert shades[1] / shades[0] == pytest.approx(1.0 / np.cos(TILT), rel=0.01), shades

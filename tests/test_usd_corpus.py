@@ -25,8 +25,7 @@ KNOWN_WARNINGS = {
     "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision"},  # creases drawn smooth
     "full_assets/Teapot/DrawModes.usd": {"draw-mode", "shader-input"},
     "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
-    "test_assets/NormalsTextureBiasAndScale/NormalsTextureBiasAndScale.usda": {"shader-input"},  # inputs:normal
-    "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"shader-input"},  # inputs:opacityThreshold
+    "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"asset"},  # its normal maps' files are not in the corpus
 }
 
 

@@ -14,7 +14,7 @@ MAX_POINT_SHADOWS = 4  # shadowed SphereLights (shadow cubes) per pass
 MAX_DRAW_PROBES = 4  # probes shading one draw (reflection_probes.glsl arrays)
 CUBE_FACES = len(Face)  # layered captures' face view-projections (u_faceViewProj)
 SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
-TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity")  # units 0-4, in order; GLSL SLOT_*
+TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal")  # units 0-5, in order; GLSL SLOT_*
 
 
 class CaptureTarget(IntEnum):
@@ -87,9 +87,9 @@ class TextureUnit(IntEnum):
     """Fixed texture units: MATERIAL + slot (TEXTURE_SLOTS), PROBE + k, POINT_SHADOW + k."""
 
     MATERIAL = 0
-    SKY = 5
-    SHADOW = 6
-    PROBE = 7
+    SKY = MATERIAL + len(TEXTURE_SLOTS)
+    SHADOW = SKY + 1
+    PROBE = SHADOW + 1
     POINT_SHADOW = PROBE + MAX_DRAW_PROBES
     BRDF_LUT = POINT_SHADOW + MAX_POINT_SHADOWS
 

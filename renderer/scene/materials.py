@@ -26,6 +26,7 @@ PREVIEW_INPUTS = {
     "useSpecularWorkflow": "use_specular_workflow",
 }
 TEXTURABLE_INPUTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "specularColor")
+MAP_INPUTS = ("normal",)  # inputs drawn only from a texture (a tangent-space normal map): a constant is ignored
 # the UsdPreviewSurface inputs the renderer ignores -> their spec defaults (an input at its default changes nothing)
 IGNORED_INPUTS = {
     "normal": (0.0, 0.0, 1.0),
@@ -166,6 +167,13 @@ class MaterialReader:
                     textures[name] = texture
                 elif texture is not None:
                     fields[PREVIEW_INPUTS[name]] = texture
+        for name in MAP_INPUTS:
+            inp = shader.GetInput(name)
+            source = _source(inp) if inp else None
+            # a texture only: without a readable file the surface keeps its own normal
+            texture = self._texture(source[0], source[1], time, path, name) if isinstance(source, tuple) else None
+            if isinstance(texture, TextureRef):
+                textures[name] = texture
         return Material(path=path, textures=textures, primvars=primvars, **fields)
 
     @staticmethod
@@ -181,7 +189,7 @@ class MaterialReader:
         for inp in shader.GetInputs():
             name = inp.GetBaseName()
             connected = isinstance(_source(inp), tuple)
-            if name in TEXTURABLE_INPUTS or (name in PREVIEW_INPUTS and not connected):
+            if name in TEXTURABLE_INPUTS or (name in PREVIEW_INPUTS and not connected) or (name in MAP_INPUTS and connected):
                 continue
             if name in IGNORED_INPUTS and not connected and _same(_value(shader, name, time, None), IGNORED_INPUTS[name]):
                 continue
@@ -208,6 +216,8 @@ class MaterialReader:
             self.warnings.add(where, "texture", "UsdUVTexture has no file; its fallback used")
         else:
             file = self.textures.check(file, where)
+        if file is None and input_name in MAP_INPUTS:
+            return None
         if file is None:
             return _fallback_value(PREVIEW_INPUTS[input_name], vec4(_value(shader, "fallback", time, DEFAULT_FALLBACK)), output)
         return TextureRef(

@@ -223,6 +223,39 @@ def read_normals(mesh: UsdGeom.Mesh, time, topo: Topology, warnings: Warnings, w
 REFINED_SCHEMES = ("catmullClark", "loop")
 
 
+def vertex_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray | None,
+                    indices: np.ndarray) -> np.ndarray:
+    """(V, 4) float32 tangents of st in the MikkTSpace manner: each triangle's unit dP/ds and dP/dt
+    (from its edges e1, e2 and st deltas d1, d2: [dP/ds dP/dt] = [e1 e2] [d1 d2]^-1), summed at its
+    corners weighted by its area, T Gram-Schmidt orthogonalised against N, and w = ±1 the sign of
+    dot(cross(N, T), dP/dt), so that B = w cross(N, T). Vertices without st (or with degenerate st)
+    get any unit T perpendicular to N and w = 1."""
+    count = positions.shape[0]
+    tangent_sum, bitangent_sum = np.zeros((count, 3)), np.zeros((count, 3))
+    if uvs is not None and indices.size:
+        p = positions.astype(np.float64)[indices]
+        w = uvs.astype(np.float64)[indices]
+        e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+        d1, d2 = w[:, 1] - w[:, 0], w[:, 2] - w[:, 0]
+        det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+        inverse = np.divide(1.0, det, out=np.zeros_like(det), where=np.abs(det) > 1e-20)[:, None]
+        area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)[:, None]
+        ds = normalized(inverse * (e1 * d2[:, 1:] - e2 * d1[:, 1:]), (0.0, 0.0, 0.0)) * area
+        dt = normalized(inverse * (e2 * d1[:, :1] - e1 * d2[:, :1]), (0.0, 0.0, 0.0)) * area
+        for corner in range(3):
+            np.add.at(tangent_sum, indices[:, corner], ds)
+            np.add.at(bitangent_sum, indices[:, corner], dt)
+    n = normals.astype(np.float64)
+    tangent = tangent_sum - n * np.sum(n * tangent_sum, axis=1, keepdims=True)
+    # where st gives no tangent: the axis least along N, made perpendicular
+    axis = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+    missing = np.linalg.norm(tangent, axis=1) < 1e-12
+    tangent[missing] = (axis - n * np.sum(n * axis, axis=1, keepdims=True))[missing]
+    tangent = normalized(tangent)
+    sign = np.where(np.sum(np.cross(n, tangent) * bitangent_sum, axis=1) < 0.0, -1.0, 1.0)
+    return np.hstack([tangent, sign[:, None]]).astype(np.float32)
+
+
 def subdivision_scheme(mesh: UsdGeom.Mesh) -> str | None:
     """The scheme a mesh is refined with: an authored catmullClark or loop. An unauthored scheme
     (USD's fallback catmullClark) leaves the cage, as usdview's default complexity draws it (README)."""

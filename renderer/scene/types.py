@@ -98,7 +98,7 @@ class Material:
     ior: float = 1.5
     specular_color: Vec3 = (0.0, 0.0, 0.0)
     use_specular_workflow: bool = False
-    # input name ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity") -> texture
+    # input name ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal") -> texture
     textures: dict[str, TextureRef] = field(default_factory=dict)
     # input name -> the primvar reader feeding it (materials.with_primvars resolves them per gprim)
     primvars: dict[str, PrimvarInput] = field(default_factory=dict)

@@ -23,6 +23,9 @@ void main() {
 void main() {
     vec3 N = normalize(fs_in.v.normal);
     if (!gl_FrontFacing) N = -N;
+#if NORMAL_MAPPED
+    N = mappedNormal(N, fs_in.v.tangent, fs_in.v.uv);
+#endif
     vec3 P = fs_in.v.worldPos;
     fragColor = shadeSurface(P, N, fs_in.v.uv, fs_in.v.color);
     if (fragColor.a == 0.0 && u_opacityThreshold > 0.0) discard;  // a cutout's uncovered texel

@@ -19,6 +19,9 @@ in vec3 in_position;
 in vec3 in_normal;
 in vec2 in_uv;
 in vec3 in_color;
+#if NORMAL_MAPPED
+in vec4 in_tangent;     // object space; w: the bitangent's sign, B = w cross(N, T)
+#endif
 
 uniform mat4 u_model;
 uniform mat3 u_normalMatrix;
@@ -42,9 +45,20 @@ int nthFace(int mask, int n) {  // the face of the n-th set bit (from 0) of mask
 
 void main() {
     vec4 world = u_model * vec4(in_position, 1.0);
+#if NORMAL_MAPPED
+    // tangents carry as directions (M T); a mirroring M flips cross(N, T) against M B, so w takes det's sign
+    vec4 tangent = vec4(mat3(u_model) * in_tangent.xyz, in_tangent.w * sign(determinant(mat3(u_model))));
+#endif
 #if SHADE_PER_VERTEX
-    vs_out.v.shaded = shadeSurface(world.xyz, normalize(u_normalMatrix * in_normal), in_uv, in_color).rgb;
+    vec3 N = normalize(u_normalMatrix * in_normal);
+#if NORMAL_MAPPED
+    N = mappedNormal(N, tangent, in_uv);
+#endif
+    vs_out.v.shaded = shadeSurface(world.xyz, N, in_uv, in_color).rgb;
 #else
+#if NORMAL_MAPPED
+    vs_out.v.tangent = tangent;
+#endif
     vs_out.v.worldPos = world.xyz;
     vs_out.v.normal = u_normalMatrix * in_normal;
     vs_out.v.uv = in_uv;

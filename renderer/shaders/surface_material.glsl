@@ -24,12 +24,13 @@ uniform int u_vertexInput;          // the slot (SLOT_*) the per-vertex primvar 
 // Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
 // variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
 // costs no texture fetch even where both sides of a branch run under a mask.
-// SLOT_DIFFUSE_COLOR, SLOT_EMISSIVE_COLOR, SLOT_METALLIC, SLOT_ROUGHNESS, SLOT_OPACITY (TEXTURE_SLOTS)
+// SLOT_DIFFUSE_COLOR, SLOT_EMISSIVE_COLOR, SLOT_METALLIC, SLOT_ROUGHNESS, SLOT_OPACITY, SLOT_NORMAL (TEXTURE_SLOTS)
 uniform sampler2D u_texDiffuse;
 uniform sampler2D u_texEmissive;
 uniform sampler2D u_texMetallic;
 uniform sampler2D u_texRoughness;
 uniform sampler2D u_texOpacity;
+uniform sampler2D u_texNormal;
 uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
 uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
 uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
@@ -70,6 +71,17 @@ bool hasTexture(int slot) { return (MATERIAL_TEXTURES & (1 << slot)) != 0; }
 
 // an input's constant, or the vertex primvar where it feeds that slot (scalars read its first component)
 vec3 constantOr(int slot, vec3 value, vec3 vertexColor) { return u_vertexInput == slot ? vertexColor : value; }
+
+#if NORMAL_MAPPED
+// The tangent-space normal map's normal: normalize(n.x T + n.y B + n.z N) with n = texel * scale + bias
+// and B = w cross(N, T), T and N as interpolated (MikkTSpace's per-pixel bitangent); N if T is 0.
+vec3 mappedNormal(vec3 N, vec4 tangent, vec2 uv) {
+    if (!hasTexture(SLOT_NORMAL) || dot(tangent.xyz, tangent.xyz) < 1e-12) return N;
+    vec3 n = sampleSlot(u_texNormal, SLOT_NORMAL, uv).xyz;
+    vec3 B = tangent.w * cross(N, tangent.xyz);
+    return normalize(n.x * tangent.xyz + n.y * B + n.z * N);
+}
+#endif
 
 SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
     SurfaceMaterial m;

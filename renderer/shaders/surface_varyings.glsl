@@ -3,6 +3,8 @@
 #ifndef SHADE_PER_VERTEX
 #define SHADE_PER_VERTEX 0
 #endif
+// a normal map bound (MATERIAL_TEXTURES bit SLOT_NORMAL): the program reads and hands on tangents
+#define NORMAL_MAPPED ((MATERIAL_TEXTURES >> SLOT_NORMAL) & 1)
 
 struct SurfaceVaryings {
 #if SHADE_PER_VERTEX
@@ -12,5 +14,8 @@ struct SurfaceVaryings {
     vec3 normal;
     vec2 uv;
     vec3 color;
+#if NORMAL_MAPPED
+    vec4 tangent;       // world tangent, bitangent sign in w
+#endif
 #endif
 };

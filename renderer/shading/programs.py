@@ -37,7 +37,7 @@ from .lights import LightLayout, PackedLights
 from .targets import GS_TARGETS, capture_extensions
 
 MAX_PROGRAMS = 128  # forward program variants kept per engine (ForwardPrograms.trim)
-SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity")  # TEXTURE_SLOTS
+SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity", "u_texNormal")  # TEXTURE_SLOTS
 
 
 class ForwardPrograms:
