@@ -10,7 +10,6 @@ import math
 import re
 import statistics
 import sys
-import time
 from pathlib import Path
 
 from .errors import BadOption, RenderError
@@ -91,6 +90,12 @@ def add_scene_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no warning lines on stderr")
 
 
+def add_verbose_option(parser: argparse.ArgumentParser) -> None:
+    """-v of the commands that render many items (a sequence, a batch)."""
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="one stderr line per frame (its time code and milliseconds) instead of the progress bar")
+
+
 def attach_negative_values(argv: list[str]) -> list[str]:
     """`--position -0.2,0.67,0` as `--position=-0.2,0.67,0`: argparse reads a value that starts with
     `-` and is not one plain number as another option."""
@@ -124,6 +129,7 @@ def build_parser() -> OneLineParser:
     render.add_argument("--repeat", type=int, default=1, metavar="K", help="render K times, report the median (benchmarks; default %(default)s)")
     render.add_argument("--stats", metavar="FILE.json", help="write timing stats as JSON")
     render.add_argument("--out", required=True, help="FILE.png or FILE.exr")
+    add_verbose_option(render)
     add_scene_options(render)
 
     bake = commands.add_parser("bake", help="bake a probe's cubemap")
@@ -175,6 +181,7 @@ def build_parser() -> OneLineParser:
     batch.add_argument("--layout", choices=LAYOUTS, default="faces", help="bakes: %(default)s by default; cube and latlong: EXR only")
     batch.add_argument("--strategy", choices=STRATEGIES, default="auto", help="cube capture; %(default)s (the default) measures the fastest")
     batch.add_argument("--out", required=True, help="output folder: frame_%%04d.exr, or <probe-name>/t<time>/ per bake")
+    add_verbose_option(batch)
     add_scene_options(batch)
     return parser
 
@@ -239,9 +246,11 @@ def command_render(args) -> None:
     engine = RenderEngine()
     all_stats = []
     if sequence:
-        for index, result in enumerate(engine.render_sequence(scene, times, options)):
-            write_frame(args.out % index, result, options, scene)
-            all_stats.append(result.stats)
+        with Progress(args.verbose, len(times), "frame") as progress:
+            for index, result in enumerate(engine.render_sequence(scene, times, options)):
+                write_frame(args.out % index, result, options, scene)
+                all_stats.append(result.stats)
+                progress.item(f"frame {index}: time {result.stats['time']:g}", result.stats["frame_ms"])
     else:
         options.time = times[0]
         runs = [engine.render(scene, options) for _ in range(args.repeat)]
@@ -320,12 +329,13 @@ def command_batch(args) -> None:
     else:
         spec = BatchSpec("frames", scene, tuple(times), render)
     executor = make_executor(args.executor, args.workers, args.address, args.ray_token_file)
-    progress = None
-    if sys.stderr.isatty():
-        progress = ProgressBar(spec.total, "bakes" if args.probe else "frames", len(ItemStore(args.out).committed()))
-    report = run_batch(spec, args.out, executor, args.max_chunk, on_item=progress.advance if progress else None)
-    if progress:
-        progress.finish()
+    noun = "bake" if args.probe else "frame"
+    with Progress(args.verbose, spec.total, noun, len(ItemStore(args.out).committed())) as progress:
+        def on_item(record: dict) -> None:
+            probe = f" {record['probe']}" if record["probe"] else ""
+            progress.item(f"{noun} {record['index']}: time {record['time']:g}{probe}", record["timings"]["item_ms"])
+
+        report = run_batch(spec, args.out, executor, args.max_chunk, on_item=on_item)
     if not args.quiet:
         from .scene.stage import open_scene
 
@@ -335,25 +345,27 @@ def command_batch(args) -> None:
         raise RenderError(f"{len(report.failed)} of {spec.total} items failed; item {index}: {error['message']}")
 
 
-class ProgressBar:
-    """`[#####-----] 12/48 frames  3.1/s  eta 12 s` on one stderr line."""
+class Progress:
+    """A sequence's or a batch's items on stderr: a tqdm bar when stderr is a terminal, or with
+    --verbose one `NOUN INDEX: time T: MS ms` line per item instead; nothing otherwise."""
 
-    WIDTH = 30
+    def __init__(self, verbose: bool, total: int, noun: str, done: int = 0):
+        from tqdm import tqdm
 
-    def __init__(self, total: int, noun: str, done: int = 0):
-        self.total, self.noun, self.done, self.first = total, noun, done, done
-        self.started = time.monotonic()
+        self.verbose = verbose
+        self.bar = tqdm(total=total, initial=done, unit=noun, file=sys.stderr,
+                        disable=verbose or not sys.stderr.isatty())
 
-    def advance(self, record=None) -> None:
-        self.done += 1
-        rate = (self.done - self.first) / max(time.monotonic() - self.started, 1e-9)  # items per second, this run
-        filled = self.WIDTH * self.done // self.total
-        eta = (self.total - self.done) / rate
-        print(f"\r[{'#' * filled}{'-' * (self.WIDTH - filled)}] {self.done}/{self.total} {self.noun}  "
-              f"{rate:.1f}/s  eta {eta:.0f} s ", end="", file=sys.stderr, flush=True)
+    def item(self, label: str, ms: float) -> None:
+        if self.verbose:
+            print(f"{label}: {ms:.1f} ms", file=sys.stderr, flush=True)
+        self.bar.update()
 
-    def finish(self) -> None:
-        print(file=sys.stderr)
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.bar.close()
 
 
 COMMANDS = {"render": command_render, "bake": command_bake, "info": command_info, "batch": command_batch}

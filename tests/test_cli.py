@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
+import pty
+import re
+import struct
 import subprocess
 import sys
+import termios
 from pathlib import Path
 
 import pytest
@@ -106,6 +111,62 @@ def test_sequence_writes_one_file_per_time_code(tmp_path):
     assert sorted(p.name for p in (tmp_path / "seq").iterdir()) == ["frame_0000.exr", "frame_0001.exr", "frame_0002.exr"]
     stats = json.loads(stats_path.read_text())
     assert [s["time"] for s in stats] == [0.0, 1.0, 2.0]
+
+
+def run_cli_on_terminal(*args: str, timeout: float = 240) -> tuple[int, str]:
+    """Run the CLI with a pseudo-terminal of 24 x 100 as its stderr: (exit code, what it wrote there)."""
+    leader, follower = pty.openpty()
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    try:
+        process = subprocess.Popen([sys.executable, "-m", "renderer", *args], stdout=subprocess.DEVNULL, stderr=follower,
+                                   cwd=REPO, env=dict(os.environ, EGL_PLATFORM="surfaceless"))
+        os.close(follower)
+        written = bytearray()
+        while True:
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:  # EIO: the process closed its end
+                break
+            if not chunk:
+                break
+            written += chunk
+        return process.wait(timeout=timeout), written.decode()
+    finally:
+        os.close(leader)
+
+
+SEQUENCE = ("render", str(SHOWCASE), "--time", "0:2:1", "--width", "32", "--height", "18", "--probe-size", "8")
+FRAME_LINE = re.compile(r"^frame (\d+): time (\d+): \d+\.\d ms$")
+
+
+def test_a_sequence_shows_a_progress_bar_on_a_terminal_only(tmp_path):
+    code, written = run_cli_on_terminal(*SEQUENCE, "--out", str(tmp_path / "tty" / "frame_%04d.exr"))
+    assert code == 0, written
+    assert "3/3" in written and "100%" in written and "frame/s" in written, written
+    piped = run_cli(*SEQUENCE, "--out", str(tmp_path / "piped" / "frame_%04d.exr"))
+    assert piped.returncode == 0 and piped.stderr == "" and piped.stdout == ""
+
+
+def test_verbose_prints_one_line_per_frame_instead_of_the_bar(tmp_path):
+    code, written = run_cli_on_terminal(*SEQUENCE, "-v", "--out", str(tmp_path / "tty" / "frame_%04d.exr"))
+    assert code == 0, written
+    assert [FRAME_LINE.match(line).groups() for line in written.splitlines()] == [("0", "0"), ("1", "1"), ("2", "2")]
+    piped = run_cli(*SEQUENCE, "--verbose", "--out", str(tmp_path / "piped" / "frame_%04d.exr"))
+    assert piped.returncode == 0 and len(piped.stderr.splitlines()) == 3, piped.stderr
+    assert all(FRAME_LINE.match(line) for line in piped.stderr.splitlines())
+
+
+def test_a_batch_shows_a_progress_bar_on_a_terminal_and_lines_with_verbose(tmp_path):
+    batch = ("batch", str(SHOWCASE), "--time", "0:1:1", "--width", "32", "--height", "18", "--probe-size", "8")
+    code, written = run_cli_on_terminal(*batch, "--out", str(tmp_path / "bar"))
+    assert code == 0, written
+    assert "2/2" in written and "100%" in written, written
+    verbose = run_cli(*batch, "-v", "--out", str(tmp_path / "lines"))
+    assert verbose.returncode == 0, verbose.stderr
+    assert sorted(FRAME_LINE.match(line).groups() for line in verbose.stderr.splitlines()) == [("0", "0"), ("1", "1")]
+    failed = run_cli_on_terminal("render", str(SHOWCASE), "--time", "0:2:1", "--camera", "/Nope", "--out",
+                                 str(tmp_path / "bad" / "frame_%04d.exr"))
+    assert failed[0] == 2 and "Traceback" not in failed[1]
 
 
 def test_info_prints_the_scene_as_json():
