@@ -175,8 +175,11 @@ def test_a_zip_names_its_root_when_it_has_several_top_level_layers(api):
 
 def test_a_usd_upload(api):
     text = (SCENES_DIR / "mirror_room.usda").read_text() + f"\n# {uuid.uuid4().hex}\n"
-    answer = upload(api, text.encode(), "room.usd")
+    answer = upload(api, text.encode(), "C:\\scenes\\room.usd")
     assert answer.status_code == 201, answer.text
+    assert answer.json()["name"] == "room.usd"  # the base name as sent, shown by the viewer, never a path
+    listed = {entry["id"]: entry for entry in api.get("/v1/scenes").json()["scenes"]}
+    assert listed[answer.json()["id"]]["name"] == "room.usd"
     assert api.render(answer.json()["id"], width=16, height=16, reflections="none").status_code == 200
     api.delete(f"/v1/scenes/{answer.json()['id']}")
 

@@ -12,6 +12,7 @@ from renderer.options import (
     BAKE_TONEMAP,
     DEFAULT_PURPOSES,
     MAX_BOUNCES,
+    MAX_EXPOSURE_EV,
     BakeFormat,
     Conform,
     DebugViewName as DebugView,
@@ -32,6 +33,8 @@ FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neu
 PURPOSES_HELP = "the UsdGeom purposes drawn (in a query string: one purposes= per purpose)"
 PRESET_HELP = "also write what an engine loads with no fix-up (three, blender); raw: the SPEC §4 files only"
 BAKE_EXPOSURE_HELP = "EV, PNG files only: radiance · 2^exposure before the tonemap and sRGB"
+# Published in the schema (the viewer reads it); the renderer's check_exposure refuses the rest (bad_option).
+EXPOSURE_RANGE: dict = {"minimum": -MAX_EXPOSURE_EV, "maximum": MAX_EXPOSURE_EV}
 BAKE_TONEMAP_HELP = "PNG files only; default none (sRGB-encoded radiance, clamped)"
 
 
@@ -51,7 +54,8 @@ class RenderParameters(BaseModel):
     bounces: int = Field(1, ge=1, le=MAX_BOUNCES, description="probe capture rounds before the frame")
     probe_size: int | None = Field(None, ge=1, description="face size for every probe (max_probe_size applies)")
     strategy: Strategy = "auto"
-    exposure: float = Field(0.0, description="EV, PNG only: pixel · 2^exposure before the tonemap")
+    exposure: float = Field(0.0, json_schema_extra=EXPOSURE_RANGE,
+                            description="EV, PNG only: pixel · 2^exposure before the tonemap")
     tonemap: Tonemap = Field("aces", description="PNG only; EXR is linear radiance")
     debug: DebugView | None = Field(None, description="a debug view instead of the shaded frame")
     fallback_light: FallbackLight = Field("auto", description=FALLBACK_LIGHT_HELP)
@@ -89,7 +93,7 @@ class BakeRequest(BaseModel):
     strategy: Strategy = "auto"
     float32: bool = Field(False, description="EXR pixel type float instead of half")
     preset: Preset = Field("raw", description=PRESET_HELP)
-    exposure: float = Field(0.0, description=BAKE_EXPOSURE_HELP)
+    exposure: float = Field(0.0, json_schema_extra=EXPOSURE_RANGE, description=BAKE_EXPOSURE_HELP)
     tonemap: Tonemap = Field(BAKE_TONEMAP, description=BAKE_TONEMAP_HELP)
     reflections: Reflections = "parallax"
     lighting: Lighting = "lights"
@@ -145,6 +149,8 @@ class SceneInfo(BaseModel):
 class SceneEntry(SceneInfo):
     id: str = Field(description="what `scene` fields and paths take", examples=["mirror_room"])
     source: Literal["bundled", "uploaded"]
+    name: str | None = Field(None, description="an upload's file name as sent (its base name; never a path)",
+                             examples=["room.zip"])
     error: dict | None = Field(None, description="set instead of the info when the scene fails to open")
 
 

@@ -41,6 +41,7 @@ MAX_RATIO = 200
 FACE_NAMES = ("px", "nx", "py", "ny", "pz", "nz")
 STAGING_PREFIX = ".staging-"
 COPY_CHUNK = 1024 * 1024
+MAX_NAME_LENGTH = 255
 
 
 def no_space_error(error: OSError, what: str) -> ApiError:
@@ -303,6 +304,13 @@ class UploadStore:
             raise ApiError(404, f"no uploaded scene {upload_id}") from None
         remove_tree(doomed)
         return record[0]
+
+
+def upload_name(filename: str) -> str:
+    """The base name of an upload's file as sent, for display only: its last part after `/` or `\\`,
+    without control characters, at most MAX_NAME_LENGTH characters."""
+    base = re.split(r"[/\\]", filename)[-1]
+    return "".join(ch for ch in base if ch.isprintable())[:MAX_NAME_LENGTH]
 
 
 def _scene_name(name: str) -> bool:

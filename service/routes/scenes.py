@@ -13,7 +13,7 @@ from ..deps import ClientGone, RequestId, Services, ServicesDep
 from ..errors import ApiError, error_responses, strip_folder
 from ..scenes import SceneRef
 from ..schemas import SceneEntry, SceneList, UploadAnswer
-from ..storage import UPLOAD_EXTENSIONS, remove_tree
+from ..storage import UPLOAD_EXTENSIONS, remove_tree, upload_name
 
 router = APIRouter(tags=["scenes"])
 
@@ -106,7 +106,7 @@ async def upload_scene(file: Annotated[UploadFile, File(description="the USD fil
     except BaseException:
         await asyncio.to_thread(remove_tree, staging)
         raise
-    info = public_info(result.value["info"], staging)
+    info = {**public_info(result.value["info"], staging), "name": upload_name(file.filename or "")}
     created = await asyncio.to_thread(services.uploads.commit, upload_id, staging, scene_file, info)
     if not created:
         response.status_code = 200
