@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import base64
 import io
+import json
 import os
 import time
 import zipfile
@@ -361,3 +362,126 @@ def test_api_key_entered_in_the_page_unlocks_the_api(start_server, page):
     wait_for_frame(page, width=WIDTH)
     assert page.is_hidden("#frame-error")
     assert "mirror_room" in page.eval_on_selector_all("#scene option", "options => options.map(o => o.value)")
+
+
+@needs_chromium
+def test_first_screen_is_the_showcase_with_the_servers_exposure_range(api, page):
+    """With no scene in the link the page opens on reflections_showcase; the exposure inputs take the
+    minimum and maximum of the server's schema; `boxes` on a scene whose probes are all automatic says
+    in the page why it draws nothing."""
+    open_viewer(page, api, SMALL)
+    assert page.input_value("#scene") == "reflections_showcase"
+    assert "reflections_showcase" in page.inner_text("#frame-caption")
+    schema = api.get("/openapi.json").json()["components"]["schemas"]
+    for selector, model in (("#exposure", "RenderRequest"), ("#bake-exposure", "BakeRequest")):
+        exposure = schema[model]["properties"]["exposure"]
+        limits = page.eval_on_selector(selector, "input => [Number(input.min), Number(input.max)]")
+        assert limits == [exposure["minimum"], exposure["maximum"]], selector
+    assert page.is_hidden("#debug-note")
+    page.select_option("#debug", "boxes")
+    wait_for_frame(page, debug="boxes")
+    assert page.is_visible("#debug-note") and "automatic" in page.inner_text("#debug-note")
+    page.select_option("#debug", "")
+    wait_for_frame(page, reflections="parallax")
+    page.wait_for_function("!document.getElementById('frame').dataset.query.includes('debug')", timeout=WAIT_MS)
+    assert page.is_hidden("#debug-note")
+
+
+@needs_chromium
+def test_a_frame_in_flight_counts_its_time_and_the_caption_stays_with_the_frame_shown(api, page):
+    """While a frame request is held the page shows the time it has taken against the last frame's, and
+    the caption still describes the frame on screen; when the answer arrives both follow it."""
+    open_viewer(page, api, f"scene=mirror_room&{SMALL}", reflections="parallax")
+    assert "reflections parallax" in page.inner_text("#frame-caption") and page.is_hidden("#frame-elapsed")
+    held = []
+    page.route("**/frame.png?*", lambda route: held.append(route))
+    page.select_option("#reflections", "sky")
+    page.wait_for_function("""() => {
+        const elapsed = document.getElementById("frame-elapsed");
+        return !elapsed.hidden && /Rendering… 0\\.[3-9] s \\(last frame [\\d.]+ ms\\)/.test(elapsed.textContent);
+    }""", timeout=WAIT_MS)
+    assert len(held) == 1 and "reflections=sky" in held[0].request.url
+    assert "reflections parallax" in page.inner_text("#frame-caption")
+    assert page.get_attribute("#frame-figure", "data-state") == "loading"
+    held[0].continue_()
+    page.unroute("**/frame.png?*")
+    wait_for_frame(page, reflections="sky")
+    assert "reflections sky" in page.inner_text("#frame-caption") and page.is_hidden("#frame-elapsed")
+
+
+DROPPED_SCENE = """#usda 1.0
+(
+    startTimeCode = 0
+    endTimeCode = 24
+    upAxis = "Y"
+)
+
+def Xform "World"
+{
+    def Cube "Box"
+    {
+        double size = 1
+        double3 xformOp:translate.timeSamples = {0: (0, 0, 0), 24: (1, 0, 0)}
+        uniform token[] xformOpOrder = ["xformOp:translate"]
+    }
+
+    def BasisCurves "Hair"
+    {
+        int[] curveVertexCounts = [2]
+        point3f[] points = [(0, 0, 0), (0, 1, 0)]
+    }
+}
+"""
+
+
+@needs_chromium
+def test_a_scene_dropped_on_the_page_is_uploaded_listed_by_name_and_shown_with_its_warnings(api, page):
+    """A .usda dropped on the upload box (a DataTransfer built in the page) is POSTed to /v1/scenes; the
+    page lists it by its file name, shows it at the time the previous scene was at (in its range), and
+    lists the answer's warnings."""
+    open_viewer(page, api, f"scene=reflections_showcase&{SMALL}&time=12", time=12)
+    text = DROPPED_SCENE + f"# {os.urandom(8).hex()}\n"
+    page.evaluate("""([text, name]) => {
+        const transfer = new DataTransfer();
+        transfer.items.add(new File([text], name, { type: "application/octet-stream" }));
+        document.getElementById("upload-zone").dispatchEvent(
+            new DragEvent("drop", { dataTransfer: transfer, bubbles: true, cancelable: true }));
+    }""", [text, "dropped_box.usda"])
+    page.wait_for_function("document.getElementById('scene').value.startsWith('u-')", timeout=WAIT_MS)
+    scene_id = page.input_value("#scene")
+    try:
+        wait_for_frame(page, time=12)
+        assert page.inner_text("#frame-caption").startswith(f"{scene_id} · t = 12 · ")
+        label = page.eval_on_selector("#scene", "select => select.selectedOptions[0].textContent")
+        assert label == f"dropped_box.usda ({scene_id})"
+        page.wait_for_selector("#upload-warnings:not([hidden])", timeout=WAIT_MS)
+        warnings = page.locator("#upload-warnings li").all_inner_texts()
+        assert any(line.startswith("/World/Hair: prim-type: ") for line in warnings), warnings
+        assert "dropped_box.usda uploaded as " + scene_id in page.inner_text("#upload-status")
+        assert page.input_value("#time") == "12"
+    finally:
+        api.delete(f"/v1/scenes/{scene_id}")
+
+
+@needs_chromium
+def test_the_bake_panels_layout_format_and_preset_reach_the_api(api, page):
+    """The panel's layout, format and preset are the bake request's; an EXR-only layout turns PNG off;
+    a bake without a PNG cross shows its files as links and no cross."""
+    open_viewer(page, api, f"scene=mirror_room&{SMALL}")
+    bodies = []
+    page.on("request", lambda request: bodies.append(json.loads(request.post_data))
+            if request.method == "POST" and request.url.endswith("/v1/bakes") else None)
+    page.click("#probe-panel summary")
+    page.wait_for_function("document.getElementById('probe-panel').dataset.state === 'ready'", timeout=WAIT_MS)
+    assert (bodies[-1]["layout"], bodies[-1]["format"], bodies[-1]["preset"]) == ("cross", "png", "raw")
+    page.select_option("#bake-layout", "latlong")
+    assert page.input_value("#bake-format") == "exr" and page.is_disabled("#bake-format option[value=png]")
+    page.select_option("#bake-layout", "faces")
+    assert page.is_enabled("#bake-format option[value=png]")
+    page.select_option("#bake-preset", "three")
+    page.wait_for_function("""() => document.getElementById("probe-panel").dataset.state === "ready"
+                               && document.getElementById("cross-figure").hidden""", timeout=WAIT_MS)
+    assert (bodies[-1]["layout"], bodies[-1]["format"], bodies[-1]["preset"]) == ("faces", "exr", "three")
+    assert {"latlong", "faces"} <= {body["layout"] for body in bodies}
+    page.wait_for_function("""() => [...document.querySelectorAll("#probe-downloads a")]
+                               .some(link => link.textContent === "px.exr")""", timeout=WAIT_MS)

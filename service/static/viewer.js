@@ -1,12 +1,15 @@
 // The web viewer: drives the /v1 API of the server that serves this page, nothing else.
 // Frames: GET /v1/scenes/{scene}/frame.png with the sidebar's options, at most one request in flight
 // (a change while one renders marks the frame stale; the newest options go out when it returns).
+// Uploads: POST /v1/scenes (multipart) from the file input or a file dropped on the upload box.
 "use strict";
 
 const REFLECTION_MODES = ["none", "sky", "probes", "parallax"];
 const RENDER_PHASES = ["queue", "load", "animate", "capture", "shade", "readback", "encode"];
 const FACE_NAMES = ["px", "nx", "py", "ny", "pz", "nz"];
 const DEFAULT_FPS = 24;
+const FIRST_SCENE = "reflections_showcase"; // shown when the link names no scene and the server has it
+const ELAPSED_INTERVAL_MS = 100;
 const STATS_MIN_INTERVAL_MS = 1500;
 const API_KEY_STORAGE = "probe-viewer-api-key";
 
@@ -191,16 +194,12 @@ function setOption(name, value) {
 
 function optionsChanged() {
   writeUrl();
-  updateCaption();
   requestFrame();
 }
 
 function bindControls() {
   $("controls").addEventListener("submit", (event) => event.preventDefault());
-  $("scene").addEventListener("change", (event) => {
-    state.time = null;
-    loadScene(event.target.value);
-  });
+  $("scene").addEventListener("change", (event) => loadScene(event.target.value)); // the time stays if in range
   $("size").addEventListener("change", (event) => {
     [state.width, state.height] = event.target.value.split("x").map(Number);
     optionsChanged();
@@ -254,8 +253,8 @@ async function loadSceneList() {
   const select = $("scene");
   select.replaceChildren();
   for (const entry of list.scenes) {
-    const label = entry.error ? `${entry.id} (cannot be opened)` : entry.id;
-    select.append(new Option(label, entry.id));
+    const name = entry.name ? `${entry.name} (${entry.id})` : entry.id;
+    select.append(new Option(entry.error ? `${name} (cannot be opened)` : name, entry.id));
   }
   return list.scenes.map((entry) => entry.id);
 }
@@ -299,13 +298,12 @@ async function loadScene(sceneId) {
   setupCameras(info.cameras || []);
   setupProbes(info.probes || []);
   writeUrl();
-  updateCaption();
   requestFrame();
 }
 
 function setFrameControlsEnabled(enabled) {
   for (const element of $("controls").elements) {
-    if (!["scene", "api-key"].includes(element.id) && element.tagName !== "FIELDSET") element.disabled = !enabled;
+    if (!["scene", "api-key", "upload"].includes(element.id) && element.tagName !== "FIELDSET") element.disabled = !enabled;
   }
   $("probe-panel").classList.toggle("disabled", !enabled);
 }
@@ -408,7 +406,8 @@ function advance(now) {
 
 // ---- frames ----------------------------------------------------------------------------------------
 
-const frames = { inFlight: false, stale: false, url: null };
+// `lastMs`: the round trip of the last frame shown, against which a frame in flight counts its time.
+const frames = { inFlight: false, stale: false, url: null, lastMs: null, ticker: 0 };
 
 function frameQuery() {
   const query = new URLSearchParams({ time: String(state.time), width: String(state.width),
@@ -433,13 +432,16 @@ async function pumpFrames() {
   const sceneId = state.scene;
   const query = frameQuery();
   const started = performance.now();
+  showElapsed(started);
+  frames.ticker = setInterval(() => showElapsed(started), ELAPSED_INTERVAL_MS);
   let failed = false;
   try {
     const response = await api(`/v1/scenes/${encodeURIComponent(sceneId)}/frame.png?${query}`);
     const blob = await response.blob();
     if (sceneId === state.scene) {
-      await showFrame(blob, query);
-      showFrameTiming(response.headers.get("Server-Timing"), performance.now() - started);
+      await showFrame(blob, sceneId, query);
+      frames.lastMs = performance.now() - started;
+      showFrameTiming(response.headers.get("Server-Timing"), frames.lastMs);
       clearError($("frame-error"));
       refreshStats();
     }
@@ -450,6 +452,8 @@ async function pumpFrames() {
       if ($("frame").hidden) showPlaceholder("No frame: the render failed (see the message above).");
     }
   } finally {
+    clearInterval(frames.ticker);
+    $("frame-elapsed").hidden = true;
     frames.inFlight = false;
     if (frames.stale && sceneInfo) pumpFrames();
     else figure.dataset.state = failed ? "error" : "ready";
@@ -466,15 +470,24 @@ async function showBlob(image, blob, previousUrl) {
   return url;
 }
 
-async function showFrame(blob, query) {
+// `Rendering… 1.2 s (last frame 340 ms)` while a frame is in flight.
+function showElapsed(started) {
+  const elapsed = $("frame-elapsed");
+  const last = frames.lastMs === null ? "first frame" : `last frame ${formatMs(frames.lastMs)} ms`;
+  elapsed.textContent = `Rendering… ${((performance.now() - started) / 1000).toFixed(1)} s (${last})`;
+  elapsed.hidden = false;
+}
+
+async function showFrame(blob, sceneId, query) {
   const image = $("frame");
   frames.url = await showBlob(image, blob, frames.url);
   const shown = new URLSearchParams(query);
   image.dataset.query = query;
-  image.alt = `Frame of ${state.scene} at time ${shown.get("time")}, ${shown.get("reflections")} reflections`;
+  image.alt = `Frame of ${sceneId} at time ${shown.get("time")}, ${shown.get("reflections")} reflections`;
   image.hidden = false;
   $("frame-placeholder").hidden = true;
   document.documentElement.style.setProperty("--frame-aspect", `${image.naturalWidth} / ${image.naturalHeight}`);
+  showCaption(sceneId, shown);
 }
 
 function showPlaceholder(text) {
@@ -486,15 +499,31 @@ function showPlaceholder(text) {
   frames.url = null;
   $("frame-placeholder").textContent = text;
   $("frame-placeholder").hidden = false;
+  $("frame-caption").textContent = "";
+  $("debug-note").hidden = true;
 }
 
-function updateCaption() {
-  const options = state.options;
-  const parts = [state.scene, `t = ${state.time}`, `${state.width} × ${state.height}`,
-    `reflections ${options.reflections}`, `lighting ${options.lighting}`, `bounces ${options.bounces}`,
-    `probes ${options.probe_size || "scene size"}`, `strategy ${options.strategy}`];
-  if (options.debug) parts.push(`debug ${options.debug}`);
+// The caption and the debug note describe the frame shown (its request's query), not the controls.
+function showCaption(sceneId, shown) {
+  const parts = [sceneId, `t = ${shown.get("time")}`, `${shown.get("width")} × ${shown.get("height")}`,
+    `reflections ${shown.get("reflections")}`, `lighting ${shown.get("lighting")}`, `bounces ${shown.get("bounces")}`,
+    `probes ${shown.get("probe_size") || "scene size"}`, `strategy ${shown.get("strategy")}`];
+  if (shown.get("debug")) parts.push(`debug ${shown.get("debug")}`);
   $("frame-caption").textContent = parts.join(" · ");
+  const note = debugNote(shown.get("debug"), (sceneInfo && sceneInfo.probes) || []);
+  $("debug-note").textContent = note;
+  $("debug-note").hidden = !note;
+}
+
+// Why a debug view draws nothing on this scene, or "" when it has something to draw.
+function debugNote(view, probes) {
+  if (!view) return "";
+  if (probes.length === 0) return `Nothing to draw: this scene has no probes, so the ${view} view shows only the sky's share.`;
+  if (view === "boxes" && !probes.some((probe) => probe.box_min)) {
+    return "Nothing to draw: this scene's probes are all automatic (or unbounded), and such probes have no " +
+      "proxy or influence box.";
+  }
+  return "";
 }
 
 // ---- timing ----------------------------------------------------------------------------------------
@@ -636,8 +665,8 @@ function bakeRequest() {
     probe: $("probe").value,
     time: state.time,
     size: Number($("bake-size").value),
-    layout: "cross",
-    format: "png",
+    layout: $("bake-layout").value,
+    format: $("bake-format").value,
     preset: $("bake-preset").value,
     exposure: Number($("bake-exposure").value) || 0,
     tonemap: $("bake-tonemap").value,
@@ -661,10 +690,10 @@ async function bakeProbe() {
       method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(request),
     });
     const crossUrl = manifest.urls.files["cross.png"];
-    if (!crossUrl) throw new ApiError(null, "viewer", "the bake's manifest lists no cross.png");
-    const blob = await (await api(crossUrl)).blob();
+    const blob = crossUrl ? await (await api(crossUrl)).blob() : null;
     if (serial !== bakes.serial) return;
-    await showCross(blob, manifest);
+    if (blob) await showCross(blob, manifest);
+    else $("cross-figure").hidden = true; // only a cross in PNG is shown; the files are the links below
     showBakeDetails(manifest);
     refreshStats();
     $("probe-status").textContent = `Baked ${manifest.probe || request.probe} at t = ${request.time}.`;
@@ -760,11 +789,86 @@ function bindProbePanel() {
   };
   $("probe-panel").addEventListener("toggle", bakeIfNew);
   $("probe").addEventListener("change", bakeIfNew);
-  for (const id of ["bake-size", "bake-preset", "bake-exposure", "bake-tonemap"]) $(id).addEventListener("change", bakeIfNew);
+  $("bake-layout").addEventListener("change", () => {
+    const exrOnly = $("bake-layout").selectedOptions[0].hasAttribute("data-exr-only");
+    $("bake-format").querySelector("option[value=png]").disabled = exrOnly;
+    if (exrOnly) $("bake-format").value = "exr";
+  });
+  for (const id of ["bake-size", "bake-layout", "bake-format", "bake-preset", "bake-exposure", "bake-tonemap"]) {
+    $(id).addEventListener("change", bakeIfNew);
+  }
   $("bake").addEventListener("click", bakeProbe);
 }
 
+// ---- uploads ---------------------------------------------------------------------------------------
+
+async function uploadScene(file) {
+  const form = new FormData();
+  form.append("file", file, file.name);
+  $("upload-status").textContent = `Uploading ${file.name}…`;
+  $("upload-warnings").hidden = true;
+  clearError($("upload-error"));
+  let answer;
+  try {
+    answer = await apiJson("/v1/scenes", { method: "POST", body: form });
+  } catch (error) {
+    $("upload-status").textContent = "";
+    showError($("upload-error"), `Upload of ${file.name}`, describeFailure(error));
+    return;
+  }
+  const how = answer.created ? "uploaded as" : "was uploaded before:";
+  $("upload-status").textContent = `${file.name} ${how} ${answer.id}, ${answer.warnings.length} warning(s).`;
+  showUploadWarnings(answer.warnings);
+  await loadSceneList();
+  await loadScene(answer.id);
+}
+
+function showUploadWarnings(warnings) {
+  const list = $("upload-warnings");
+  list.replaceChildren();
+  for (const warning of warnings) {
+    const item = document.createElement("li");
+    item.textContent = `${warning.prim}: ${warning.feature}: ${warning.detail}`;
+    list.append(item);
+  }
+  list.hidden = warnings.length === 0;
+}
+
+function bindUploads() {
+  const zone = $("upload-zone");
+  $("upload").addEventListener("change", (event) => {
+    if (event.target.files.length) uploadScene(event.target.files[0]);
+    event.target.value = "";
+  });
+  zone.addEventListener("dragover", (event) => {
+    event.preventDefault();
+    zone.classList.add("dragging");
+  });
+  zone.addEventListener("dragleave", () => zone.classList.remove("dragging"));
+  zone.addEventListener("drop", (event) => {
+    event.preventDefault();
+    zone.classList.remove("dragging");
+    const [file] = event.dataTransfer.files;
+    if (file) uploadScene(file);
+  });
+}
+
 // ---- start -----------------------------------------------------------------------------------------
+
+// The exposure inputs take the server's range: the minimum and maximum of its OpenAPI schema.
+async function loadLimits() {
+  let schemas;
+  try {
+    schemas = (await apiJson("/openapi.json")).components.schemas;
+  } catch (ignored) {
+    return; // the server's own 400 still refuses an exposure out of range
+  }
+  for (const [id, schema] of [["exposure", "RenderRequest"], ["bake-exposure", "BakeRequest"]]) {
+    const exposure = schemas[schema].properties.exposure;
+    $(id).min = String(exposure.minimum);
+    $(id).max = String(exposure.maximum);
+  }
+}
 
 async function start() {
   clearError($("frame-error"));
@@ -779,7 +883,8 @@ async function start() {
   }
   $("server-status").textContent = `${sceneIds.length} scene(s) on this server`;
   refreshStats();
-  const sceneId = state.scene || sceneIds[0];
+  loadLimits();
+  const sceneId = state.scene || (sceneIds.includes(FIRST_SCENE) ? FIRST_SCENE : sceneIds[0]);
   if (!sceneId) {
     showPlaceholder("This server has no scenes.");
     return;
@@ -792,6 +897,7 @@ document.addEventListener("DOMContentLoaded", () => {
   syncControls();
   bindControls();
   bindProbePanel();
+  bindUploads();
   $("stats-refresh").addEventListener("click", () => refreshStats());
   start();
 });
