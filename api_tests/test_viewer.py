@@ -459,6 +459,8 @@ def test_a_scene_dropped_on_the_page_is_uploaded_listed_by_name_and_shown_with_i
         assert any(line.startswith("/World/Hair: prim-type: ") for line in warnings), warnings
         assert "dropped_box.usda uploaded as " + scene_id in page.inner_text("#upload-status")
         assert page.input_value("#time") == "12"
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(ARTIFACTS / "upload.png"))
     finally:
         api.delete(f"/v1/scenes/{scene_id}")
 
