@@ -11,6 +11,7 @@ visible; a full disk (ENOSPC) answers 507 and leaves nothing behind.
 from __future__ import annotations
 
 import builtins
+import contextlib
 import errno
 import hashlib
 import json
@@ -22,6 +23,7 @@ import shutil
 import stat
 import time
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
 
 from .errors import ApiError
@@ -63,6 +65,22 @@ def remove_tree(path: Path) -> None:
     shutil.rmtree(path, ignore_errors=True)
 
 
+
+@contextlib.contextmanager
+def removed_on_failure(staging: Path, what: str) -> Iterator[None]:
+    """Run the block; if it raises, remove the staging folder first. A full disk answers 507 naming
+    `what` (no_space_error); any other OSError and every ApiError pass through."""
+    try:
+        yield
+    except OSError as error:
+        remove_tree(staging)
+        if error.errno == errno.ENOSPC:
+            raise no_space_error(error, what) from None
+        raise
+    except ApiError:
+        remove_tree(staging)
+        raise
+
 class BakeStore:
     def __init__(self, root: Path, retention_count: int, retention_age_s: float):
         self.root = root
@@ -99,20 +117,12 @@ class BakeStore:
             "files": {name: f"{base}/files/{name}" for name in files},
             "faces": {face: f"{base}/faces/{face}.exr" for face in FACE_NAMES if f"{face}.exr" in files},
         }
-        try:
+        with removed_on_failure(staging, "the bake"):
             missing = [name for name in files if name != "manifest.json" and not (staging / name).is_file()]
             if missing:
                 raise ApiError(500, f"the bake did not write {', '.join(missing)}", code="internal")
             write_json_atomically(staging / "manifest.json", manifest)
             os.rename(staging, self.root / bake_id)
-        except OSError as error:
-            remove_tree(staging)
-            if error.errno == errno.ENOSPC:
-                raise no_space_error(error, "the bake") from None
-            raise
-        except ApiError:
-            remove_tree(staging)
-            raise
         self.apply_retention()
         return manifest
 
@@ -207,7 +217,7 @@ class UploadStore:
         target = staging / f"scene{extension}"
         digest = hashlib.sha256()
         size = 0
-        try:
+        with removed_on_failure(staging, "the upload"):
             staging.mkdir()
             with open(target, "wb") as out:
                 while chunk := source.read(COPY_CHUNK):
@@ -216,14 +226,6 @@ class UploadStore:
                         raise ApiError(413, f"the upload is larger than the limit of {limit} bytes")
                     digest.update(chunk)
                     out.write(chunk)
-        except OSError as error:
-            remove_tree(staging)
-            if error.errno == errno.ENOSPC:
-                raise no_space_error(error, "the upload") from None
-            raise
-        except ApiError:
-            remove_tree(staging)
-            raise
         if size == 0:
             remove_tree(staging)
             raise ApiError(400, "the uploaded file is empty", code="bad_request")
@@ -234,24 +236,16 @@ class UploadStore:
         in the archive), else the one layer at the top (of the one folder everything is in, if any).
         Refuses (400, 413; the staging folder removed) unsafe names, links and other non-files,
         duplicates, names equal but for case, and archives too large unpacked."""
-        try:
-            with zipfile.ZipFile(archive) as opened:
-                names = _checked_members(opened, limit * UNPACKED_FACTOR)
-                root_name = _root_layer(names, root)
-                for info in opened.infolist():
-                    _extract(opened, info, staging / UNPACKED_FOLDER)
+        with removed_on_failure(staging, "the upload"):
+            try:
+                with zipfile.ZipFile(archive) as opened:
+                    names = _checked_members(opened, limit * UNPACKED_FACTOR)
+                    root_name = _root_layer(names, root)
+                    for info in opened.infolist():
+                        _extract(opened, info, staging / UNPACKED_FOLDER)
+            except zipfile.BadZipFile as error:
+                raise ApiError(400, f"the upload is not a readable .zip archive ({error})", code="bad_request") from None
             archive.unlink()
-        except zipfile.BadZipFile as error:
-            remove_tree(staging)
-            raise ApiError(400, f"the upload is not a readable .zip archive ({error})", code="bad_request") from None
-        except OSError as error:
-            remove_tree(staging)
-            if error.errno == errno.ENOSPC:
-                raise no_space_error(error, "the upload") from None
-            raise
-        except ApiError:
-            remove_tree(staging)
-            raise
         return staging / UNPACKED_FOLDER / root_name
 
     def find(self, upload_id: str) -> tuple[Path, dict] | None:
