@@ -125,7 +125,7 @@ class RenderEngine:
         self.max_sagitta_pixels = MAX_SAGITTA_TEXELS  # frames' round gprims (culling/lod.py); 0: full detail
         self.shadow = DistantShadowPass(self.ctx)
         self.point_shadows = PointShadowPass(self.ctx, self.capture)
-        self.frame_pass = FramePass(self.ctx, self.forward, self.dummy)
+        self.frame_pass = FramePass(self.ctx, self.forward, self.dummy, max_triangles)
         self.queries = QueryPool(self.ctx)
         self.scenes: OrderedDict[str, LoadedScene] = OrderedDict()
         check_gl(self.ctx, "engine start-up")
@@ -237,6 +237,7 @@ class RenderEngine:
             "camera": camera.path,
             "fallback_light": loaded.fallback,
             "triangles": frame.triangle_count,
+            "triangles_drawn": self.frame_pass.counts.triangles,
             "warnings": len(loaded.stage.warnings),
             "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
             # GPU memory the textures and buffers need, bytes: probes (colour + depth cubes, mips)

@@ -9,7 +9,7 @@ import pytest
 from conftest import SCENES
 from renderer.culling.bounds import world_spheres
 from renderer.culling.clusters import MIN_CLUSTERED_TRIANGLES, build_clusters
-from renderer.culling.plan import backfacing, normal_transforms, plan_capture
+from renderer.culling.plan import MASK_BITS, backfacing, normal_transforms, plan_capture
 from renderer.scene.shapes import sphere
 
 
@@ -50,13 +50,15 @@ def test_backfacing_clusters_hold_only_triangles_that_face_away():
 
 
 def covered(commands: np.ndarray, calls, face_bit: int | None = None) -> list[tuple[int, int]]:
-    """(draw, triangle) in submission order for the calls' commands (those whose baseInstance
-    mask has face_bit, when given)."""
+    """(draw, triangle) in submission order for the calls' commands, the draw read from each
+    command's baseInstance (its instance row, above the face mask in layered commands, whose mask
+    must have face_bit when given)."""
     out = []
     for call in calls:
-        for first, count, mask in commands[call.first:call.first + call.count][:, [2, 0, 4]]:
-            if face_bit is None or mask & face_bit:
-                out += [(call.draw, t) for t in range(first // 3, (first + count) // 3)]
+        for first, count, base in commands[call.first:call.first + call.count][:, [2, 0, 4]].astype(np.int64):
+            draw = base if face_bit is None else base >> MASK_BITS
+            if face_bit is None or base & face_bit:
+                out += [(int(draw), t) for t in range(first // 3, (first + count) // 3)]
     return out
 
 
@@ -76,11 +78,12 @@ def test_plan_submits_each_faces_triangles_once_in_order_for_every_strategy():
         assert covered(per_face.commands, [c for c in per_face.calls if c.face == f]) == expected
         assert covered(layered.commands, layered.calls, 1 << f) == expected
     # instanced commands draw one instance per face of their mask; one-face calls hold only such runs
-    faces_in = [bin(int(m)).count("1") for m in layered.commands[:, 4]]
+    faces_in = [bin(int(m) & ((1 << MASK_BITS) - 1)).count("1") for m in layered.commands[:, 4]]
     assert list(layered.commands[:, 1]) == faces_in
     for call in layered.calls:
         assert call.one_face == all(n == 1 for n in faces_in[call.first:call.first + call.count])
     # adjacent clusters with one mask are one command
+    # (equal baseInstance: one draw, one mask)
     assert all(layered.commands[k, 4] != layered.commands[k + 1, 4] or layered.commands[k, 2] + layered.commands[k, 0]
                != layered.commands[k + 1, 2] for k in range(len(layered.commands) - 1)
                if not any(c.first + c.count == k + 1 for c in layered.calls))

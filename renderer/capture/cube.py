@@ -48,8 +48,9 @@ from ..gl.uniforms import gl_matrix, uniform
 from ..gpu_scene import GpuScene
 from ..options import CAPTURE_STRATEGIES
 from ..scene.types import DrawItem, SceneFrame
-from ..shading.draws import CaptureDraw, at_detail, draw_models, draw_order, set_draw_state
+from ..shading.draws import CaptureDraw, at_detail, draw_models, draw_order, is_transparent, set_draw_state
 from ..shading.environment import DummyTextures, Environment
+from ..shading.instances import DrawCounts, Group, InstanceRows, StreamBuffer, bind_key, group_index, grouped
 from ..shading.lights import LightLayout
 from ..shading.programs import ForwardPass, ForwardPrograms, material_texture_mask
 from ..shading.targets import GS_TARGETS, capture_extensions
@@ -90,7 +91,10 @@ class CubeCapture:
         self.vertex_shading_max_texels = vertex_shading_max_texels  # 0: every draw shaded per fragment
         self.max_sagitta_texels = max_sagitta_texels  # 0: round gprims at full detail
         self._depth_programs: dict[int, moderngl.Program] = {}
-        self._commands: moderngl.Buffer | None = None
+        self._commands = StreamBuffer(ctx)  # the capture's indirect commands
+        self._instances = InstanceRows(ctx)
+        self.counts = DrawCounts()  # the last capture's calls, draws reaching a face, and triangles
+        self.face_instances = [0] * len(ALL_FACES)  # the last capture's draws reaching each face
         self._tables: OrderedDict[tuple, tuple[list, ClusterTable]] = OrderedDict()
 
     def capture(self, strategy: str, target: CubeTarget, position, near: float, far: float,
@@ -100,19 +104,23 @@ class CubeCapture:
         draws = at_capture_detail(draws, position, target.size, self.max_sagitta_texels)
         shading = ForwardPass(self.programs, env, STRATEGY_TARGET[strategy], reflections, lighting)
         per_vertex = vertex_shaded(draws, textures, position, target.size, self.vertex_shading_max_texels)
+        shaded, groups = grouped(list(zip(draws, per_vertex.tolist())), lambda d: bind_key(d[0]) + (d[1],),
+                                 lambda d: is_transparent(d[0].item))
 
         def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
-            draw = draws[index]
+            draw, vertex_shading = shaded[index]
             set_draw_state(self.ctx, draw.item)
             return shading.bind(draw.item, draw.geometry.has_colors, textures, self.dummy, draw.probes, program_target,
-                                bool(per_vertex[index]), draw.shadow_inset)
+                                vertex_shading, draw.shadow_inset)
 
-        self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
+        self._render(strategy, shading.set, bind, target, position, near, far, [d for d, _ in shaded], groups, faces,
+                     culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
                       draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> None:
         """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
         draws = at_capture_detail(draws, position, target.size, self.max_sagitta_texels)
+        draws, groups = grouped(draws, lambda d: id(d.geometry), lambda d: False)
         programs = {t: self._depth_program(t) for t in strategy_targets(strategy)}
 
         def set_uniform(name: str, value) -> None:
@@ -121,10 +129,9 @@ class CubeCapture:
 
         def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            uniform(programs[program_target], "u_model").value = draws[index].item.gl_world
             return programs[program_target]
 
-        self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
+        self._render(strategy, set_uniform, bind, target, position, near, far, draws, groups, faces, True, backface=False)
 
     def prepare_programs(self, strategy: str, reflections: str, lighting: str, lights: LightLayout,
                          variants: dict[tuple[int, int], bool]) -> None:
@@ -169,12 +176,14 @@ class CubeCapture:
         return self._depth_programs[target]
 
     def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
-                near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
-                backface: bool = True) -> None:
+                near: float, far: float, draws: list[CaptureDraw], groups: list[Group], faces: Iterable[int],
+                culling: bool, backface: bool = True) -> None:
         """set_uniform(name, value) sets a uniform of the pass; bind(index, program_target) readies
-        draws[index] and returns its program for that program target (CaptureTarget)."""
+        draws[index] (and its group: `draws` grouped by shading/instances.py) and returns its program
+        for that program target (CaptureTarget). Records the instances each face drew (face_instances)."""
         faces = tuple(sorted(set(faces)))
         ctx = self.ctx
+        self.counts, self.face_instances = DrawCounts(), [0] * len(ALL_FACES)
         for f in faces:
             target.use(target.faces[f])
             ctx.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -185,11 +194,13 @@ class CubeCapture:
         view_projections = view_projections.astype(np.float32)
         clustered = cluster_masks(self._cluster_table(draws), position, near, far, sum(1 << f for f in faces),
                                   culling, backface)
+        self.face_instances = [np.unique(clustered[0][(clustered[3] >> f) & 1 == 1]).size for f in ALL_FACES]
         plan = plan_capture(clustered, faces, layered=strategy != "multipass", instanced=strategy == "instanced",
-                            split_one_face=strategy == "gs")
+                            split_one_face=strategy == "gs", groups=group_index(groups))
         if not plan.calls:
             return
-        commands = self._command_buffer(plan.commands)
+        self._instances.upload([d.item for d in draws])
+        commands = self._commands.write(np.ascontiguousarray(plan.commands, np.uint32).tobytes())
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.front_face = "ccw"
         if strategy != "multipass":
@@ -209,6 +220,8 @@ class CubeCapture:
             program = bind(call.draw, CaptureTarget.GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
             draws[call.draw].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
             submission.submitted(call.triangles)
+            self.counts.add(0, call.triangles)
+        self.counts.instances = int(np.unique(clustered[0][clustered[3] != 0]).size)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
 
     def _cluster_table(self, draws: list[CaptureDraw]) -> ClusterTable:
@@ -227,25 +240,12 @@ class CubeCapture:
             self._tables.popitem(last=False)
         return table
 
-    def _command_buffer(self, commands: np.ndarray) -> moderngl.Buffer:
-        """The capture's indirect commands in a reused buffer (grown by doubling, orphaned on write)."""
-        data = np.ascontiguousarray(commands, np.uint32).tobytes()
-        if self._commands is None or self._commands.size < len(data):
-            if self._commands is not None:
-                self._commands.release()
-            self._commands = self.ctx.buffer(reserve=max(1 << (len(data) - 1).bit_length(), 4096))
-        else:
-            self._commands.orphan()
-        self._commands.write(data)
-        return self._commands
-
     def release(self) -> None:
         for program in self._depth_programs.values():
             program.release()
         self._depth_programs.clear()
-        if self._commands is not None:
-            self._commands.release()
-            self._commands = None
+        self._commands.release()
+        self._instances.release()
         self._tables.clear()
 
 

@@ -11,12 +11,14 @@ glMultiDrawElementsIndirect command (count, instanceCount, firstIndex, baseVerte
 so a draw costs one GL call however finely it is culled:
   per face (six passes)  runs of the clusters whose mask has bit f, one call per (face, draw);
   layered (gs, instanced) runs of clusters with equal masks, baseInstance = the mask (read by the
-                          shaders as gl_BaseInstanceARB), instanceCount = 1 (gs) or the number of
-                          faces in the mask (instanced), one call per draw; for gs, one call per
-                          stretch of runs that reach one face or several, since one-face runs
-                          have a lighter geometry shader.
-Commands keep the triangles' order, so every face sees its triangles in one order whichever way
-they are submitted.
+                          shaders as gl_BaseInstanceARB) in its low MASK_BITS bits, instanceCount
+                          = 1 (gs) or the number of faces in the mask (instanced), one call per
+                          draw; for gs, one call per stretch of runs that reach one face or
+                          several, since one-face runs have a lighter geometry shader.
+Every command names its draw's instance row (shading/instances.py: the draw's index) in
+baseInstance, above the mask in layered captures; draws of one group (instances of one prototype
+that bind alike) share their calls. Commands keep the triangles' order, so every face sees its
+triangles in one order whichever way they are submitted.
 """
 
 from __future__ import annotations
@@ -26,17 +28,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..cubemap.faces import face_frustum_planes, spheres_visible
+from ..cubemap.faces import Face, face_frustum_planes, spheres_visible
 from .bounds import transform_rows, world_spheres
 
 COMMAND_WORDS = 5  # uint32 per DrawElementsIndirectCommand
 CONE_MARGIN = 1e-3  # radians added to every normal cone (rounding)
-FACE_BITS = 1 << np.arange(6)
+MASK_BITS = len(Face)  # baseInstance bits below a layered command's instance row (CUBE_FACES in GLSL)
+FACE_BITS = 1 << np.arange(MASK_BITS)
 
 
 @dataclass
 class Call:
-    """One glMultiDrawElementsIndirect: `count` commands from command `first` for draw `draw`."""
+    """One glMultiDrawElementsIndirect: `count` commands from command `first`, `draw` the first
+    draw among them (all of its group)."""
 
     draw: int
     first: int
@@ -137,11 +141,14 @@ def merge_runs(draw: np.ndarray, first: np.ndarray, count: np.ndarray, key: np.n
     return draw[starts], first[starts], np.add.reduceat(count, starts), key[starts]
 
 
-def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool, split_one_face: bool = False) -> CapturePlan:
+def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool, split_one_face: bool = False,
+                 groups: np.ndarray | None = None) -> CapturePlan:
     """Commands and calls for cluster_masks' output `clustered`, for six passes (`layered` False,
     face by face in `faces` order) or one layered pass (calls split where runs change between
-    one face and several with `split_one_face`)."""
+    one face and several with `split_one_face`); `groups` (D,) the group of each draw (None: one
+    each), one call per group."""
     draw, first, count, masks = clustered
+    group_of = np.arange(int(draw.max()) + 1 if draw.size else 0) if groups is None else np.asarray(groups, np.int64)
     blocks: list[np.ndarray] = []
     calls: list[Call] = []
     total = 0
@@ -154,8 +161,9 @@ def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool
         block[:, 2] = 3 * block_first
         block[:, 3] = 0
         block[:, 4] = base_instance
+        block_group = group_of[block_draw]
         new_call = np.ones(block_draw.size, bool)
-        new_call[1:] = (block_draw[1:] != block_draw[:-1]) | (one_face[1:] != one_face[:-1])
+        new_call[1:] = (block_group[1:] != block_group[:-1]) | (one_face[1:] != one_face[:-1])
         starts = np.flatnonzero(new_call)
         ends = np.append(starts[1:], block_draw.size)
         triangles = np.add.reduceat(block_count * instances, starts) if starts.size else starts
@@ -169,11 +177,12 @@ def plan_capture(clustered, faces: Iterable[int], layered: bool, instanced: bool
         run_draw, run_first, run_count, run_mask = merge_runs(draw[keep], first[keep], count[keep], masks[keep])
         faces_in_mask = ((run_mask[:, None] & FACE_BITS) != 0).sum(axis=1)
         one_face = (faces_in_mask == 1) if split_one_face else np.zeros(run_draw.size, bool)
-        add(run_draw, run_first, run_count, faces_in_mask if instanced else 1, run_mask, None, one_face)
+        add(run_draw, run_first, run_count, faces_in_mask if instanced else 1, run_mask | (run_draw << MASK_BITS), None,
+            one_face)
     else:
         for face in faces:
             keep = (masks & (1 << face)) != 0
             run_draw, run_first, run_count, _ = merge_runs(draw[keep], first[keep], count[keep], np.zeros(int(keep.sum()), np.int64))
-            add(run_draw, run_first, run_count, 1, 0, face, np.zeros(run_draw.size, bool))
+            add(run_draw, run_first, run_count, 1, run_draw, face, np.zeros(run_draw.size, bool))
     commands = np.concatenate(blocks) if blocks else np.empty((0, COMMAND_WORDS), np.uint32)
     return CapturePlan(commands, calls)

@@ -14,6 +14,7 @@ MAX_POINT_SHADOWS = 4  # shadowed SphereLights (shadow cubes) per pass
 MAX_DRAW_PROBES = 4  # probes shading one draw (reflection_probes.glsl arrays)
 CUBE_FACES = len(Face)  # layered captures' face view-projections (u_faceViewProj)
 SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
+INSTANCE_BINDING = 0  # shader storage binding of the mesh passes' instance rows (shading/instances.py)
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal")  # units 0-5, in order; GLSL SLOT_*
 
 
@@ -103,7 +104,7 @@ GLSL_ENUMS = {"CAPTURE_TARGET": CaptureTarget, "REFLECTION": ReflectionMode, "LI
 def shader_defines() -> dict[str, int]:
     """Every shared constant as a GLSL define: MAX_LIGHTS 16, CAPTURE_TARGET_GS 1, UNIT_SKY 5, …"""
     defines = {"MAX_LIGHTS": MAX_LIGHTS, "MAX_POINT_SHADOWS": MAX_POINT_SHADOWS, "MAX_DRAW_PROBES": MAX_DRAW_PROBES,
-               "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS)}
+               "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "INSTANCE_BINDING": INSTANCE_BINDING, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS)}
     for prefix, enum in GLSL_ENUMS.items():
         defines.update({f"{prefix}_{member.name}": int(member) for member in enum})
     defines.update({f"SLOT_{glsl_name(slot)}": k for k, slot in enumerate(TEXTURE_SLOTS)})

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..camera import ViewSetup, boxes_in_view, pixels_per_unit
 from ..culling.lod import FRAME_MIN_SEGMENTS
+from ..errors import TooLarge
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
 from ..gl.framebuffer import leave_framebuffers
@@ -20,6 +21,7 @@ from ..options import PROBE_MODES, RenderOptions
 from ..scene.types import DrawItem, SceneFrame
 from ..shading.draws import CaptureDraw, at_detail, draw_order, is_transparent, set_draw_state
 from ..shading.environment import DummyTextures, Environment, ProbeBinding
+from ..shading.instances import DrawCounts, InstanceRows, StreamBuffer, group_shaded, instanced_commands
 from ..shading.lights import LightLayout
 from ..shading.programs import ForwardPass, ForwardPrograms
 from .debug import ProbeBoxesPass
@@ -51,13 +53,20 @@ class FrameTarget:
 
 
 class FramePass:
-    """Draws frames into one FrameTarget, remade when the size or the sample count changes."""
+    """Draws frames into one FrameTarget, remade when the size or the sample count changes. The
+    draws of one prototype (shading/instances.py) are one instanced draw; `max_triangles` limits
+    the triangles a frame draws, counted after culling at their levels of detail (TooLarge)."""
 
-    def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures):
+    def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures,
+                 max_triangles: int | None = None):
         self.ctx = ctx
         self.programs = programs
         self.dummy = dummy
+        self.max_triangles = max_triangles
         self.boxes = ProbeBoxesPass(ctx)
+        self.instances = InstanceRows(ctx)
+        self.commands = StreamBuffer(ctx)
+        self.counts = DrawCounts()  # the last frame's
         self._target: FrameTarget | None = None
 
     def prepare_programs(self, options: RenderOptions, lights: LightLayout, variants: Iterable[tuple[int, int]]) -> None:
@@ -89,22 +98,33 @@ class FramePass:
                             for item, seen in zip(frame.items, in_view) if seen], view.eye)
         draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
                           max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-        opaque = [d for d in draws if not is_transparent(d.item)]
+        draws, groups = group_shaded(draws)
+        triangles = [draws[g.first].geometry.triangle_count for g in groups]
+        drawn = sum(t * g.count for t, g in zip(triangles, groups))
+        if self.max_triangles is not None and drawn > self.max_triangles:
+            raise TooLarge(f"the frame draws {drawn} triangles at their levels of detail, over the limit of {self.max_triangles}")
+        self.instances.upload([d.item for d in draws])
+        commands = self.commands.write(instanced_commands(groups, triangles).tobytes())
+        self.counts = DrawCounts()
         submission = Submission()
 
-        def render(draw: CaptureDraw) -> None:
+        def render(index: int) -> None:
+            group = groups[index]
+            draw = draws[group.first]
             set_draw_state(ctx, draw.item)
             program = shading.bind(draw.item, draw.geometry.has_colors, gpu.texture, self.dummy, draw.probes,
                                    shadow_inset=draw.shadow_inset)
-            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
-            submission.submitted(draw.geometry.triangle_count)
+            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+            submission.submitted(triangles[index] * group.count)
+            self.counts.add(group.count, triangles[index] * group.count)
 
-        for draw in opaque:
-            render(draw)
+        opaque = sum(1 for g in groups if not is_transparent(draws[g.first].item))
+        for index in range(opaque):
+            render(index)
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
-        for draw in draws[len(opaque):]:
-            render(draw)
+        for index in range(opaque, len(groups)):
+            render(index)
         if options.debug == "boxes":
             self.boxes.draw(frame.probes, view.view_projection)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
@@ -124,6 +144,8 @@ class FramePass:
             self._target.release()
             self._target = None
         self.boxes.release()
+        self.instances.release()
+        self.commands.release()
 
 
 def shader_debug_view(options: RenderOptions) -> str | None:

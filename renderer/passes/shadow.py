@@ -14,6 +14,8 @@ from ..gl.constants import CaptureTarget
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, uniform
 from ..scene.types import Light
+from ..shading.instances import InstanceRows, StreamBuffer, grouped, instanced_commands
+from ..shading.targets import capture_extensions
 
 SHADOW_MAP_SIZE = 2048
 
@@ -27,7 +29,10 @@ class DistantShadowPass:
         self.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
-        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
+        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": CaptureTarget.FRAME},
+                                    extensions=capture_extensions(CaptureTarget.FRAME))
+        self.instances = InstanceRows(ctx)
+        self.commands = StreamBuffer(ctx)
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""
@@ -54,11 +59,14 @@ class DistantShadowPass:
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         uniform(self.program, "u_viewProj").value = gl_matrix(view_projection)
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
-        for (item, geometry), scale in zip(draws, scales):
-            level, _ = pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)
-            uniform(self.program, "u_model").value = gl_matrix(item.world)
-            level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
+        levels = [(item, pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0])
+                  for (item, geometry), scale in zip(draws, scales)]
+        levels, groups = grouped(levels, lambda draw: id(draw[1]), lambda draw: False)  # one call per geometry level
+        self.instances.upload([item for item, _ in levels])
+        commands = self.commands.write(instanced_commands(groups, [levels[g.first][1].triangle_count for g in groups]).tobytes())
+        for index, group in enumerate(groups):
+            levels[group.first][1].vao(self.ctx, self.program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
 
     def release(self) -> None:
-        for obj in (self.fbo, self.depth, self.program):
+        for obj in (self.fbo, self.depth, self.program, self.instances, self.commands):
             obj.release()

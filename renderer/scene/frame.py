@@ -135,6 +135,7 @@ class FrameBuilder:
         self.geometries: dict[str, MeshGeometry] = {}
         self.triangles = 0
         self._resolved: dict[int, list[_Resolved]] = {}
+        self._interned: dict[str, Material] = {}
 
     def stage_world(self, prim: Usd.Prim) -> np.ndarray:
         """Local -> render world (the Z-up rotation included)."""
@@ -202,11 +203,15 @@ class FrameBuilder:
         return resolved
 
     def _material(self, gprim: GprimSource, part: GeometryPart) -> Material:
+        """The part's material, one object for equal materials (draws of one material group into one
+        instanced draw: shading/instances.py)."""
         material = gprim.material if part.subset is None else gprim.subsets[part.subset].material
         if material is not None:
             per_vertex = gprim.color_primvar if part.geometry.colors is not None else None
-            return with_primvars(self.materials.read(material, self.code), UsdGeom.Gprim(gprim.prim), self.code, per_vertex)
-        return display_color_material(UsdGeom.Gprim(gprim.prim), self.code, part.geometry.colors is not None)
+            read = with_primvars(self.materials.read(material, self.code), UsdGeom.Gprim(gprim.prim), self.code, per_vertex)
+        else:
+            read = display_color_material(UsdGeom.Gprim(gprim.prim), self.code, part.geometry.colors is not None)
+        return self._interned.setdefault(repr(read), read)
 
     def _emit(self, subtree: Subtree, world_of: Callable, prefix: str, root: Usd.Prim | None, parent: np.ndarray):
         for r in self._resolve(subtree, world_of, root):
@@ -215,9 +220,10 @@ class FrameBuilder:
                 self.warnings.add(r.gprim.prim.GetPath(), "transform", "transform is singular or not finite; not drawn there")
                 continue
             geometry = r.part.geometry
-            self.triangles += geometry.triangle_count
-            if self.max_triangles is not None and self.triangles > self.max_triangles:
-                raise TooLarge(f"the scene has over {self.max_triangles} triangles")
+            if geometry.key not in self.geometries:  # uploaded once, however many instances draw it
+                self.triangles += geometry.triangle_count
+                if self.max_triangles is not None and self.triangles > self.max_triangles:
+                    raise TooLarge(f"the scene's geometry has over {self.max_triangles} triangles")
             lo, hi = transform_bounds(world, geometry.bounds_min, geometry.bounds_max)
             self.geometries[geometry.key] = geometry
             self.items.append(

@@ -166,14 +166,12 @@ class DrawItem:
         return np.linalg.inv(np.asarray(self.world, np.float64)[:3, :3]).T
 
     @cached_property
-    def gl_world(self) -> tuple[float, ...]:
-        """`world` as a GL mat4 uniform value (column-major), made once per evaluated frame."""
-        return tuple(np.asarray(self.world, np.float32).T.ravel().tolist())
-
-    @cached_property
-    def gl_normal_matrix(self) -> tuple[float, ...]:
-        """`normal_matrix` as a GL mat3 uniform value (column-major)."""
-        return tuple(np.asarray(self.normal_matrix, np.float32).T.ravel().tolist())
+    def instance_row(self) -> np.ndarray:
+        """(32,) float32: `world` and `normal_matrix` (in the upper 3 x 3 of a 4 x 4) as two GL mat4
+        (column-major), the row the mesh passes read for this item (shading/instances.py)."""
+        normal = np.eye(4)
+        normal[:3, :3] = self.normal_matrix
+        return np.concatenate([np.asarray(self.world, np.float32).T.ravel(), normal.astype(np.float32).T.ravel()])
 
     @cached_property
     def mirrored(self) -> bool:

@@ -6,7 +6,11 @@
 //                      CAPTURE_TARGET_GS_ONE_FACE likewise, for runs that reach one face
 //   CAPTURE_TARGET_INSTANCED: instanced capture (instance k draws into the k-th face of the run's
 //                      mask, gl_Layer from here)
-// In layered captures each indirect command's baseInstance is its run's face mask (bit f: face f).
+// Every draw reads its object -> world matrix and normal matrix from the instance buffer
+// (renderer/shading/instances.py), one row per drawn instance: a frame or six-pass capture draws
+// rows baseInstance + gl_InstanceID (an instanced draw of one prototype); in layered captures each
+// indirect command's baseInstance holds its run's face mask in its low CUBE_FACES bits (bit f:
+// face f) and the row above them.
 // With SHADE_PER_VERTEX (captures of draws whose triangles cover a few texels:
 // renderer/culling/shading_rate.py) the surface is shaded here, once per vertex, instead of once
 // per fragment.
@@ -23,8 +27,13 @@ in vec3 in_color;
 in vec4 in_tangent;     // object space; w: the bitangent's sign, B = w cross(N, T)
 #endif
 
-uniform mat4 u_model;
-uniform mat3 u_normalMatrix;
+struct Instance {
+    mat4 model;         // object -> world
+    mat4 normalMatrix;  // (M^-1)^T in its upper 3 x 3
+};
+layout(std430, binding = INSTANCE_BINDING) readonly buffer Instances {
+    Instance instances[];
+};
 
 out Surface {
     SurfaceVaryings v;
@@ -44,13 +53,21 @@ int nthFace(int mask, int n) {  // the face of the n-th set bit (from 0) of mask
 #endif
 
 void main() {
-    vec4 world = u_model * vec4(in_position, 1.0);
+#if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
+    Instance instance = instances[gl_BaseInstanceARB + gl_InstanceID];
+#else
+    Instance instance = instances[gl_BaseInstanceARB >> CUBE_FACES];
+    int mask = gl_BaseInstanceARB & ((1 << CUBE_FACES) - 1);
+#endif
+    mat4 model = instance.model;
+    mat3 normalMatrix = mat3(instance.normalMatrix);
+    vec4 world = model * vec4(in_position, 1.0);
 #if NORMAL_MAPPED
     // tangents carry as directions (M T); a mirroring M flips cross(N, T) against M B, so w takes det's sign
-    vec4 tangent = vec4(mat3(u_model) * in_tangent.xyz, in_tangent.w * sign(determinant(mat3(u_model))));
+    vec4 tangent = vec4(mat3(model) * in_tangent.xyz, in_tangent.w * sign(determinant(mat3(model))));
 #endif
 #if SHADE_PER_VERTEX
-    vec3 N = normalize(u_normalMatrix * in_normal);
+    vec3 N = normalize(normalMatrix * in_normal);
 #if NORMAL_MAPPED
     N = mappedNormal(N, tangent, in_uv);
 #endif
@@ -60,7 +77,7 @@ void main() {
     vs_out.v.tangent = tangent;
 #endif
     vs_out.v.worldPos = world.xyz;
-    vs_out.v.normal = u_normalMatrix * in_normal;
+    vs_out.v.normal = normalMatrix * in_normal;
     vs_out.v.uv = in_uv;
     vs_out.v.color = in_color;
 #endif
@@ -68,9 +85,9 @@ void main() {
     gl_Position = u_viewProj * world;
 #elif CAPTURE_TARGET == CAPTURE_TARGET_GS || CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
     gl_Position = world;
-    faceMask = gl_BaseInstanceARB;
+    faceMask = mask;
 #else
-    int face = nthFace(gl_BaseInstanceARB, gl_InstanceID);
+    int face = nthFace(mask, gl_InstanceID);
     gl_Position = u_faceViewProj[face] * world;
     gl_Layer = face;
 #endif

@@ -144,7 +144,7 @@ class ForwardPass:
     def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: DummyTextures,
              probes: list[ProbeBinding], target: CaptureTarget | None = None, vertex_shading: bool = False,
              shadow_inset: float = 0.0) -> moderngl.Program:
-        """The item's program, with its model matrix, material and probes set; `shadow_inset`: world
+        """The item's program, with its material and probes set; `shadow_inset`: world
         units its geometry may lie inside what cast the shadows (scene_lights.glsl)."""
         program = self.program(material_texture_mask(item.material, textures), target, len(probes), vertex_shading)
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
@@ -197,9 +197,7 @@ def bind_environment(program: moderngl.Program, env: Environment, packed: Packed
 
 def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool, textures,
               dummy: DummyTextures, probes: list[ProbeBinding]) -> None:
-    """Model matrix, material and the probes that may shade this item."""
-    set_uniform(program, "u_model", item.gl_world)
-    set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
+    """Material and the probes that may shade this item (its matrices are its instance row)."""
     bind_material(program, item.material, textures, dummy)
     vertex_input = item.material.vertex_input if has_vertex_colors else None
     set_uniform(program, "u_vertexInput", TEXTURE_SLOTS.index(vertex_input) if vertex_input in TEXTURE_SLOTS else -1)

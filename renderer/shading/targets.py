@@ -6,10 +6,11 @@ from ..gl.constants import CaptureTarget
 
 GS_TARGETS = (CaptureTarget.GS, CaptureTarget.GS_ONE_FACE)
 LAYER_EXTENSION = ("GL_ARB_shader_viewport_layer_array",)  # gl_Layer in a vertex shader
-DRAW_PARAMETERS_EXTENSION = ("GL_ARB_shader_draw_parameters",)  # gl_BaseInstanceARB: a capture run's face mask
+# gl_BaseInstanceARB: a draw's first instance row, and a capture run's face mask
+DRAW_PARAMETERS_EXTENSION = ("GL_ARB_shader_draw_parameters",)
 
 
 def capture_extensions(target: CaptureTarget) -> tuple[str, ...]:
     """The GLSL extensions a mesh program for `target` needs."""
-    return {CaptureTarget.GS: DRAW_PARAMETERS_EXTENSION, CaptureTarget.GS_ONE_FACE: DRAW_PARAMETERS_EXTENSION,
+    return {CaptureTarget.FRAME: DRAW_PARAMETERS_EXTENSION, CaptureTarget.GS: DRAW_PARAMETERS_EXTENSION, CaptureTarget.GS_ONE_FACE: DRAW_PARAMETERS_EXTENSION,
             CaptureTarget.INSTANCED: DRAW_PARAMETERS_EXTENSION + LAYER_EXTENSION}.get(target, ())
