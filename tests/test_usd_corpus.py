@@ -23,7 +23,7 @@ UNREADABLE_BY_USD = {
 # entries known to author what the renderer skips or approximates: warning features their info must list
 KNOWN_WARNINGS = {
     "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision"},  # creases drawn smooth
-    "full_assets/Teapot/DrawModes.usd": {"draw-mode", "shader-input"},
+    "full_assets/Teapot/DrawModes.usd": {"shader-input"},
     "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
     "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"asset"},  # its normal maps' files are not in the corpus
 }

@@ -1,6 +1,6 @@
 """The frame pass: a frame's items in view shaded forward into a multisampled FrameTarget (opaque
-draws front to back, the sky behind them, transparent draws back to front, the debug boxes on top),
-resolved into a single-sample texture and read back."""
+draws front to back, the draw-mode lines, the sky behind them, transparent draws back to front,
+the debug boxes on top), resolved into a single-sample texture and read back."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from ..shading.environment import DummyTextures, Environment, ProbeBinding
 from ..shading.instances import DrawCounts, InstanceRows, StreamBuffer, group_shaded, instanced_commands
 from ..shading.lights import LightLayout
 from ..shading.programs import ForwardPass, ForwardPrograms
-from .debug import ProbeBoxesPass
+from .debug import LinesPass, probe_box_lines
 from .sky import SkyEnvironment
 
 
@@ -63,7 +63,7 @@ class FramePass:
         self.programs = programs
         self.dummy = dummy
         self.max_triangles = max_triangles
-        self.boxes = ProbeBoxesPass(ctx)
+        self.lines = LinesPass(ctx)
         self.instances = InstanceRows(ctx)
         self.commands = StreamBuffer(ctx)
         self.counts = DrawCounts()  # the last frame's
@@ -121,12 +121,13 @@ class FramePass:
         opaque = sum(1 for g in groups if not is_transparent(draws[g.first].item))
         for index in range(opaque):
             render(index)
+        self.lines.draw(frame.lines, view.view_projection, depth_test=True)
         ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
         for index in range(opaque, len(groups)):
             render(index)
         if options.debug == "boxes":
-            self.boxes.draw(frame.probes, view.view_projection)
+            self.lines.draw(probe_box_lines(frame.probes), view.view_projection, depth_test=False)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
         return target
@@ -143,7 +144,7 @@ class FramePass:
         if self._target is not None:
             self._target.release()
             self._target = None
-        self.boxes.release()
+        self.lines.release()
         self.instances.release()
         self.commands.release()
 

@@ -11,12 +11,13 @@ from pxr import Usd, UsdGeom
 from ..errors import TooLarge
 from .assets import TextureCatalog
 from .cameras import read_camera
+from .draw_modes import box_lines, cards, draw_mode_color, model_bound, origin_lines
 from .lights import read_light
 from .materials import MaterialReader, display_color_material, with_primvars
 from .mesh import GeometryArrays, SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
 from .shapes import build_shape_levels
-from .traversal import GprimSource, InstancerSource, Subtree
+from .traversal import DrawModeSource, GprimSource, InstancerSource, Subtree
 from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky, Warnings
 from .xform import from_gf, invertible, transform_bounds
 
@@ -41,6 +42,7 @@ class GeometryStore:
         self.warnings = warnings
         self.max_triangles = max_triangles
         self._entries: dict[str, tuple[float, list[GeometryPart]]] = {}
+        self._cards: dict[str, list[tuple[MeshGeometry, Material]]] = {}
         self._last_version = 0
 
     def get(self, gprim: GprimSource, time: float) -> list[GeometryPart]:
@@ -51,6 +53,17 @@ class GeometryStore:
         parts = self._build(gprim, time)
         self._entries[gprim.key] = (time, parts)
         return parts
+
+    def cards(self, source: DrawModeSource, time: float, textures: TextureCatalog) -> list[tuple[MeshGeometry, Material]]:
+        """The cards of a `cards` model (draw_modes.cards), built once: usdview reads them once too."""
+        key = str(source.prim.GetPath())
+        if key not in self._cards:
+            self._last_version += 1
+            self._cards[key] = [(arrays.to_geometry(f"{key}.cards{name}", self._last_version), material)
+                                for name, arrays, material in cards(source.prim, Usd.TimeCode(time), textures)]
+            if not self._cards[key]:
+                self.warnings.add(key, "draw-mode", "drawMode cards has no bound or no card texture to place; nothing drawn")
+        return self._cards[key]
 
     def _build(self, gprim: GprimSource, time: float) -> list[GeometryPart]:
         code = Usd.TimeCode(time)
@@ -132,6 +145,7 @@ class FrameBuilder:
         self.max_triangles = max_triangles
         self.purposes = purposes
         self.items: list[DrawItem] = []
+        self.lines: list[np.ndarray] = []  # (N, 6) line vertices: world position, colour
         self.geometries: dict[str, MeshGeometry] = {}
         self.triangles = 0
         self._resolved: dict[int, list[_Resolved]] = {}
@@ -152,9 +166,10 @@ class FrameBuilder:
             else:
                 self.warnings.add(prim.GetPath(), "transform", "camera transform is singular or not finite; camera skipped")
         probes = self._probes(top)
-        if self.items:
-            bounds_min = np.min([i.world_bounds_min for i in self.items], axis=0)
-            bounds_max = np.max([i.world_bounds_max for i in self.items], axis=0)
+        lines = np.concatenate(self.lines) if self.lines else np.zeros((0, 6), F32)
+        if self.items or len(lines):
+            bounds_min = np.min([i.world_bounds_min for i in self.items] + list(lines[:, :3]), axis=0)
+            bounds_max = np.max([i.world_bounds_max for i in self.items] + list(lines[:, :3]), axis=0)
         else:
             bounds_min = bounds_max = np.zeros(3, F32)
         return SceneFrame(
@@ -169,6 +184,7 @@ class FrameBuilder:
             bounds_min=bounds_min.astype(F32),
             bounds_max=bounds_max.astype(F32),
             stage_to_world=self.stage_to_world.astype(F32),
+            lines=lines,
         )
 
     # -- gprims and instances --------------------------------------------------------------------
@@ -219,29 +235,47 @@ class FrameBuilder:
             if not invertible(world):
                 self.warnings.add(r.gprim.prim.GetPath(), "transform", "transform is singular or not finite; not drawn there")
                 continue
-            geometry = r.part.geometry
-            if geometry.key not in self.geometries:  # uploaded once, however many instances draw it
-                self.triangles += geometry.triangle_count
-                if self.max_triangles is not None and self.triangles > self.max_triangles:
-                    raise TooLarge(f"the scene's geometry has over {self.max_triangles} triangles")
-            lo, hi = transform_bounds(world, geometry.bounds_min, geometry.bounds_max)
-            self.geometries[geometry.key] = geometry
-            self.items.append(
-                DrawItem(
-                    path=prefix + (str(r.gprim.prim.GetPath()) if r.part.subset is None else r.gprim.subsets[r.part.subset].path),
-                    geometry_key=geometry.key,
-                    world=world.astype(F32),
-                    material=r.material,
-                    double_sided=r.double_sided,
-                    reflection_amount=r.reflection_amount,
-                    world_bounds_min=lo.astype(F32),
-                    world_bounds_max=hi.astype(F32),
-                )
-            )
+            path = prefix + (str(r.gprim.prim.GetPath()) if r.part.subset is None else r.gprim.subsets[r.part.subset].path)
+            self._add_item(path, r.part.geometry, world, r.material, r.double_sided, r.reflection_amount)
+        for model in subtree.draw_modes:
+            if model.purpose in self.purposes and self._visible(model.prim, root):
+                self._emit_draw_mode(model, parent @ world_of(model.prim), prefix)
         for source in subtree.instancers:
             prim = source.instancer.GetPrim()
             if source.purpose in self.purposes and self._visible(prim, root):
                 self._emit_instances(source, parent @ world_of(prim), prefix + str(prim.GetPath()))
+
+    def _add_item(self, path: str, geometry: MeshGeometry, world: np.ndarray, material: Material, double_sided: bool = False,
+                  reflection_amount: float | None = None) -> None:
+        if geometry.key not in self.geometries:  # uploaded once, however many instances draw it
+            self.triangles += geometry.triangle_count
+            if self.max_triangles is not None and self.triangles > self.max_triangles:
+                raise TooLarge(f"the scene's geometry has over {self.max_triangles} triangles")
+        lo, hi = transform_bounds(world, geometry.bounds_min, geometry.bounds_max)
+        self.geometries[geometry.key] = geometry
+        self.items.append(DrawItem(path=path, geometry_key=geometry.key, world=world.astype(F32), material=material,
+                                   double_sided=double_sided, reflection_amount=reflection_amount,
+                                   world_bounds_min=lo.astype(F32), world_bounds_max=hi.astype(F32)))
+
+    def _emit_draw_mode(self, model: DrawModeSource, world: np.ndarray, prefix: str) -> None:
+        """A model's stand-in (scene/draw_modes.py): its cards as draw items, its bounds or origin as lines."""
+        path = str(model.prim.GetPath())
+        if not invertible(world):
+            self.warnings.add(path, "transform", "transform is singular or not finite; not drawn there")
+            return
+        if model.mode == UsdGeom.Tokens.cards:
+            for geometry, material in self.store.cards(model, self.time, self.textures):
+                self._add_item(prefix + geometry.key, geometry, world, self._interned.setdefault(repr(material), material))
+            return
+        color = draw_mode_color(model.prim, self.code)
+        if model.mode == UsdGeom.Tokens.origin:
+            self.lines.append(origin_lines(world, color))
+            return
+        bound = model_bound(model.prim, self.code)
+        if bound is None:
+            self.warnings.add(path, "draw-mode", "drawMode bounds of a model with an empty bound; nothing drawn")
+        else:
+            self.lines.append(box_lines(world, *bound, color))
 
     def _emit_instances(self, source: InstancerSource, instancer_world: np.ndarray, path: str) -> None:
         """PointInstancer: instance i draws prototype protoIndices[i] with the instance's transform

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from pxr import Tf, Usd, UsdGeom, UsdShade, UsdSkel
 
+from .draw_modes import applied_draw_mode
 from .lights import is_light, light_type
 from .materials import MaterialReader
 from .mesh import REFINED_SCHEMES, subdivision_scheme
@@ -61,9 +62,19 @@ class InstancerSource:
 
 
 @dataclass
+class DrawModeSource:
+    """A model drawn as its draw mode's stand-in (scene/draw_modes.py) instead of its descendants."""
+
+    prim: Usd.Prim
+    mode: str  # origin | bounds | cards
+    purpose: str
+
+
+@dataclass
 class Subtree:
     gprims: list[GprimSource] = field(default_factory=list)
     instancers: list[InstancerSource] = field(default_factory=list)
+    draw_modes: list[DrawModeSource] = field(default_factory=list)
     cameras: list[Usd.Prim] = field(default_factory=list)
     lights: list[Usd.Prim] = field(default_factory=list)
     probes: list[Usd.Prim] = field(default_factory=list)
@@ -97,11 +108,16 @@ class StageScanner:
 
     def scan(self, root: Usd.Prim, instancers_above: tuple[str, ...] = ()) -> Subtree:
         """Everything under `root` (itself included) that may be rendered, PointInstancer prototypes
-        gathered from the instancer rather than drawn in place; a warning for each prim skipped."""
+        gathered from the instancer rather than drawn in place, models with a draw mode as their
+        stand-in only; a warning for each prim skipped."""
         subtree = Subtree()
         prims = iter(Usd.PrimRange(root, TRAVERSAL))
         for prim in prims:
-            self._check_draw_mode(prim)
+            mode = applied_draw_mode(prim)
+            if mode is not None:
+                prims.PruneChildren()
+                subtree.draw_modes.append(DrawModeSource(prim, mode, purpose(prim)))
+                continue
             if prim.IsA(UsdGeom.PointInstancer):
                 prims.PruneChildren()
                 instancer = self._instancer(UsdGeom.PointInstancer(prim), instancers_above)
@@ -127,14 +143,6 @@ class StageScanner:
             if is_probe(prim):
                 subtree.probes.append(prim)
         return subtree
-
-    def _check_draw_mode(self, prim: Usd.Prim) -> None:
-        """usdview draws a model with a drawMode other than default as cards, bounds or an origin;
-        the renderer draws its geometry."""
-        attr = prim.GetAttribute(UsdGeom.Tokens.modelDrawMode)
-        mode = attr.Get() if attr and attr.HasAuthoredValue() else None
-        if mode not in (None, UsdGeom.Tokens.default_, UsdGeom.Tokens.inherited):
-            self.warnings.add(prim.GetPath(), "draw-mode", f"drawMode {mode} is not drawn; the geometry is drawn instead")
 
     def _gprim(self, prim: Usd.Prim) -> GprimSource | None:
         kind = prim.GetTypeName()

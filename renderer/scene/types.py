@@ -276,6 +276,8 @@ class SceneFrame:
     bounds_max: np.ndarray
     # stage -> render world (identity for Y-up; the Z-up rotation otherwise)
     stage_to_world: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+    # (2 L, 6) float32 line vertices (world position, linear colour) of draw-mode bounds and origins
+    lines: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), np.float32))
 
     @property
     def triangle_count(self) -> int:

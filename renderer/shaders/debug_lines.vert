@@ -1,4 +1,4 @@
-// Debug wireframes (probe boxes): world-space line vertices with a colour each.
+// Lines (draw-mode bounds and origins, probe boxes): world-space line vertices with a colour each.
 in vec3 in_position;
 in vec3 in_color;
 uniform mat4 u_viewProj;
