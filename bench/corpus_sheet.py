@@ -1,14 +1,16 @@
 """A contact sheet of the USD corpus (../shared/usd-corpus): for each entry file its README names
 (folders left out), our frame beside the asset's reference screenshot, one row each, and the
-Markdown table that README.md carries.
+Markdown table that README.md carries, with each entry's load time (open, evaluate, upload:
+the first frame's `load` phase) and the median frame_ms of --repeat frames after it.
 
-    python bench/corpus_sheet.py --out DIR [--corpus ../shared/usd-corpus] [--width 320]
+    python bench/corpus_sheet.py --out DIR [--corpus ../shared/usd-corpus] [--width 320] [--repeat 3]
 
 writes DIR/corpus_sheet.png and prints the table."""
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 from pathlib import Path
 
@@ -64,19 +66,24 @@ def main() -> None:
     parser.add_argument("--out", required=True, help="folder for corpus_sheet.png")
     parser.add_argument("--corpus", default=str(ROOT.parent / "shared" / "usd-corpus"))
     parser.add_argument("--width", type=int, default=320, help="width of each picture (16:9)")
+    parser.add_argument("--repeat", type=int, default=3, help="frames timed after the first (median)")
     args = parser.parse_args()
     corpus = Path(args.corpus).resolve()
     width, height = args.width, args.width * 9 // 16
     engine = RenderEngine()
-    rows, table = [], ["| entry | row | reference |", "| --- | --- | --- |"]
+    rows, table = [], ["| entry | row | reference | load ms | frame ms |", "| --- | --- | --- | ---: | ---: |"]
     named = [e for e in corpus_entries() if "/schemaTests/" not in e and "/foundation/" not in e]
+    options = RenderOptions(width=width, height=height, reflections="sky")
     for entry in named:
-        result = engine.render(str(corpus / entry), RenderOptions(width=width, height=height, reflections="sky"))
+        result = engine.render(str(corpus / entry), options)
+        load_ms = result.stats["phases_ms"]["load"]
+        frame_ms = statistics.median(engine.render(str(corpus / entry), options).stats["frame_ms"] for _ in range(args.repeat))
         engine.evict(str(corpus / entry))
         ours = to_srgb8(result.image, alpha=False)
         reference = reference_picture(corpus, entry)
         rows.append(np.concatenate([ours, fitted(reference, width, height) if reference else np.zeros_like(ours)], axis=1))
-        table.append(f"| `{entry}` | {len(rows)} | {f'`{reference.relative_to(corpus)}`' if reference else 'none'} |")
+        table.append(f"| `{entry}` | {len(rows)} | {f'`{reference.relative_to(corpus)}`' if reference else 'none'} "
+                     f"| {load_ms:.0f} | {frame_ms:.0f} |")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     (Path(args.out) / "corpus_sheet.png").write_bytes(png_from_pixels(np.concatenate(rows, axis=0)))
     print("\n".join(table))

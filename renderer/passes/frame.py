@@ -63,6 +63,7 @@ class FramePass:
         self.programs = programs
         self.dummy = dummy
         self.max_triangles = max_triangles
+        self.instancing = True  # False: one draw call per draw (bench/instancing.py)
         self.lines = LinesPass(ctx)
         self.instances = InstanceRows(ctx)
         self.commands = StreamBuffer(ctx)
@@ -98,7 +99,7 @@ class FramePass:
                             for item, seen in zip(frame.items, in_view) if seen], view.eye)
         draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
                           max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-        draws, groups = group_shaded(draws)
+        draws, groups = group_shaded(draws, self.instancing)
         triangles = [draws[g.first].geometry.triangle_count for g in groups]
         drawn = sum(t * g.count for t, g in zip(triangles, groups))
         if self.max_triangles is not None and drawn > self.max_triangles:

@@ -102,8 +102,11 @@ def bind_key(draw: CaptureDraw) -> tuple:
             probes, draw.shadow_inset)
 
 
-def group_shaded(draws: list[CaptureDraw]) -> tuple[list[CaptureDraw], list[Group]]:
-    """grouped() by bind_key."""
+def group_shaded(draws: list[CaptureDraw], instancing: bool = True) -> tuple[list[CaptureDraw], list[Group]]:
+    """grouped() by bind_key; without `instancing` one group per draw (one call each, the scheme
+    before instancing, for benchmarks)."""
+    if not instancing:
+        return draws, [Group(k, 1) for k in range(len(draws))]
     return grouped(draws, bind_key, lambda d: is_transparent(d.item))
 
 
