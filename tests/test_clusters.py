@@ -89,6 +89,23 @@ def test_plan_submits_each_faces_triangles_once_in_order_for_every_strategy():
                if not any(c.first + c.count == k + 1 for c in layered.calls))
 
 
+def test_plan_makes_one_call_per_group_and_names_each_commands_row():
+    """Six draws in groups 0, 0, 0, 1, 1, 2: the layered pass is three calls, a face pass at most
+    three, each command's baseInstance its draw (its instance row) above the face mask."""
+    draw = np.arange(6)
+    masks = np.array([1, 3, 1, 2, 1, 63])
+    clustered = (draw, np.zeros(6, np.int64), np.full(6, 10), masks)
+    groups = np.array([0, 0, 0, 1, 1, 2])
+    layered = plan_capture(clustered, range(6), layered=True, instanced=True, groups=groups)
+    assert [(c.draw, c.count) for c in layered.calls] == [(0, 3), (3, 2), (5, 1)]
+    assert list(layered.commands[:, 4] >> MASK_BITS) == list(draw)
+    assert list(layered.commands[:, 4] & ((1 << MASK_BITS) - 1)) == list(masks)
+    per_face = plan_capture(clustered, range(6), layered=False, instanced=False, groups=groups)
+    face0 = [c for c in per_face.calls if c.face == 0]
+    assert [(c.draw, c.count) for c in face0] == [(0, 3), (4, 1), (5, 1)]
+    assert list(per_face.commands[face0[0].first:face0[0].first + 3, 4]) == [0, 1, 2]
+
+
 @pytest.mark.gl
 def test_world_cluster_tables_are_shared_until_a_draw_moves(engine):
     """Captures of the same draws share one world-space table; a moved draw gets a new one whose
