@@ -50,7 +50,8 @@ class Settings(BaseSettings):
     max_bounces: int = Field(MAX_BOUNCES, ge=1, le=MAX_BOUNCES)
     max_body_bytes: int = Field(1 * MiB, ge=1024, description="JSON request bodies")
     max_upload_bytes: int = Field(64 * MiB, ge=1024, description="an uploaded USD file or .zip archive")
-    max_triangles: int = Field(5_000_000, ge=1, description="per scene, checked when a scene is opened")
+    max_triangles: int = Field(5_000_000, ge=1, description="per scene: its geometry (each prototype once) when it is opened, "
+                                                 "and what each frame draws at its levels of detail")
     max_texture_size: int = Field(8192, ge=1, le=8192, description="texels per side")
 
     scenes_dir: Path = Field(BUNDLED_SCENES_DIR, description="bundled scenes: *.usda, *.usdc, *.usdz")
