@@ -72,7 +72,7 @@ def new_stage(path: Path, count: int) -> Usd.Stage:
     camera = UsdGeom.Camera.Define(stage, "/Camera")
     camera.CreateFocalLengthAttr(18.0)
     camera.CreateClippingRangeAttr(Gf.Vec2f(1.0, 1000.0))
-    camera.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 2.6 * extent))
+    camera.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 3.6 * extent))  # every instance in view
     return stage
 
 
