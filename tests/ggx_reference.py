@@ -33,10 +33,19 @@ CHUNK_ELEMENTS = 1 << 23  # output x source pairs per product (32 MiB per float3
 def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_exponent: float = 2.0,
                         out_faces: tuple[int, ...] = tuple(range(6))) -> tuple[np.ndarray, np.ndarray]:
     """The GGX convolution P of `faces` ((6, n, n, C) float, `faces` layout) at the texel centres
-    of a size x size cube's `out_faces`, and dP/d(roughness), both (F, size, size, C) float64. alpha =
-    roughness ** alpha_exponent (2 per SPEC §3; another exponent is a deliberately wrong reference).
-    dP/dr = (sum dw L - P sum dw) / sum w with d ln w / d alpha = -4 alpha (n.h)^2 / d
-    = -4 alpha (1 - 1/d) / (alpha^2 - 1)."""
+    of a size x size cube's `out_faces`, and dP/d(roughness), both (F, size, size, C) float64."""
+    outputs = face_directions(size)[list(out_faces)].reshape(-1, 3)
+    value, slope = ggx_convolution(faces, roughness, outputs, alpha_exponent)
+    shape = (len(out_faces), size, size, faces.shape[-1])
+    return value.reshape(shape), slope.reshape(shape)
+
+
+def ggx_convolution(faces: np.ndarray, roughness: float, outputs: np.ndarray,
+                    alpha_exponent: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """P of `faces` ((6, n, n, C) float) along unit `outputs` ((K, 3)), and dP/d(roughness), both
+    (K, C) float64. alpha = roughness ** alpha_exponent (2 per SPEC §3; another exponent is a
+    deliberately wrong reference). dP/dr = (sum dw L - P sum dw) / sum w with
+    d ln w / d alpha = -4 alpha (n.h)^2 / d = -4 alpha (1 - 1/d) / (alpha^2 - 1)."""
     n, channels = faces.shape[1], faces.shape[-1]
     alpha = roughness ** alpha_exponent
     dalpha = alpha_exponent * roughness ** (alpha_exponent - 1.0)
@@ -47,14 +56,13 @@ def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_ex
     # the weighted sum and the normalisation in one product
     sources = np.concatenate([directions, np.ones((len(directions), 1))], axis=1).astype(np.float32)
     weighted = np.concatenate([omega * faces.reshape(-1, channels), omega], axis=1).astype(np.float32)
-    outputs = face_directions(size)[list(out_faces)].reshape(-1, 3)
     sums = np.empty((len(outputs), channels + 1))
     dsums = np.empty_like(sums)
     step = max(1, CHUNK_ELEMENTS // len(sources))
     for start in range(0, len(outputs), step):
         block = outputs[start:start + step]
         # only l.m > cos(pi/2 + rho) can have n.l > 0 (m: the block's mean direction, rho: its radius)
-        mean = block.mean(axis=0) / np.linalg.norm(block.mean(axis=0))
+        mean = block.mean(axis=0) / max(float(np.linalg.norm(block.mean(axis=0))), 1e-12)
         rho = np.arccos(np.clip(np.min(block @ mean), -1.0, 1.0))
         near = sources[:, :3] @ mean > np.cos(min(np.pi, 0.5 * np.pi + rho)) - 1e-6
         rows = np.zeros((2 * len(block), 4), np.float32)
@@ -71,8 +79,7 @@ def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_ex
     dsums *= -4.0 * alpha * dalpha / a2m1
     value = sums[:, :-1] / sums[:, -1:]
     slope = (dsums[:, :-1] - value * dsums[:, -1:]) / sums[:, -1:]
-    shape = (len(out_faces), size, size, channels)
-    return value.reshape(shape), slope.reshape(shape)
+    return value, slope
 
 
 def blur_faces(faces: np.ndarray, sigma: float = 1.0) -> np.ndarray:

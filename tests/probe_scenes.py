@@ -201,3 +201,51 @@ def save(stage: Usd.Stage) -> str:
     stage.GetRootLayer().Save()
     return stage.GetRootLayer().realPath
 
+
+
+def checker_room(stage: Usd.Stage, root: str, lo, hi, cell: float, colours: dict) -> None:
+    """The box lo..hi (each side a multiple of `cell`) walled in inward-facing emissive squares of
+    side `cell`, alternating per ROOM_WALLS name between colours[name][0] (even cells: the sum of
+    the cell indices along the wall's two axes, counted from lo, is even) and colours[name][1]:
+    two meshes per wall, one per colour."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    UsdGeom.Xform.Define(stage, root)
+    for name, (axis, side) in ROOM_WALLS.items():
+        normal = np.zeros(3)
+        normal[axis] = -side
+        up = np.array([0.0, 0.0, 1.0]) if axis == 1 else np.array([0.0, 1.0, 0.0])
+        right = np.cross(up, normal)
+        u, v = int(np.argmax(np.abs(right))), int(np.argmax(np.abs(up)))
+        counts = np.round((hi - lo) / cell).astype(int)
+        for parity in (0, 1):
+            points = []
+            for i in range(counts[u]):
+                for j in range(counts[v]):
+                    if (i + j) % 2 != parity:
+                        continue
+                    centre = lo + cell * 0.5
+                    centre[u], centre[v] = lo[u] + cell * (i + 0.5), lo[v] + cell * (j + 0.5)
+                    centre[axis] = hi[axis] if side > 0 else lo[axis]
+                    points += [centre + 0.5 * cell * (sx * right + sy * up) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            mesh = UsdGeom.Mesh.Define(stage, f"{root}/{name}{parity}")
+            mesh.CreatePointsAttr([Gf.Vec3f(*map(float, p)) for p in points])
+            mesh.CreateFaceVertexCountsAttr([4] * (len(points) // 4))
+            mesh.CreateFaceVertexIndicesAttr(list(range(len(points))))
+            mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+            bind(mesh, emissive_material(stage, f"{root}/Looks/{name}{parity}", colours[name][parity]))
+
+
+def checker_radiance(points: np.ndarray, lo, hi, cell: float, colours: dict) -> np.ndarray:
+    """(..., 3) radiance of checker_room's walls at `points` (..., 3) on them: the wall is the
+    one whose plane the point lies nearest."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    distance = np.stack([np.abs(points[..., k // 2] - (hi if k % 2 else lo)[k // 2]) for k in range(6)], axis=-1)
+    nearest = np.argmin(distance, axis=-1)
+    index = np.floor((points - lo) / cell).astype(int)
+    out = np.zeros(points.shape[:-1] + (3,))
+    for name, (axis, side) in ROOM_WALLS.items():
+        on_wall = nearest == 2 * axis + (side > 0)
+        parity = (index.sum(axis=-1) - index[..., axis]) % 2
+        for p in (0, 1):
+            out[on_wall & (parity == p)] = colours[name][p]
+    return out

@@ -24,9 +24,14 @@ def level_roughness(level: int, levels: int) -> float:
 
 
 class Prefilter:
-    def __init__(self, ctx: moderngl.Context, sample_count: int = SAMPLE_COUNT, lod_bias: float = LOD_BIAS):
+    """sample_count and lod_bias as above; source_levels: how many mips of the source the samples
+    may read (None: all, down to 1 x 1; 1: level 0 only, as plain importance sampling does)."""
+
+    def __init__(self, ctx: moderngl.Context, sample_count: int = SAMPLE_COUNT, lod_bias: float = LOD_BIAS,
+                 source_levels: int | None = None):
         self.ctx = ctx
         self.lod_bias = lod_bias
+        self.source_levels = source_levels
         self.program = load_program(ctx, "cubemap_fill.vert", "cubemap_prefilter.frag",
                                     defines={"SAMPLE_COUNT": sample_count}, extensions=LAYER_EXTENSION)
         self.vao = ctx.vertex_array(self.program, [])
@@ -37,6 +42,8 @@ class Prefilter:
         levels = destination.levels
         source_levels = int(source_size).bit_length()
         source.build_mipmaps(0, source_levels - 1)
+        if self.source_levels is not None:
+            source_levels = min(source_levels, self.source_levels)
         # a sample's lod depends only on its index and the level's roughness (N = V), so it is the
         # same for every texel of a level: reading the nearest mip (bilinear, not trilinear)
         # leaves no seam between texels and measured 25 % faster (64 -> 48 ms for a 256^2 probe)
