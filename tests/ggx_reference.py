@@ -20,8 +20,10 @@ from dataclasses import dataclass
 
 import moderngl
 import numpy as np
+import pytest
 
-from renderer.capture.prefilter import Prefilter, level_roughness
+from renderer.capture import prefilter as prefilter_module
+from renderer.capture.prefilter import LOD_BIAS, SAMPLE_COUNT, Prefilter, level_roughness
 from renderer.cubemap.faces import face_directions, texel_solid_angles
 from renderer.gl.framebuffer import CubeTarget
 
@@ -30,25 +32,23 @@ MIN_SIDE = 8  # levels checked: those of at least MIN_SIDE texels a side
 CHUNK_ELEMENTS = 1 << 23  # output x source pairs per product (32 MiB per float32 array)
 
 
-def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_exponent: float = 2.0,
+def prefilter_reference(faces: np.ndarray, roughness: float, size: int,
                         out_faces: tuple[int, ...] = tuple(range(6))) -> tuple[np.ndarray, np.ndarray]:
     """The GGX convolution P of `faces` ((6, n, n, C) float, `faces` layout) at the texel centres
     of a size x size cube's `out_faces`, and dP/d(roughness), both (F, size, size, C) float64."""
     outputs = face_directions(size)[list(out_faces)].reshape(-1, 3)
-    value, slope = ggx_convolution(faces, roughness, outputs, alpha_exponent)
+    value, slope = ggx_convolution(faces, roughness, outputs)
     shape = (len(out_faces), size, size, faces.shape[-1])
     return value.reshape(shape), slope.reshape(shape)
 
 
-def ggx_convolution(faces: np.ndarray, roughness: float, outputs: np.ndarray,
-                    alpha_exponent: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+def ggx_convolution(faces: np.ndarray, roughness: float, outputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """P of `faces` ((6, n, n, C) float) along unit `outputs` ((K, 3)), and dP/d(roughness), both
-    (K, C) float64. alpha = roughness ** alpha_exponent (2 per SPEC §3; another exponent is a
-    deliberately wrong reference). dP/dr = (sum dw L - P sum dw) / sum w with
-    d ln w / d alpha = -4 alpha (n.h)^2 / d = -4 alpha (1 - 1/d) / (alpha^2 - 1)."""
+    (K, C) float64, alpha = roughness^2 (SPEC §3). dP/dr = (sum dw L - P sum dw) / sum w with
+    d ln w / d alpha = -4 alpha (n.h)^2 / d = -4 alpha (1 - 1/d) / (alpha^2 - 1), dalpha/dr = 2 r."""
     n, channels = faces.shape[1], faces.shape[-1]
-    alpha = roughness ** alpha_exponent
-    dalpha = alpha_exponent * roughness ** (alpha_exponent - 1.0)
+    alpha = roughness * roughness
+    dalpha = 2.0 * roughness
     a2m1 = alpha * alpha - 1.0
     directions = face_directions(n).reshape(-1, 3)
     omega = np.broadcast_to(texel_solid_angles(n), (6, n, n)).reshape(-1, 1)
@@ -150,14 +150,13 @@ class LevelReference:
     slope: np.ndarray
 
 
-def chain_references(faces: np.ndarray, alpha_exponent: float = 2.0,
-                     out_faces: tuple[int, ...] = tuple(range(6))) -> list[LevelReference]:
+def chain_references(faces: np.ndarray, out_faces: tuple[int, ...] = tuple(range(6))) -> list[LevelReference]:
     """The reference of every rough level of at least MIN_SIDE texels a side of `faces`' chain."""
     n = faces.shape[1]
     levels = int(n).bit_length()
     return [LevelReference(m, level_roughness(m, levels), out_faces,
                            *prefilter_reference(faces.astype(np.float64), level_roughness(m, levels), n >> m,
-                                                alpha_exponent, out_faces))
+                                                out_faces))
             for m in range(1, levels) if n >> m >= MIN_SIDE]
 
 
@@ -169,3 +168,21 @@ def level_scores(chain: list[np.ndarray], references: list[LevelReference]) -> l
         scores.append((ref.level, psnr(blur_faces(result), blur_faces(ref.value)),
                        fitted_roughness(result, ref.value, ref.slope, ref.roughness) / ref.roughness))
     return scores
+
+
+# mistakes a prefilter can make, planted by planted_prefilter
+PREFILTER_MISTAKES = ("roughness read as alpha", "lod bias doubled", "source mips ignored")
+
+
+def planted_prefilter(ctx: moderngl.Context, monkeypatch: pytest.MonkeyPatch, mistake: str) -> Prefilter:
+    """A Prefilter with one of PREFILTER_MISTAKES (the caller releases it): roughness^2 passed
+    as each level's roughness (alpha = r^4, until `monkeypatch` undoes it), the original lod bias
+    + 1 doubled (a zero bias doubles to itself), or every sample read from the source's level 0."""
+    if mistake == "roughness read as alpha":
+        monkeypatch.setattr(prefilter_module, "level_roughness", lambda m, levels: level_roughness(m, levels) ** 2)
+        return Prefilter(ctx)
+    if mistake == "lod bias doubled":
+        return Prefilter(ctx, SAMPLE_COUNT, 2.0 * max(LOD_BIAS, 1.0))
+    if mistake == "source mips ignored":
+        return Prefilter(ctx, SAMPLE_COUNT, LOD_BIAS, source_levels=1)
+    raise ValueError(mistake)

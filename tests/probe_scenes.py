@@ -241,7 +241,7 @@ def checker_radiance(points: np.ndarray, lo, hi, cell: float, colours: dict) -> 
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     distance = np.stack([np.abs(points[..., k // 2] - (hi if k % 2 else lo)[k // 2]) for k in range(6)], axis=-1)
     nearest = np.argmin(distance, axis=-1)
-    index = np.floor((points - lo) / cell).astype(int)
+    index = np.clip(np.floor((points - lo) / cell).astype(int), 0, np.round((hi - lo) / cell).astype(int) - 1)
     out = np.zeros(points.shape[:-1] + (3,))
     for name, (axis, side) in ROOM_WALLS.items():
         on_wall = nearest == 2 * axis + (side > 0)

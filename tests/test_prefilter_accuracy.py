@@ -10,8 +10,15 @@ from functools import cache
 import numpy as np
 import pytest
 
-from ggx_reference import LevelReference, chain_references, level_scores, prefiltered_levels, synthetic_source
-from renderer.capture.prefilter import LOD_BIAS, SAMPLE_COUNT, Prefilter
+from ggx_reference import (
+    PREFILTER_MISTAKES,
+    LevelReference,
+    chain_references,
+    level_scores,
+    planted_prefilter,
+    prefiltered_levels,
+    synthetic_source,
+)
 
 pytestmark = pytest.mark.gl
 
@@ -21,8 +28,8 @@ SIZES = (32, 64, 128)
 
 
 @cache
-def references(size: int, alpha_exponent: float) -> list[LevelReference]:
-    return chain_references(synthetic_source(size), alpha_exponent)
+def references(size: int) -> list[LevelReference]:
+    return chain_references(synthetic_source(size))
 
 
 def failures(chain: list[np.ndarray], refs: list[LevelReference]) -> list[str]:
@@ -35,18 +42,18 @@ def test_every_level_matches_the_ggx_convolution(engine, size):
     chain = prefiltered_levels(engine.ctx, engine.prefilter, synthetic_source(size))
     # level 0 is the capture itself (read at texel centres; half-float rounding of the bilinear read)
     np.testing.assert_allclose(chain[0], synthetic_source(size), rtol=2e-3, atol=1e-4)
-    assert not failures(chain, references(size, 2.0))
+    assert not failures(chain, references(size))
 
 
-@pytest.mark.parametrize("mistake", ["roughness read as alpha", "lod bias doubled"])
-def test_the_check_rejects_a_planted_mistake(engine, mistake):
+# "source mips ignored" passes here (the synthetic map is smooth at every level's footprint); the
+# checkered sphere of test_prefilter_sphere.py rejects it
+@pytest.mark.parametrize("mistake", [m for m in PREFILTER_MISTAKES if m != "source mips ignored"])
+def test_the_check_rejects_a_planted_mistake(engine, monkeypatch, mistake):
     size = 64
-    alpha_exponent = 1.0 if mistake == "roughness read as alpha" else 2.0
-    # the bias doubled from the original + 1 (a zero bias doubles to itself)
-    lod_bias = 2.0 * max(LOD_BIAS, 1.0) if mistake == "lod bias doubled" else LOD_BIAS
-    prefilter = Prefilter(engine.ctx, SAMPLE_COUNT, lod_bias)
+    prefilter = planted_prefilter(engine.ctx, monkeypatch, mistake)
     try:
         chain = prefiltered_levels(engine.ctx, prefilter, synthetic_source(size))
     finally:
         prefilter.release()
-    assert failures(chain, references(size, alpha_exponent)), f"{mistake}: every level still passes"
+        monkeypatch.undo()
+    assert failures(chain, references(size)), f"{mistake}: every level still passes"

@@ -1,14 +1,16 @@
 """A rough metal sphere in a closed box of emissive checkered walls, its probe at the sphere's centre
-with the box as proxy, rendered with reflections `parallax`, against two numpy answers:
+with the box as proxy, rendered with reflections `parallax` (64^2 probe, 96^2 frame), against numpy:
 
 - exact: for each sphere pixel, the GGX lobe (alpha = roughness^2, Schlick Fresnel, height-correlated
-  Smith; SPEC §3) integrated by importance sampling with rays from the surface point to the walls;
-- split sum: the dense GGX convolution (tests/ggx_reference.py) of the probe's own level 0 along the
-  box-projected reflection R' = hit - capture position, times the environment BRDF table's F0 A + F90 B.
+  Smith; SPEC §3) integrated by importance sampling (1024 jittered samples) with rays from the
+  surface point to the walls: the local answer a single box-projected probe cannot give;
+- split sum: the reference chain of the probe's own level 0 (level m the dense GGX convolution of
+  tests/ggx_reference.py at roughness m / (M - 1) on (n >> m)^2 texels) read along the box-projected
+  R' = hit - capture position at lod = roughness (M - 1), times the environment BRDF table's F0 A + B;
+- continuous (printed only): the convolution at the sphere's own roughness along R', no chain.
 
-The frame must score within 1 dB of the split sum against the exact answer (what the chain and the
-shading add to the split sum's own error); the exact error itself, what box projection cannot do, is
-printed."""
+At roughness 0.15 and 0.35 the frame scores within 1 dB of the split sum against the exact answer,
+and >= 40 dB against the split sum itself; planted mistakes in the prefilter or in the lookup fail."""
 
 from __future__ import annotations
 
@@ -19,9 +21,8 @@ import pytest
 
 import probe_scenes as ps
 from conftest import save_failure_images
-from ggx_reference import ggx_convolution, prefilter_reference
-from renderer.capture import prefilter as prefilter_module
-from renderer.capture.prefilter import LOD_BIAS, SAMPLE_COUNT, Prefilter, level_roughness
+from ggx_reference import PREFILTER_MISTAKES, ggx_convolution, planted_prefilter, prefilter_reference
+from renderer.capture.prefilter import Prefilter, level_roughness
 from renderer.cubemap.layouts import sample_cubemap
 from renderer.options import RenderOptions
 from renderer.probes.system import ProbeGpu
@@ -62,8 +63,7 @@ def ggx_lobe(normals: np.ndarray, views: np.ndarray, roughness: float, rng: np.r
     D(h)(n.h) on a jittered S = EXACT_SAMPLES^2 grid, so that mean(weight L(l)) -> the integral."""
     alpha = roughness * roughness
     grid = (np.arange(EXACT_SAMPLES) + 0.5) / EXACT_SAMPLES
-    u = (grid[:, None] + 0 * grid[None, :]).ravel()
-    v = (0 * grid[:, None] + grid[None, :]).ravel()
+    u, v = (g.ravel() for g in np.meshgrid(grid, grid, indexing="ij"))
     jitter = (rng.random((len(normals), u.size, 2)) - 0.5) / EXACT_SAMPLES
     u, v = u + jitter[..., 0], v + jitter[..., 1]
     cos_h = np.sqrt((1.0 - v) / (1.0 + (alpha * alpha - 1.0) * v))
@@ -202,23 +202,16 @@ def test_rough_sphere_is_as_close_to_the_exact_answer_as_the_split_sum(scenes, r
 
 def plant(monkeypatch, engine, path: str, mistake: str) -> Prefilter | None:
     """Put `mistake` into the engine's frames of `path`; returns the planted Prefilter to release."""
-    prefilter = None
-    if mistake == "roughness read as alpha":  # roughness^2 passed as the level's roughness: alpha = r^4
-        monkeypatch.setattr(prefilter_module, "level_roughness", lambda m, levels: level_roughness(m, levels) ** 2)
-    elif mistake == "lod bias doubled":  # the original + 1 doubled (a zero bias doubles to itself)
-        prefilter = Prefilter(engine.ctx, SAMPLE_COUNT, 2.0 * max(LOD_BIAS, 1.0))
-    elif mistake == "source mips ignored":  # the prefilter's samples all read the source's level 0
-        prefilter = Prefilter(engine.ctx, SAMPLE_COUNT, LOD_BIAS, source_levels=1)
-    elif mistake == "probe mips ignored":  # one level bound: the shader's lod r (levels - 1) is 0
+    if mistake == "probe mips ignored":  # one level bound: the shader's lod r (levels - 1) is 0
         binding = ProbeGpu.binding
         monkeypatch.setattr(ProbeGpu, "binding", lambda self, index: replace(binding(self, index), levels=1))
-    if prefilter is not None:
-        monkeypatch.setattr(engine.load(path).probes, "prefilter", prefilter)
+        return None
+    prefilter = planted_prefilter(engine.ctx, monkeypatch, mistake)
+    monkeypatch.setattr(engine.load(path).probes, "prefilter", prefilter)
     return prefilter
 
 
-@pytest.mark.parametrize("mistake", ["roughness read as alpha", "lod bias doubled", "source mips ignored",
-                                     "probe mips ignored"])
+@pytest.mark.parametrize("mistake", [*PREFILTER_MISTAKES, "probe mips ignored"])
 def test_the_sphere_rejects_a_planted_mistake(engine, scenes, monkeypatch, mistake):
     rejected = {}
     for roughness, (path, _, refs) in scenes.items():
