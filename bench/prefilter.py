@@ -1,14 +1,16 @@
 """GGX prefilter accuracy and cost, side by side in one process on the running GL driver.
 
     .venv/bin/python bench/prefilter.py [--sizes 32,64,128] [--timing-sizes 128,256,512] [--repeat 5]
-                                        [--variants 32:1,64:0]
+                                        [--variants 32:1,64:0,64:0:1]
 
-Per variant SAMPLES:LOD_BIAS (renderer/capture/prefilter.py's SAMPLE_COUNT and LOD_BIAS; the first is
-the original prefilter, the second today's): accuracy, per face size, of the engine's Prefilter of
+Per variant SAMPLES:LOD_BIAS[:SOURCE_LEVELS] (renderer/capture/prefilter.py's SAMPLE_COUNT, LOD_BIAS and
+Prefilter's source_levels, default all; the first is the original prefilter, the second today's, the
+third today's reading only the source's level 0): accuracy, per face size, of the engine's Prefilter of
 tests/ggx_reference.py's synthetic cube map, every level of at least 8 texels a side against that
 file's dense numpy quadrature (PSNR in dB after a sigma = 1 texel blur on both; the fitted roughness
 as a ratio to the level's nominal m / (M - 1)); cost, per face size, the median ms (ctx.finish()
-included) of one probe's prefilter, variants interleaved.
+included) of one probe's prefilter, variants interleaved, beside the worst level's accuracy where
+that size's accuracy was measured.
 """
 
 from __future__ import annotations
@@ -29,25 +31,35 @@ from renderer.gl.context import create_gl_context  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 
 
+def prefilter_variant(ctx, variant: str) -> Prefilter:
+    """SAMPLES:LOD_BIAS[:SOURCE_LEVELS] as a Prefilter."""
+    samples, bias, *levels = variant.split(":")
+    return Prefilter(ctx, int(samples), float(bias), int(levels[0]) if levels else None)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="32,64,128")
     parser.add_argument("--timing-sizes", default="128,256,512")
     parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--variants", default="32:1,64:0")
+    parser.add_argument("--variants", default="32:1,64:0,64:0:1")
     args = parser.parse_args()
     print("$ .venv/bin/python bench/prefilter.py " + shlex.join(sys.argv[1:]))
     ctx = create_gl_context()
-    variants = {v: Prefilter(ctx, int(v.split(":")[0]), float(v.split(":")[1])) for v in args.variants.split(",")}
-    print("\n| face size | samples:bias | level | roughness | PSNR dB | fitted / nominal roughness |\n|---|---|---|---|---|---|")
+    variants = {v: prefilter_variant(ctx, v) for v in args.variants.split(",")}
+    worst: dict[tuple[int, str], str] = {}  # (size, variant) -> "min dB / worst fit"
+    print("\n| face size | variant | level | roughness | PSNR dB | fitted / nominal roughness |\n|---|---|---|---|---|---|")
     for size in (int(s) for s in args.sizes.split(",")):
         references = chain_references(synthetic_source(size))
         for name, prefilter in variants.items():
             chain = prefiltered_levels(ctx, prefilter, synthetic_source(size))
-            for (level, db, ratio), ref in zip(level_scores(chain, references), references, strict=True):
+            scores = level_scores(chain, references)
+            for (level, db, ratio), ref in zip(scores, references, strict=True):
                 print(f"| {size} | {name} | {level} | {ref.roughness:.3f} | {db:.1f} | {ratio:.3f} |")
-    print("\n| face size | " + " | ".join(f"{v} ms" for v in variants) + " |")
-    print("|---" * (len(variants) + 1) + "|")
+            ratio = max((r for _, _, r in scores), key=lambda r: abs(r - 1.0))
+            worst[size, name] = f"{min(db for _, db, _ in scores):.1f} / {ratio:.3f}"
+    print("\n| face size | " + " | ".join(f"{v} ms | {v} min dB / worst fit" for v in variants) + " |")
+    print("|---" * (2 * len(variants) + 1) + "|")
     for size in (int(s) for s in args.timing_sizes.split(",")):
         source = ctx.texture_cube((size, size), 4, synthetic_source(size).astype("f2").tobytes(), dtype="f2")
         chain = CubeTarget(ctx, size, "bench-prefilter", color_mips=True, with_depth=False)
@@ -59,7 +71,8 @@ def main() -> None:
                 prefilter.run(source, size, chain)
                 ctx.finish()
                 times[name].append(1e3 * (time.perf_counter() - start))
-        print(f"| {size} | " + " | ".join(f"{statistics.median(t[1:]):.1f}" for t in times.values()) + " |")
+        print(f"| {size} | " + " | ".join(f"{statistics.median(t[1:]):.1f} | {worst.get((size, v), '—')}"
+                                          for v, t in times.items()) + " |")
         chain.release()
         source.release()
 
