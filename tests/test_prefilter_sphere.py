@@ -21,7 +21,7 @@ import pytest
 
 import probe_scenes as ps
 from conftest import save_failure_images
-from ggx_reference import PREFILTER_MISTAKES, ggx_convolution, planted_prefilter, prefilter_reference
+from ggx_reference import PREFILTER_MISTAKES, ggx_convolution, planted_prefilter, prefilter_reference, psnr
 from renderer.capture.prefilter import Prefilter, level_roughness
 from renderer.cubemap.layouts import sample_cubemap
 from renderer.options import RenderOptions
@@ -99,11 +99,6 @@ def environment_brdf(no_v: np.ndarray, roughness: float) -> np.ndarray:
     return np.asarray(F0) * ab[:, :1] + ab[:, 1:]
 
 
-def masked_psnr(result: np.ndarray, reference: np.ndarray) -> float:
-    """PSNR in dB of (K, 3) pixels, peak = the reference's largest value."""
-    return float(10.0 * np.log10(np.max(reference) ** 2 / np.mean((result - reference) ** 2)))
-
-
 def reference_chain_lookup(level0: np.ndarray, directions: np.ndarray, roughness: float) -> np.ndarray:
     """(K, 3): the chain SPEC §3 defines, each level m >= 1 the dense GGX convolution of `level0` at
     roughness m / (M - 1) on its (n >> m)^2 texels, read along `directions` as the shader does:
@@ -170,9 +165,9 @@ def scenes(engine, tmp_path_factory):
 
 def scores(frame: np.ndarray, refs: References) -> dict[str, float]:
     pixels = frame[refs.mask].astype(np.float64)
-    return {"frame": masked_psnr(pixels, refs.exact), "split sum": masked_psnr(refs.split_sum, refs.exact),
-            "continuous": masked_psnr(refs.continuous, refs.exact),
-            "frame vs split sum": masked_psnr(pixels, refs.split_sum)}
+    return {"frame": psnr(pixels, refs.exact), "split sum": psnr(refs.split_sum, refs.exact),
+            "continuous": psnr(refs.continuous, refs.exact),
+            "frame vs split sum": psnr(pixels, refs.split_sum)}
 
 
 def failures(db: dict[str, float]) -> list[str]:
@@ -193,11 +188,12 @@ def test_rough_sphere_is_as_close_to_the_exact_answer_as_the_split_sum(scenes, r
     print(f"\nroughness {roughness}: against the exact answer, frame {db['frame']:.1f} dB, split sum of the reference "
           f"chain {db['split sum']:.1f} dB, at the exact roughness {db['continuous']:.1f} dB; frame against the "
           f"split sum {db['frame vs split sum']:.1f} dB")
-    if failures(db):
+    problems = failures(db)
+    if problems:
         expected = np.zeros_like(frame)
         expected[refs.mask] = refs.split_sum
         save_failure_images(f"prefilter_sphere_{roughness}", frame, expected)
-    assert not failures(db)
+    assert not problems, f"roughness {roughness}: {problems}"
 
 
 def plant(monkeypatch, engine, path: str, mistake: str) -> Prefilter | None:
