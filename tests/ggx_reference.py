@@ -127,6 +127,17 @@ def synthetic_source(n: int) -> np.ndarray:
     return np.concatenate([rgb * coverage, coverage], axis=-1).astype(np.float32)
 
 
+def checker_source(n: int, squares: int = 8) -> np.ndarray:
+    """A (6, n, n, 4) float32 cube map of fine detail only: on every face a checker of squares x
+    squares texel-aligned squares of 0.1 and 1.1, coverage 1. Its convolution is nearly flat, so it
+    has no roughness to fit (level_scores' ratio is meaningless on it); a prefilter whose samples
+    all read level 0 aliases on it at every level."""
+    index = np.arange(n) * squares // n
+    checker = ((index[:, None] + index[None, :]) % 2).astype(np.float32)
+    rgb = np.broadcast_to((0.1 + checker)[None, :, :, None], (6, n, n, 3))
+    return np.concatenate([rgb, np.ones((6, n, n, 1), np.float32)], axis=-1)
+
+
 def prefiltered_levels(ctx: moderngl.Context, prefilter: Prefilter, faces: np.ndarray) -> list[np.ndarray]:
     """Every level of `prefilter`'s chain of `faces` ((6, n, n, 4), uploaded as an RGBA16F cube
     like a probe's capture), each (6, side, side, 4) float64."""

@@ -1,7 +1,8 @@
 """The GGX mip chain holds what SPEC §3 says: every level of at least 8 texels a side of the
 engine's prefilter of a synthetic cube map matches the dense numpy quadrature of
 tests/ggx_reference.py (>= 40 dB after a sigma = 1 texel blur on both) at a fitted roughness
-within 3 % of m / (M - 1); planted mistakes fail the same check."""
+within 3 % of m / (M - 1), and every level of a fine checker (detail only, where a prefilter
+that ignores the source's mips aliases) >= 40 dB; planted mistakes fail the check at 64^2."""
 
 from __future__ import annotations
 
@@ -14,11 +15,13 @@ from ggx_reference import (
     PREFILTER_MISTAKES,
     LevelReference,
     chain_references,
+    checker_source,
     level_scores,
     planted_prefilter,
     prefiltered_levels,
     synthetic_source,
 )
+from renderer.capture.prefilter import Prefilter
 
 pytestmark = pytest.mark.gl
 
@@ -27,14 +30,27 @@ ROUGHNESS_TOLERANCE = 0.03  # |fitted / nominal - 1|
 SIZES = (32, 64, 128)
 
 
+SOURCES = {"synthetic": synthetic_source, "checker": checker_source}
+CHECKER_SIZE = 64
+
+
 @cache
-def references(size: int) -> list[LevelReference]:
-    return chain_references(synthetic_source(size))
+def references(source: str, size: int) -> list[LevelReference]:
+    return chain_references(SOURCES[source](size))
 
 
-def failures(chain: list[np.ndarray], refs: list[LevelReference]) -> list[str]:
-    return [f"level {m}: {db:.1f} dB, fitted roughness x{ratio:.3f}" for m, db, ratio in level_scores(chain, refs)
-            if db < MIN_PSNR or abs(ratio - 1.0) > ROUGHNESS_TOLERANCE]
+def failures(chain: list[np.ndarray], refs: list[LevelReference], fit: bool = True) -> list[str]:
+    """The levels below MIN_PSNR or (with `fit`) fitted more than ROUGHNESS_TOLERANCE off."""
+    return [f"level {m}: {db:.1f} dB" + (f", fitted roughness x{ratio:.3f}" if fit else "")
+            for m, db, ratio in level_scores(chain, refs) if db < MIN_PSNR or (fit and abs(ratio - 1.0) > ROUGHNESS_TOLERANCE)]
+
+
+def check(ctx, prefilter: Prefilter) -> list[str]:
+    """Every failure of `prefilter` at CHECKER_SIZE: the synthetic map's levels (PSNR and fitted
+    roughness) and the checker's (PSNR only: it has no roughness to fit)."""
+    return [f"{source}: {problem}" for source in SOURCES
+            for problem in failures(prefiltered_levels(ctx, prefilter, SOURCES[source](CHECKER_SIZE)),
+                                    references(source, CHECKER_SIZE), fit=source == "synthetic")]
 
 
 @pytest.mark.parametrize("size", SIZES)
@@ -42,18 +58,20 @@ def test_every_level_matches_the_ggx_convolution(engine, size):
     chain = prefiltered_levels(engine.ctx, engine.prefilter, synthetic_source(size))
     # level 0 is the capture itself (read at texel centres; half-float rounding of the bilinear read)
     np.testing.assert_allclose(chain[0], synthetic_source(size), rtol=2e-3, atol=1e-4)
-    assert not failures(chain, references(size))
+    assert not (problems := failures(chain, references("synthetic", size))), problems
 
 
-# "source mips ignored" passes here (the synthetic map is smooth at every level's footprint); the
-# checkered sphere of test_prefilter_sphere.py rejects it
-@pytest.mark.parametrize("mistake", [m for m in PREFILTER_MISTAKES if m != "source mips ignored"])
+def test_levels_of_a_fine_checker_do_not_alias(engine):
+    assert not (problems := check(engine.ctx, engine.prefilter)), problems
+
+
+@pytest.mark.parametrize("mistake", PREFILTER_MISTAKES)
 def test_the_check_rejects_a_planted_mistake(engine, monkeypatch, mistake):
-    size = 64
     prefilter = planted_prefilter(engine.ctx, monkeypatch, mistake)
     try:
-        chain = prefiltered_levels(engine.ctx, prefilter, synthetic_source(size))
+        problems = check(engine.ctx, prefilter)
     finally:
         prefilter.release()
         monkeypatch.undo()
-    assert failures(chain, references(size)), f"{mistake}: every level still passes"
+    print(f"\n{mistake}: {problems}")
+    assert problems, f"{mistake}: every level still passes"
