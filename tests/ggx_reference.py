@@ -1,6 +1,6 @@
 """GGX prefiltering of a cube map by dense quadrature over its texels: the reference the engine's
-mip chain is measured against (tests/test_prefilter_accuracy.py, bench/prefilter.py), written
-independently of renderer/shaders/cubemap_prefilter.frag.
+mip chain is measured against (tests/test_prefilter_accuracy.py, tests/test_prefilter_sphere.py,
+bench/prefilter.py), written independently of renderer/shaders/cubemap_prefilter.frag.
 
 For an output direction n (N = V = R, as the split sum assumes) and the source texels' directions
 l and exact solid angles omega_l,
@@ -17,15 +17,18 @@ d = 1 + (alpha^2 - 1)(1 + n.l)/2.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import moderngl
 import numpy as np
-import pytest
 
 from renderer.capture import prefilter as prefilter_module
 from renderer.capture.prefilter import LOD_BIAS, SAMPLE_COUNT, Prefilter, level_roughness
 from renderer.cubemap.faces import face_directions, texel_solid_angles
 from renderer.gl.framebuffer import CubeTarget
+
+if TYPE_CHECKING:  # an annotation only: bench/prefilter.py imports this file too
+    import pytest
 
 MIN_SIDE = 8  # levels checked: those of at least MIN_SIDE texels a side
 
