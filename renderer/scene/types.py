@@ -98,7 +98,11 @@ class Material:
     ior: float = 1.5
     specular_color: Vec3 = (0.0, 0.0, 0.0)
     use_specular_workflow: bool = False
-    # input name ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal") -> texture
+    occlusion: float = 1.0  # scales the indirect (ambient, sky and probe) light only
+    clearcoat: float = 0.0  # weight of a second, clear (F0 0.04) specular layer over the base
+    clearcoat_roughness: float = 0.01
+    # input name ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal",
+    # "occlusion", "clearcoat", "clearcoatRoughness") -> texture
     textures: dict[str, TextureRef] = field(default_factory=dict)
     # input name -> the primvar reader feeding it (materials.with_primvars resolves them per gprim)
     primvars: dict[str, PrimvarInput] = field(default_factory=dict)
