@@ -123,7 +123,7 @@ class RenderEngine:
         self.prefilter = Prefilter(self.ctx)
         self.capture = CubeCapture(self.ctx, self.forward, self.dummy)
         self.max_sagitta_pixels = MAX_SAGITTA_TEXELS  # frames' round gprims (culling/lod.py); 0: full detail
-        self.shadow = DistantShadowPass(self.ctx)
+        self.shadow = DistantShadowPass(self.ctx, self.dummy)
         self.point_shadows = PointShadowPass(self.ctx, self.capture)
         self.frame_pass = FramePass(self.ctx, self.forward, self.dummy)
         self.queries = QueryPool(self.ctx)
@@ -326,12 +326,12 @@ class RenderEngine:
         if index is not None:
             view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
             self.shadow.render(view_projection, texel, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items],
-                               self.capture.max_sagitta_texels)
+                               loaded.gpu.texture, self.capture.max_sagitta_texels)
             shadows.distant = ShadowInfo(index, self.shadow.depth, view_projection, texel)
         if spheres:
             draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]
-            shadows.points = self.point_shadows.render(strategy, frame.lights, spheres, draws, frame.bounds_min,
-                                                       frame.bounds_max)
+            shadows.points = self.point_shadows.render(strategy, frame.lights, spheres, draws, loaded.gpu.texture,
+                                                       frame.bounds_min, frame.bounds_max)
         return shadows
 
     def _capture_probes(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,

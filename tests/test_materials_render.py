@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Gf, Sdf, UsdGeom, UsdShade
+from pxr import Gf, Sdf, UsdGeom, UsdLux, UsdShade
 
 from renderer.options import RenderOptions
 from renderer.scene import open_scene
-from tests.usd_builders import bind, camera, distant_light, new_stage, preview_material
+from tests.conftest import save_failure_images
+from tests.usd_builders import bind, camera, distant_light, dome_light, new_stage, preview_material, quad
 
 pytestmark = pytest.mark.gl
 
@@ -304,3 +305,128 @@ def test_a_normal_map_tilts_the_lambert_term(engine, tmp_path, axis, green_down)
         shades.append(np.mean(face_colours(engine.render(path, UNLIT).image, faces=2)))
         assert not open_scene(path).info()["warnings"]
     assert shades[1] / shades[0] == pytest.approx(1.0 / np.cos(TILT), rel=0.01), shades
+
+
+
+def lit_strip(engine, tmp_path, name: str, inputs: dict, texture: tuple[str, float] | None = None,
+              dome: bool = True, sun: bool = False) -> np.ndarray:
+    """A grey strip (roughness 0.5, ior 1.5: diffuse and specular) lit by a white DomeLight (indirect
+    light only: the sky's SH and its reflection) and/or a DistantLight along the view, with
+    `inputs` and (input, texel) read from a constant texture; its faces' centre pixels."""
+    stage = new_stage(tmp_path / f"{name}.usda")
+    mesh = strip(stage, "/World/Strip")
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
+        [Gf.Vec2f(i / 3.0, row) for row in (0, 1) for i in range(4)])
+    material = preview_material(stage, "/World/Grey", diffuseColor=(0.5, 0.5, 0.5), **inputs)
+    if texture is not None:
+        constant_texture(tmp_path / f"{name}.exr", (texture[1],) * 3)
+        node = UsdShade.Shader.Define(stage, "/World/Grey/Map")
+        node.CreateIdAttr("UsdUVTexture")
+        node.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"./{name}.exr")
+        surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Grey/Surface"))
+        surface.CreateInput(texture[0], Sdf.ValueTypeNames.Float).ConnectToSource(
+            node.CreateOutput("r", Sdf.ValueTypeNames.Float))
+    bind(mesh, material)
+    if dome:
+        dome_light(stage, "/World/Sky", (1.0, 1.0, 1.0))
+    if sun:
+        distant_light(stage, "/World/Sun", (0.0, 0.0, 0.0))
+    camera_on_strip(stage)
+    stage.Save()
+    path = str(tmp_path / f"{name}.usda")
+    assert not open_scene(path).info()["warnings"]
+    return np.array(face_colours(engine.render(path, UNLIT).image))
+
+
+@pytest.mark.parametrize("occluded, texture, ratio", [({"occlusion": 0.5}, None, 0.5), ({}, ("occlusion", 0.25), 0.25)])
+def test_occlusion_scales_the_indirect_light_only(engine, tmp_path, occluded, texture, ratio):
+    """Under a DomeLight alone, occlusion 0.5 (a constant) or 0.25 (a texture) scales the shaded
+    radiance by itself (within 1 %: half-float texels and frames); under a DistantLight alone it
+    changes no pixel value."""
+    full = lit_strip(engine, tmp_path, "open", {"occlusion": 1.0})
+    part = lit_strip(engine, tmp_path, "occluded", occluded, texture)
+    assert full.min() > 0.05
+    assert np.allclose(part / full, ratio, rtol=0.01), part / full
+    direct = lit_strip(engine, tmp_path, "open_sun", {"occlusion": 1.0}, dome=False, sun=True)
+    assert np.array_equal(lit_strip(engine, tmp_path, "occluded_sun", occluded, texture, dome=False, sun=True), direct)
+
+
+def coated_sphere(engine, tmp_path, clearcoat: float) -> np.ndarray:
+    """A white, rough (roughness 1), ior 1 (no base specular) unit sphere at the origin, seen from
+    +Z 4 units away under a DistantLight from the camera; the frame."""
+    stage = new_stage(tmp_path / f"coat{clearcoat:g}.usda")
+    sphere = UsdGeom.Sphere.Define(stage, "/World/Ball")
+    bind(sphere, preview_material(stage, "/World/Coated", diffuseColor=(1.0, 1.0, 1.0), roughness=1.0, ior=1.0,
+                                  clearcoat=clearcoat, clearcoatRoughness=0.3))
+    distant_light(stage, "/World/Sun", (0.0, 0.0, 0.0))
+    camera_on_strip(stage)
+    stage.Save()
+    return engine.render(str(tmp_path / f"coat{clearcoat:g}.usda"), UNLIT).image[..., :3]
+
+
+def test_a_clearcoat_adds_a_highlight_to_a_rough_diffuse_sphere(engine, tmp_path):
+    """Clearcoat 1 (roughness 0.3) over a Lambert sphere: at the centre, where n = v = l, the coat's
+    lobe adds Fc D V E = 0.04 / (pi 0.09^2) / 4 = 0.39 E to the base's (1 - 0.04) / pi = 0.31 E
+    (within 10 %: the tessellated normal); where the lobe has died off the base passes 1 - Fc of
+    its light, no more."""
+    bare, coated = coated_sphere(engine, tmp_path, 0.0), coated_sphere(engine, tmp_path, 1.0)
+    height, width = bare.shape[:2]
+    centre = (height // 2, width // 2)
+    assert bare[centre] == pytest.approx([1.0 / np.pi] * 3, rel=0.02)
+    expected = 0.96 / np.pi + 0.04 / (np.pi * 0.09 ** 2) / 4.0
+    assert coated[centre] == pytest.approx([expected] * 3, rel=0.1), coated[centre]
+    # the point whose n is 60 degrees from l (x = sin 60, z = cos 60) is seen at tan = x / (4 - z):
+    # v is 14 degrees off l there, n.h = cos 67 degrees, D is nil and the base passes 1 - Fc = 0.96
+    side = (height // 2, int(width / 2 + np.sin(np.radians(60.0)) / (4.0 - 0.5) * 35.0 / 36.0 * width))
+    assert bare[side].mean() > 0.1
+    assert 0.94 * bare[side].mean() <= coated[side].mean() <= 0.97 * bare[side].mean(), (bare[side], coated[side])
+
+
+@pytest.mark.parametrize("light", ["distant", "sphere"])
+def test_a_cutouts_holes_let_light_through_to_the_ground(engine, tmp_path, light):
+    """A cutout strip (opacities 0.3, 0.5, 0.7 per face, threshold 0.5) one unit above a white
+    ground, lit from above and behind (-Z), so that its shadow falls beside it on the ground that
+    the camera above sees: a DistantLight at 45 degrees (its shadow map) or a SphereLight at
+    (-1, 3, -1) (its shadow cube). Where the first face's hole projects the ground is lit as with
+    no strip at all (within 1 %); where the second face's shadow falls it is dark (under 2 %)."""
+    shades = {}
+    for cutout in (True, False):
+        stage = new_stage(tmp_path / f"holes{cutout}.usda")
+        ground = quad(stage, "/World/Ground", (0.0, 0.0, 0.0), 4.0, "y")
+        bind(ground, preview_material(stage, "/World/White", diffuseColor=(1.0, 1.0, 1.0), ior=1.0))
+        if cutout:
+            mesh = strip(stage, "/World/Strip")
+            UsdGeom.XformCommonAPI(mesh).SetTranslate(Gf.Vec3d(0.0, 1.0, 0.0))
+            UsdGeom.XformCommonAPI(mesh).SetRotate(Gf.Vec3f(-90.0, 0.0, 0.0))  # facing +Y, x in [-1.5, 1.5]
+            material = reader_material(stage, "/World/Cut", "float", "coverage", input_name="opacity")
+            surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Cut/Surface"))
+            surface.CreateInput("opacityThreshold", Sdf.ValueTypeNames.Float).Set(0.5)
+            bind(mesh, material)
+            UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("coverage", Sdf.ValueTypeNames.FloatArray,
+                                                    UsdGeom.Tokens.uniform).Set([0.3, 0.5, 0.7])
+        if light == "distant":
+            # travelling along (0, -1, 1) / sqrt 2: the strip's shadow is the strip moved 1 along +Z
+            distant_light(stage, "/World/Sun", (-135.0, 0.0, 0.0))
+        else:
+            # the shadow of the strip's point (x, 1, z) falls at (-1 + 1.5 (x + 1), 0, -1 + 1.5 (z + 1))
+            bulb = UsdLux.SphereLight.Define(stage, "/World/Bulb")
+            bulb.CreateRadiusAttr(0.05)
+            bulb.CreateIntensityAttr(2000.0)
+            UsdGeom.XformCommonAPI(bulb).SetTranslate(Gf.Vec3d(-1.0, 3.0, -1.0))
+        # 6 units above the ground looking down (-Y), up -Z: ground x to the right, z down the image
+        camera(stage, "/World/Camera", (0.0, 6.0, 0.0), (-90.0, 0.0, 0.0))
+        stage.Save()
+        image = engine.render(str(tmp_path / f"holes{cutout}.usda"), UNLIT).image[..., :3]
+        height, width = image.shape[:2]
+        per_unit = 35.0 / 36.0 / 6.0 * width  # ground pixels per unit
+
+        def ground(x: float, z: float, image=image, height=height, width=width, per_unit=per_unit) -> float:
+            return float(image[int(height / 2 + z * per_unit), int(width / 2 + x * per_unit)].mean())
+
+        # z 0.95: past the strip's outline (z 0.6 on the ground), within both lights' shadows of it
+        shades[cutout] = {"hole": ground(-1.0, 0.95), "shadow": ground(0.25, 0.95), "image": image}
+    if not (shades[True]["hole"] == pytest.approx(shades[False]["hole"], rel=0.01)
+            and shades[True]["shadow"] < 0.02 * shades[False]["shadow"]):
+        save_failure_images(f"cutout_shadow_{light}", shades[True]["image"], shades[False]["image"])
+        pytest.fail(f"hole {shades[True]['hole']} vs open ground {shades[False]['hole']}; "
+                    f"beside the faces {shades[True]['shadow']} vs {shades[False]['shadow']}")

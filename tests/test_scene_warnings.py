@@ -10,6 +10,7 @@ from pxr import Gf
 
 from renderer.errors import BadOption
 from renderer.options import RenderOptions
+from renderer.scene.materials import CLEARCOAT_NOTE
 from renderer.scene.stage import open_scene
 from renderer.scene.types import Warnings
 from usd_builders import camera, new_stage, quad
@@ -35,7 +36,8 @@ def test_each_skipped_feature_is_one_warning_in_info():
     assert len(warnings) == len(EXPECTED)
     details = {w["feature"]: w["detail"] for w in warnings}
     assert details["subdivision"] == "catmullClark drawn as its cage"
-    assert "inputs:clearcoat, inputs:occlusion ignored" == details["shader-input"]  # opacityThreshold 0: its default
+    # opacityThreshold 0: its default; clearcoat is drawn, approximated
+    assert details["shader-input"] == f"inputs:displacement ignored; {CLEARCOAT_NOTE}"
     assert "ND_standard_surface_surfaceshader" in details["shader"]
 
 

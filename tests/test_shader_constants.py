@@ -30,7 +30,7 @@ from renderer.gl.shaders import ShaderError, load_program
 from renderer.options import DEBUG_VIEWS, LIGHTING_MODES, REFLECTION_MODES
 from renderer.scene.materials import TEXTURE_CHANNELS
 from renderer.shading.lights import LightLayout
-from renderer.shading.programs import SAMPLER_NAMES
+from renderer.shading.programs import CLEARCOAT_VARIANT, SAMPLER_NAMES
 
 RENDERER = Path(__file__).resolve().parents[1] / "renderer"
 GLSL = {path.name: path.read_text() for path in (resources.files("renderer") / "shaders").iterdir() if path.is_file()}
@@ -117,9 +117,10 @@ def test_every_program_is_given_the_shared_defines(engine, tmp_path, monkeypatch
 @pytest.mark.gl
 def test_glsl_arrays_have_the_python_packing_lengths(engine):
     """A forward program that reads every element of every shared array (all lights, shadows,
-    probes, texture slots): the driver reports each array at its declared length."""
+    probes, texture slots, the clearcoat's included): the driver reports each array at its declared length."""
     layout = LightLayout(distant=1, sphere=MAX_LIGHTS - 2, rect=1, distant_shadows=1, point_shadows=MAX_POINT_SHADOWS)
-    program = engine.forward.get(CaptureTarget.FRAME, "parallax", "lights+probes", textures=(1 << len(TEXTURE_SLOTS)) - 1,
+    program = engine.forward.get(CaptureTarget.FRAME, "parallax", "lights+probes",
+                                 material=((1 << len(TEXTURE_SLOTS)) - 1) | CLEARCOAT_VARIANT,
                                  lights=layout, probes=MAX_DRAW_PROBES)
     expected = {
         **{name: MAX_LIGHTS for name in ("u_lightPos", "u_lightDir", "u_lightRadiance", "u_lightSize", "u_lightResponse")},

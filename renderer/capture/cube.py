@@ -43,7 +43,6 @@ from ..culling.shading_rate import (
 from ..gl.constants import CaptureTarget
 from ..gl.context import Submission
 from ..gl.framebuffer import CubeTarget
-from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, uniform
 from ..gpu_scene import GpuScene
 from ..options import CAPTURE_STRATEGIES
@@ -51,8 +50,8 @@ from ..scene.types import DrawItem, SceneFrame
 from ..shading.draws import CaptureDraw, at_detail, draw_models, draw_order, set_draw_state
 from ..shading.environment import DummyTextures, Environment
 from ..shading.lights import LightLayout
-from ..shading.programs import ForwardPass, ForwardPrograms, material_texture_mask
-from ..shading.targets import GS_TARGETS, capture_extensions
+from ..shading.programs import DepthPrograms, ForwardPass, ForwardPrograms, material_variant
+from ..shading.targets import GS_TARGETS
 
 STRATEGY_TARGET = {"gs": CaptureTarget.GS, "instanced": CaptureTarget.INSTANCED, "multipass": CaptureTarget.FRAME}
 ALL_FACES = tuple(Face)
@@ -89,7 +88,7 @@ class CubeCapture:
         self.dummy = dummy
         self.vertex_shading_max_texels = vertex_shading_max_texels  # 0: every draw shaded per fragment
         self.max_sagitta_texels = max_sagitta_texels  # 0: round gprims at full detail
-        self._depth_programs: dict[int, moderngl.Program] = {}
+        self.depth_programs = DepthPrograms(ctx)
         self._commands: moderngl.Buffer | None = None
         self._tables: OrderedDict[tuple, tuple[list, ClusterTable]] = OrderedDict()
 
@@ -110,19 +109,21 @@ class CubeCapture:
         self._render(strategy, shading.set, bind, target, position, near, far, draws, faces, culling)
 
     def capture_depth(self, strategy: str, target: CubeTarget, position, near: float, far: float,
-                      draws: list[CaptureDraw], faces: Iterable[int] = ALL_FACES) -> None:
-        """Depth only, both sides of every surface (thin geometry casts too): a shadow cube."""
+                      draws: list[CaptureDraw], textures: Callable, faces: Iterable[int] = ALL_FACES) -> None:
+        """Depth only, both sides of every surface (thin geometry casts too, a cutout's holes do
+        not): a shadow cube. `textures` gives the scene's textures (GpuScene.texture)."""
         draws = at_capture_detail(draws, position, target.size, self.max_sagitta_texels)
-        programs = {t: self._depth_program(t) for t in strategy_targets(strategy)}
+        variants = {DepthPrograms.variant(d.item.material, textures) for d in draws}
+        programs = [self.depth_programs.get(t, v) for t in strategy_targets(strategy) for v in variants]
 
         def set_uniform(name: str, value) -> None:
-            for program in programs.values():
+            for program in programs:
                 uniform(program, name).value = value
 
         def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-            uniform(programs[program_target], "u_model").value = draws[index].item.gl_world
-            return programs[program_target]
+            draw = draws[index]
+            return self.depth_programs.bind(program_target, draw.item, draw.geometry.has_colors, textures, self.dummy)
 
         self._render(strategy, set_uniform, bind, target, position, near, far, draws, faces, True, backface=False)
 
@@ -130,10 +131,10 @@ class CubeCapture:
                          variants: dict[tuple[int, int], bool]) -> None:
         """Compile a strategy's shaded capture programs for each of `variants` (program_variants),
         at both shading rates where one of the variant's draws may be shaded per vertex."""
-        for (textures, probes), per_vertex in variants.items():
+        for (material, probes), per_vertex in variants.items():
             for program_target in strategy_targets(strategy):
                 for vertex_shading in {False, per_vertex}:
-                    self.programs.get(program_target, reflections, lighting, textures=textures, lights=lights,
+                    self.programs.get(program_target, reflections, lighting, material=material, lights=lights,
                                       probes=probes, vertex_shading=vertex_shading)
 
     def measure(self, frame: SceneFrame, gpu: GpuScene, environment: Callable[[np.ndarray], Environment],
@@ -159,14 +160,6 @@ class CubeCapture:
             return measure_strategies(run)
         finally:
             target.release()
-
-    def _depth_program(self, target: CaptureTarget) -> moderngl.Program:
-        if target not in self._depth_programs:
-            self._depth_programs[target] = load_program(
-                self.ctx, "mesh_transform.vert", "shadow_depth.frag",
-                geometry="probe_capture.geom" if target in GS_TARGETS else None,
-                defines={"CAPTURE_TARGET": target}, extensions=capture_extensions(target))
-        return self._depth_programs[target]
 
     def _render(self, strategy: str, set_uniform: Callable, bind: Callable, target: CubeTarget, position,
                 near: float, far: float, draws: list[CaptureDraw], faces: Iterable[int], culling: bool,
@@ -240,9 +233,7 @@ class CubeCapture:
         return self._commands
 
     def release(self) -> None:
-        for program in self._depth_programs.values():
-            program.release()
-        self._depth_programs.clear()
+        self.depth_programs.release()
         if self._commands is not None:
             self._commands.release()
             self._commands = None
@@ -266,7 +257,7 @@ def vertex_shaded(draws: list[CaptureDraw], textures: Callable, position, size: 
     texels (culling/shading_rate.py): those that may be, whose mean triangle covers at most `max_texels`."""
     if not draws:
         return np.zeros(0, bool)
-    eligible = np.array([may_shade_per_vertex(d.item, material_texture_mask(d.item.material, textures)) and normals_close_enough(d.geometry.segments) for d in draws])
+    eligible = np.array([may_shade_per_vertex(d.item, material_variant(d.item.material, textures)) and normals_close_enough(d.geometry.segments) for d in draws])
     texels = texels_per_triangle(draw_models(draws), np.array([d.geometry.triangle_area for d in draws], np.float64),
                                  np.array([d.geometry.centre for d in draws], np.float64),
                                  np.array([d.geometry.radius for d in draws], np.float64), position, size)
@@ -275,12 +266,12 @@ def vertex_shaded(draws: list[CaptureDraw], textures: Callable, position, size: 
 
 def program_variants(items: list[DrawItem], textures: Callable,
                      probe_count: Callable[[DrawItem], int] | None = None) -> dict[tuple[int, int], bool]:
-    """The program variants drawing `items`: (material texture set, number of shading probes, by
+    """The program variants drawing `items`: (material variant, number of shading probes, by
     `probe_count`, none without it) of each item, with whether one of its items may be shaded
     per vertex in a capture (culling/shading_rate.py)."""
     variants: dict[tuple[int, int], bool] = {}
     for item in items:
-        key = (material_texture_mask(item.material, textures), probe_count(item) if probe_count is not None else 0)
+        key = (material_variant(item.material, textures), probe_count(item) if probe_count is not None else 0)
         variants[key] = variants.get(key, False) or may_shade_per_vertex(item, key[0])
     return variants
 

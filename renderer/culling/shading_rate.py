@@ -37,10 +37,10 @@ VERTEX_SHADING_MIN_ROUGHNESS = 0.5  # perceptual roughness
 VERTEX_SHADING_MAX_NORMAL_STEP = math.radians(6.0)  # between neighbouring vertex normals of a round gprim
 
 
-def may_shade_per_vertex(item: DrawItem, texture_mask: int) -> bool:
-    """Single-sided, no material texture bound (`texture_mask` 0: shading.programs.material_texture_mask),
+def may_shade_per_vertex(item: DrawItem, material_variant: int) -> bool:
+    """Single-sided, no material texture bound nor clearcoat (`material_variant` 0: shading.programs.material_variant),
     roughness at least VERTEX_SHADING_MIN_ROUGHNESS."""
-    return (not item.double_sided and texture_mask == 0
+    return (not item.double_sided and material_variant == 0
             and item.material.roughness >= VERTEX_SHADING_MIN_ROUGHNESS)
 
 

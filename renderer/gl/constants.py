@@ -14,7 +14,9 @@ MAX_POINT_SHADOWS = 4  # shadowed SphereLights (shadow cubes) per pass
 MAX_DRAW_PROBES = 4  # probes shading one draw (reflection_probes.glsl arrays)
 CUBE_FACES = len(Face)  # layered captures' face view-projections (u_faceViewProj)
 SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
-TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal")  # units 0-5, in order; GLSL SLOT_*
+# units MATERIAL + k, in order; GLSL SLOT_*
+TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal", "occlusion", "clearcoat",
+                 "clearcoatRoughness")
 
 
 class CaptureTarget(IntEnum):

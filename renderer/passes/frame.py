@@ -61,10 +61,10 @@ class FramePass:
         self._target: FrameTarget | None = None
 
     def prepare_programs(self, options: RenderOptions, lights: LightLayout, variants: Iterable[tuple[int, int]]) -> None:
-        """Compile the frame program of each variant (material texture set, number of shading probes)."""
-        for textures, probes in variants:
+        """Compile the frame program of each variant (material variant, number of shading probes)."""
+        for material, probes in variants:
             self.programs.get(CaptureTarget.FRAME, options.reflections, options.lighting, shader_debug_view(options),
-                              textures, lights, probes)
+                              material, lights, probes)
 
     def render(self, frame: SceneFrame, view: ViewSetup, width: int, height: int, options: RenderOptions,
                gpu: GpuScene, env: Environment, sky: SkyEnvironment,

@@ -36,9 +36,10 @@ class PointShadowPass:
         self.size = size
         self.targets: list[CubeTarget] = []
 
-    def render(self, strategy: str, lights: list[Light], indices: list[int], draws: list[CaptureDraw], bounds_min,
-               bounds_max) -> list[PointShadow]:
-        """A shadow cube for each sphere light lights[k], k in `indices` (at most MAX_POINT_SHADOWS)."""
+    def render(self, strategy: str, lights: list[Light], indices: list[int], draws: list[CaptureDraw], textures,
+               bounds_min, bounds_max) -> list[PointShadow]:
+        """A shadow cube for each sphere light lights[k], k in `indices` (at most MAX_POINT_SHADOWS);
+        `textures` gives the scene's textures (GpuScene.texture), which cutouts read."""
         spheres = [(k, lights[k]) for k in indices[:MAX_POINT_SHADOWS]]
         while len(self.targets) < len(spheres):
             target = CubeTarget(self.ctx, self.size, f"point-shadow#{len(self.targets)}", with_color=False)
@@ -52,7 +53,7 @@ class PointShadowPass:
         for (index, light), target in zip(spheres, self.targets):
             position = np.asarray(light.position, np.float64)
             far = max(float(np.max(np.linalg.norm(corners - position, axis=1))) * 1.01, POINT_SHADOW_NEAR * 10.0)
-            self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws)
+            self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws, textures)
             assert target.depth is not None
             shadows.append(PointShadow(index, target.depth, POINT_SHADOW_NEAR, far, 2.0 / self.size))
         return shadows

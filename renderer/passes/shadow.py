@@ -11,23 +11,25 @@ from ..camera import look_at_inverse
 from ..culling.bounds import largest_axis_scales
 from ..culling.lod import MAX_SAGITTA_TEXELS, pick_level
 from ..gl.constants import CaptureTarget
-from ..gl.shaders import load_program
-from ..gl.uniforms import gl_matrix, uniform
+from ..gl.uniforms import gl_matrix, set_uniform
 from ..scene.types import Light
+from ..shading.environment import DummyTextures
+from ..shading.programs import DepthPrograms
 
 SHADOW_MAP_SIZE = 2048
 
 
 class DistantShadowPass:
-    def __init__(self, ctx: moderngl.Context, size: int = SHADOW_MAP_SIZE):
+    def __init__(self, ctx: moderngl.Context, dummy: DummyTextures, size: int = SHADOW_MAP_SIZE):
         self.ctx = ctx
+        self.dummy = dummy
         self.size = size
         self.depth = ctx.depth_texture((size, size))
         self.depth.compare_func = "<="
         self.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
-        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
+        self.programs = DepthPrograms(ctx)
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""
@@ -43,22 +45,24 @@ class DistantShadowPass:
         projection[2, 3] = -(far + near) / (far - near)
         return (projection @ view).astype(np.float32), 2.0 * radius / self.size
 
-    def render(self, view_projection: np.ndarray, texel_world: float, draws,
+    def render(self, view_projection: np.ndarray, texel_world: float, draws, textures,
                max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> None:
-        """Depth of every draw (both sides: thin geometry must still cast); `texel_world` is one
-        texel in world units (fit), `max_sagitta_texels` 0 draws round gprims at full detail."""
+        """Depth of every draw (both sides: thin geometry must still cast; a cutout's holes cast
+        none); `texel_world` is one texel in world units (fit), `textures` the scene's
+        (GpuScene.texture), `max_sagitta_texels` 0 draws round gprims at full detail."""
         self.fbo.use()
         self.ctx.viewport = (0, 0, self.size, self.size)
         self.fbo.clear(depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        uniform(self.program, "u_viewProj").value = gl_matrix(view_projection)
+        view_proj = gl_matrix(view_projection)
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
         for (item, geometry), scale in zip(draws, scales):
             level, _ = pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)
-            uniform(self.program, "u_model").value = gl_matrix(item.world)
-            level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
+            program = self.programs.bind(CaptureTarget.FRAME, item, geometry.has_colors, textures, self.dummy)
+            set_uniform(program, "u_viewProj", view_proj)
+            level.vao(self.ctx, program).render(moderngl.TRIANGLES)
 
     def release(self) -> None:
-        for obj in (self.fbo, self.depth, self.program):
+        for obj in (self.fbo, self.depth, self.programs):
             obj.release()

@@ -24,18 +24,20 @@ PREVIEW_INPUTS = {
     "ior": "ior",
     "specularColor": "specular_color",
     "useSpecularWorkflow": "use_specular_workflow",
+    "occlusion": "occlusion",
+    "clearcoat": "clearcoat",
+    "clearcoatRoughness": "clearcoat_roughness",
 }
-TEXTURABLE_INPUTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "specularColor")
+TEXTURABLE_INPUTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "specularColor",
+                     "occlusion", "clearcoat", "clearcoatRoughness")
 MAP_INPUTS = ("normal",)  # inputs drawn only from a texture (a tangent-space normal map): a constant is ignored
 # the UsdPreviewSurface inputs the renderer ignores -> their spec defaults (an input at its default changes nothing)
 IGNORED_INPUTS = {
     "normal": (0.0, 0.0, 1.0),
-    "occlusion": 1.0,
-    "clearcoat": 0.0,
-    "clearcoatRoughness": 0.01,
     "opacityMode": "transparent",
     "displacement": 0.0,
 }
+CLEARCOAT_NOTE = "inputs:clearcoat approximated (a second GGX lobe, F0 0.04, over the base layer)"
 TEXTURE_CHANNELS = ("rgb", "r", "g", "b", "a")
 # the readers of numeric primvars (UsdPrimvarReader_string yields no surface value)
 PRIMVAR_READERS = tuple(f"UsdPrimvarReader_{kind}" for kind in ("float", "float2", "float3", "float4", "int",
@@ -184,7 +186,7 @@ class MaterialReader:
     def _check_ignored_inputs(self, shader: UsdShade.Shader, time) -> None:
         """One warning naming the shader's inputs that change the look and are not drawn: the
         ignored UsdPreviewSurface inputs away from their defaults, unknown inputs, and connections to
-        inputs that take no texture."""
+        inputs that take no texture; and a clearcoat that is drawn approximated."""
         ignored = []
         for inp in shader.GetInputs():
             name = inp.GetBaseName()
@@ -194,8 +196,12 @@ class MaterialReader:
             if name in IGNORED_INPUTS and not connected and _same(_value(shader, name, time, None), IGNORED_INPUTS[name]):
                 continue
             ignored.append(name)
-        if ignored:
-            self.warnings.add(shader.GetPath(), "shader-input", f"{', '.join('inputs:' + name for name in ignored)} ignored")
+        notes = [f"{', '.join('inputs:' + name for name in ignored)} ignored"] if ignored else []
+        clearcoat = shader.GetInput("clearcoat")
+        if clearcoat and (isinstance(_source(clearcoat), tuple) or not _same(_value(shader, "clearcoat", time, None), 0.0)):
+            notes.append(CLEARCOAT_NOTE)
+        if notes:
+            self.warnings.add(shader.GetPath(), "shader-input", "; ".join(notes))
 
     def _texture(self, shader: UsdShade.Shader, output: str, time, material_path: str,
                  input_name: str) -> TextureRef | tuple[float, ...] | float | None:

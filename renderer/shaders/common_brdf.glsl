@@ -2,6 +2,9 @@
 // Perceptual roughness r; alpha = r^2.
 #include "common_math.glsl"
 
+// UsdPreviewSurface's clearcoat, approximated: a clear layer of ior 1.5, F0 = ((1.5 - 1) / (1.5 + 1))^2
+const float CLEARCOAT_F0 = 0.04;
+
 // Normal distribution D(h) = a^2 / (pi ((n.h)^2 (a^2 - 1) + 1)^2)
 float D_GGX(float NoH, float alpha) {
     float a2 = alpha * alpha;

@@ -64,28 +64,41 @@ float distantShadow(vec3 P, vec3 N, vec3 L) {
     return texture(u_shadowMap, vec3(ndc.xy, ndc.z - 0.0015));
 }
 
-vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float alpha, vec2 response) {
+// GGX alpha of a perceptual roughness, widened by `widen` for a sphere light (0 for the others).
+float lobeAlpha(float roughness, float widen) {
+    return saturate(max(roughness * roughness, 0.002) + widen);
+}
+
+vec3 brdfTerm(SurfaceMaterial m, vec3 N, vec3 V, vec3 L, float widen, vec2 response) {
     vec3 H = normalize(V + L);
     float NoL = saturate(dot(N, L));
     float NoV = max(dot(N, V), 1e-4);
     float NoH = saturate(dot(N, H));
     float VoH = saturate(dot(V, H));
+    float alpha = lobeAlpha(m.roughness, widen);
     vec3 F = F_Schlick(m.F0, VoH);
     vec3 specular = F * (D_GGX(NoH, alpha) * V_SmithGGX(NoV, NoL, alpha));
-    return response.x * m.albedo * INV_PI + response.y * specular;
+    vec3 base = response.x * m.albedo * INV_PI + response.y * specular;
+#if CLEARCOAT
+    // a second GGX lobe of F0 CLEARCOAT_F0 and the clearcoat roughness over the base, which
+    // passes 1 - c Fc of the light (Fc the layer's Schlick Fresnel, c its weight)
+    float coatAlpha = lobeAlpha(m.clearcoatRoughness, widen);
+    float Fc = m.clearcoat * F_Schlick(vec3(CLEARCOAT_F0), VoH).x;
+    base = base * (1.0 - Fc) + response.y * Fc * (D_GGX(NoH, coatAlpha) * V_SmithGGX(NoV, NoL, coatAlpha));
+#endif
+    return base;
 }
 
 vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
     // no `continue` in these loops: with it the compiler keeps them as loops instead of unrolling
     vec3 total = vec3(0.0);
-    float alpha = max(m.roughness * m.roughness, 0.002);
     for (int i = 0; i < LIGHTS_DISTANT; ++i) {
         vec3 L = -u_lightDir[i];
         float NoL = dot(N, L);
         if (NoL > 0.0) {
             vec3 E = u_lightRadiance[i];
             if (i < DISTANT_SHADOWS) E *= distantShadow(P, N, L);
-            total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+            total += brdfTerm(m, N, V, L, 0.0, u_lightResponse[i]) * E * NoL;
         }
     }
     for (int i = SPHERE_LIGHTS_BEGIN; i < RECT_LIGHTS_BEGIN; ++i) {
@@ -99,7 +112,7 @@ vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
             vec3 E = u_lightRadiance[i] * PI * min(r * r / d2, 1.0);
             int slot = i - SPHERE_LIGHTS_BEGIN;
             if (slot < POINT_SHADOWS) E *= pointShadow(slot, P, N, u_lightPos[i]);
-            total += brdfTerm(m, N, V, L, saturate(alpha + r / (2.0 * d)), u_lightResponse[i]) * E * NoL;
+            total += brdfTerm(m, N, V, L, r / (2.0 * d), u_lightResponse[i]) * E * NoL;
         }
     }
     for (int i = RECT_LIGHTS_BEGIN; i < RECT_LIGHTS_BEGIN + LIGHTS_RECT; ++i) {
@@ -110,7 +123,7 @@ vec3 directLighting(SurfaceMaterial m, vec3 N, vec3 V, vec3 P) {
         if (NoL > 0.0) {
             float cosEmitter = max(dot(u_lightDir[i], -L), 0.0);
             vec3 E = u_lightRadiance[i] * (u_lightSize[i].x * u_lightSize[i].y * cosEmitter / d2);
-            total += brdfTerm(m, N, V, L, alpha, u_lightResponse[i]) * E * NoL;
+            total += brdfTerm(m, N, V, L, 0.0, u_lightResponse[i]) * E * NoL;
         }
     }
     return total;

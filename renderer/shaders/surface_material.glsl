@@ -7,7 +7,16 @@ struct SurfaceMaterial {
     float opacity;
     vec3 F0;            // normal-incidence reflectance
     vec3 albedo;        // Lambert albedo after the metallic split
+    float occlusion;    // scales the indirect light (sky, probes) only
+    float clearcoat;    // weight of the clear layer (CLEARCOAT variants; 0 otherwise)
+    float clearcoatRoughness;
 };
+
+// A clearcoat layer (UsdPreviewSurface clearcoat > 0 or textured) is compiled in only where a
+// material has one (renderer/shading/programs.py material_variant).
+#ifndef CLEARCOAT
+#define CLEARCOAT 0
+#endif
 
 uniform vec3 u_diffuse;
 uniform vec3 u_emissive;
@@ -18,19 +27,26 @@ uniform float u_opacityThreshold;   // > 0: a cutout (UsdPreviewSurface opacityT
 uniform float u_ior;
 uniform vec3 u_specularColor;
 uniform bool u_useSpecularWorkflow;
+uniform float u_occlusion;
+uniform float u_clearcoat;
+uniform float u_clearcoatRoughness;
 uniform int u_vertexInput;          // the slot (SLOT_*) the per-vertex primvar feeds: displayColor
                                     // with no material, or a primvar reader's; -1: none
 
 // Texture slots compiled in: bit k of MATERIAL_TEXTURES set when slot k is bound (one program
 // variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
 // costs no texture fetch even where both sides of a branch run under a mask.
-// SLOT_DIFFUSE_COLOR, SLOT_EMISSIVE_COLOR, SLOT_METALLIC, SLOT_ROUGHNESS, SLOT_OPACITY, SLOT_NORMAL (TEXTURE_SLOTS)
+// SLOT_DIFFUSE_COLOR, SLOT_EMISSIVE_COLOR, SLOT_METALLIC, SLOT_ROUGHNESS, SLOT_OPACITY, SLOT_NORMAL,
+// SLOT_OCCLUSION, SLOT_CLEARCOAT, SLOT_CLEARCOAT_ROUGHNESS (TEXTURE_SLOTS)
 uniform sampler2D u_texDiffuse;
 uniform sampler2D u_texEmissive;
 uniform sampler2D u_texMetallic;
 uniform sampler2D u_texRoughness;
 uniform sampler2D u_texOpacity;
 uniform sampler2D u_texNormal;
+uniform sampler2D u_texOcclusion;
+uniform sampler2D u_texClearcoat;
+uniform sampler2D u_texClearcoatRoughness;
 uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
 uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
 uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
@@ -83,6 +99,12 @@ vec3 mappedNormal(vec3 N, vec4 tangent, vec2 uv) {
 }
 #endif
 
+// The coverage of the surface at uv (the shadow depth passes discard a cutout's 0 as frames do).
+float surfaceCoverage(vec2 uv, vec3 vertexColor) {
+    return coverage(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r
+                                             : constantOr(SLOT_OPACITY, vec3(u_opacity), vertexColor).r);
+}
+
 SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
     SurfaceMaterial m;
     m.diffuse = constantOr(SLOT_DIFFUSE_COLOR, u_diffuse, vertexColor);
@@ -93,8 +115,18 @@ SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
                                                     : constantOr(SLOT_METALLIC, vec3(u_metallic), vertexColor).r);
     m.roughness = saturate(hasTexture(SLOT_ROUGHNESS) ? sampleSlot(u_texRoughness, SLOT_ROUGHNESS, uv).r
                                                       : constantOr(SLOT_ROUGHNESS, vec3(u_roughness), vertexColor).r);
-    m.opacity = coverage(hasTexture(SLOT_OPACITY) ? sampleSlot(u_texOpacity, SLOT_OPACITY, uv).r
-                                                  : constantOr(SLOT_OPACITY, vec3(u_opacity), vertexColor).r);
+    m.opacity = surfaceCoverage(uv, vertexColor);
+    m.occlusion = hasTexture(SLOT_OCCLUSION) ? sampleSlot(u_texOcclusion, SLOT_OCCLUSION, uv).r
+                                             : constantOr(SLOT_OCCLUSION, vec3(u_occlusion), vertexColor).r;
+    m.clearcoat = 0.0;
+    m.clearcoatRoughness = 0.0;
+#if CLEARCOAT
+    m.clearcoat = saturate(hasTexture(SLOT_CLEARCOAT) ? sampleSlot(u_texClearcoat, SLOT_CLEARCOAT, uv).r
+                                                      : constantOr(SLOT_CLEARCOAT, vec3(u_clearcoat), vertexColor).r);
+    m.clearcoatRoughness = saturate(hasTexture(SLOT_CLEARCOAT_ROUGHNESS)
+        ? sampleSlot(u_texClearcoatRoughness, SLOT_CLEARCOAT_ROUGHNESS, uv).r
+        : constantOr(SLOT_CLEARCOAT_ROUGHNESS, vec3(u_clearcoatRoughness), vertexColor).r);
+#endif
     if (u_useSpecularWorkflow) {
         m.F0 = u_specularColor;
         m.albedo = m.diffuse;

@@ -25,8 +25,20 @@ vec4 shadeSurface(vec3 P, vec3 N, vec2 uv, vec3 vertexColor) {
         specularWeight = vec3(u_reflectionAmount);
         albedo *= 1.0 - u_reflectionAmount;
     }
-    vec3 color = m.emissive + directLighting(m, N, V, P);
-    color += albedo * INV_PI * evaluateIrradiance(P, N);
-    color += specularWeight * evaluateReflection(P, R, m.roughness);
+    vec3 lit = m.emissive + directLighting(m, N, V, P);
+    // occlusion scales the indirect light (the sky's or the probes'), diffuse and specular alike,
+    // and no direct light
+    vec3 diffuseIndirect = albedo * INV_PI * (m.occlusion * evaluateIrradiance(P, N));
+    vec3 specularIndirect = specularWeight * (m.occlusion * evaluateReflection(P, R, m.roughness));
+#if CLEARCOAT
+    // the clear layer reflects c (F0 A + B) of the environment at its own roughness (split sum)
+    // and passes 1 - c Fc of the indirect light to the base, as it does the direct (brdfTerm)
+    float passed = 1.0 - m.clearcoat * F_Schlick(vec3(CLEARCOAT_F0), NoV).x;
+    vec3 coat = m.clearcoat * envBRDF(vec3(CLEARCOAT_F0), m.clearcoatRoughness, NoV)
+              * (m.occlusion * evaluateReflection(P, R, m.clearcoatRoughness));
+    diffuseIndirect *= passed;
+    specularIndirect = specularIndirect * passed + coat;
+#endif
+    vec3 color = lit + diffuseIndirect + specularIndirect;
     return vec4(color * m.opacity, m.opacity);
 }

@@ -37,7 +37,9 @@ from .lights import LightLayout, PackedLights
 from .targets import GS_TARGETS, capture_extensions
 
 MAX_PROGRAMS = 128  # forward program variants kept per engine (ForwardPrograms.trim)
-SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity", "u_texNormal")  # TEXTURE_SLOTS
+CLEARCOAT_VARIANT = 1 << len(TEXTURE_SLOTS)  # material_variant's bit above the texture slots
+SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity", "u_texNormal",
+                 "u_texOcclusion", "u_texClearcoat", "u_texClearcoatRoughness")  # TEXTURE_SLOTS
 
 
 class ForwardPrograms:
@@ -51,23 +53,24 @@ class ForwardPrograms:
         self._programs: OrderedDict[tuple, moderngl.Program] = OrderedDict()
 
     def get(self, target: CaptureTarget, reflections: str, lighting: str, debug: str | None = None,
-            textures: int = 0, lights: LightLayout | None = None, probes: int = 0,
+            material: int = 0, lights: LightLayout | None = None, probes: int = 0,
             vertex_shading: bool = False) -> moderngl.Program:
         """debug "weights" or "coverage" replaces the shaded colour with that view (frames only);
-        `textures` is the set of material texture slots compiled in (material_texture_mask),
+        `material` the material variant compiled in (material_variant: texture slots, clearcoat),
         `lights` the light layout (pack_lights; None: no lights), `probes` the number of probes
         shading a draw (probe_variant) and `vertex_shading` shades per vertex (captures only,
         culling/shading_rate.py)."""
         lights = lights or LightLayout()
         probes = probe_variant(reflections, probes)
-        key = (target, reflections, lighting, debug, textures, lights, probes, vertex_shading)
+        key = (target, reflections, lighting, debug, material, lights, probes, vertex_shading)
         if key not in self._programs:
             defines = {
                 "CAPTURE_TARGET": target,
                 "REFLECTION_MODE": ReflectionMode.of(reflections),
                 "LIGHTING_MODE": LightingMode.of(lighting),
                 "DEBUG_VIEW": DebugView.of(debug),
-                "MATERIAL_TEXTURES": textures,
+                "MATERIAL_TEXTURES": material & ((1 << len(TEXTURE_SLOTS)) - 1),
+                "CLEARCOAT": bool(material & CLEARCOAT_VARIANT),
                 "PROBE_COUNT": probes,
                 "SHADE_PER_VERTEX": vertex_shading,
                 **lights.defines(),
@@ -108,6 +111,51 @@ class ForwardPrograms:
         self._programs.clear()
 
 
+class DepthPrograms:
+    """The depth-only programs of the shadow passes, per program target: one that writes every
+    texel, and for cutouts (opacityThreshold > 0) one that discards the texels the cutout's colour
+    pass discards, with its opacity texture compiled in or not (shadow_depth.frag)."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self._programs: dict[tuple[CaptureTarget, int | None], moderngl.Program] = {}
+
+    @staticmethod
+    def variant(material: Material, textures) -> int | None:
+        """None for a surface that covers all it is drawn on, else the cutout's texture set."""
+        if material.opacity_threshold <= 0.0:
+            return None
+        return material_variant(material, textures) & (1 << TEXTURE_SLOTS.index("opacity"))
+
+    def get(self, target: CaptureTarget, variant: int | None) -> moderngl.Program:
+        key = (target, variant)
+        if key not in self._programs:
+            defines = {"CAPTURE_TARGET": target, "CUTOUT": variant is not None, "MATERIAL_TEXTURES": variant or 0}
+            self._programs[key] = load_program(
+                self.ctx, "mesh_transform.vert", "shadow_depth.frag",
+                geometry="probe_capture.geom" if target in GS_TARGETS else None,
+                defines=defines, extensions=capture_extensions(target))
+            set_uniform(self._programs[key], SAMPLER_NAMES[TEXTURE_SLOTS.index("opacity")],
+                        TextureUnit.MATERIAL + TEXTURE_SLOTS.index("opacity"))
+        return self._programs[key]
+
+    def bind(self, target: CaptureTarget, item: DrawItem, has_vertex_colors: bool, textures,
+             dummy: DummyTextures) -> moderngl.Program:
+        """The item's depth program for `target`, with its model matrix and, for a cutout, its material."""
+        variant = self.variant(item.material, textures)
+        program = self.get(target, variant)
+        set_uniform(program, "u_model", item.gl_world)
+        if variant is not None:
+            bind_material(program, item.material, textures, dummy)
+            bind_vertex_input(program, item, has_vertex_colors)
+        return program
+
+    def release(self) -> None:
+        for program in self._programs.values():
+            program.release()
+        self._programs.clear()
+
+
 class ForwardPass:
     """The forward programs of one pass (target, reflection mode, lighting, debug view): one
     variant per set of bound material textures (and, in geometry-shader captures, per GS target),
@@ -129,11 +177,11 @@ class ForwardPass:
         for program in self._variants.values():
             set_uniform(program, name, value)
 
-    def program(self, textures: int, target: CaptureTarget | None = None, probes: int = 0,
+    def program(self, material: int, target: CaptureTarget | None = None, probes: int = 0,
                 vertex_shading: bool = False) -> moderngl.Program:
-        key = (self._target if target is None else target, textures, probe_variant(self._mode[0], probes), vertex_shading)
+        key = (self._target if target is None else target, material, probe_variant(self._mode[0], probes), vertex_shading)
         if key not in self._variants:
-            program = self._programs.get(key[0], *self._mode, textures=key[1], lights=self._lights.layout, probes=key[2],
+            program = self._programs.get(key[0], *self._mode, material=key[1], lights=self._lights.layout, probes=key[2],
                                          vertex_shading=vertex_shading)
             bind_environment(program, self._env, self._lights)
             for name, value in self._uniforms.items():
@@ -146,7 +194,7 @@ class ForwardPass:
              shadow_inset: float = 0.0) -> moderngl.Program:
         """The item's program, with its model matrix, material and probes set; `shadow_inset`: world
         units its geometry may lie inside what cast the shadows (scene_lights.glsl)."""
-        program = self.program(material_texture_mask(item.material, textures), target, len(probes), vertex_shading)
+        program = self.program(material_variant(item.material, textures), target, len(probes), vertex_shading)
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
         set_uniform(program, "u_shadowInset", float(shadow_inset))
         return program
@@ -158,10 +206,14 @@ def probe_variant(reflections: str, probes: int) -> int:
     return min(probes, MAX_DRAW_PROBES) if reflections in PROBE_MODES else 0
 
 
-def material_texture_mask(material: Material, textures) -> int:
-    """Bit k set when texture slot k (TEXTURE_SLOTS) is bound and its image could be read."""
-    return sum(1 << slot for slot, name in enumerate(TEXTURE_SLOTS)
+def material_variant(material: Material, textures) -> int:
+    """The program variant of a material: bit k set when texture slot k (TEXTURE_SLOTS) is bound
+    and its image could be read; CLEARCOAT_VARIANT when it has a clearcoat layer (a constant above
+    0 or a texture), so that surfaces without one compile no second lobe."""
+    mask = sum(1 << slot for slot, name in enumerate(TEXTURE_SLOTS)
                if name in material.textures and textures(material.textures[name]) is not None)
+    coated = material.clearcoat > 0.0 or bool(mask & (1 << TEXTURE_SLOTS.index("clearcoat")))
+    return mask | (CLEARCOAT_VARIANT if coated else 0)
 
 
 def bind_environment(program: moderngl.Program, env: Environment, packed: PackedLights) -> None:
@@ -201,11 +253,16 @@ def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool
     set_uniform(program, "u_model", item.gl_world)
     set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
     bind_material(program, item.material, textures, dummy)
-    vertex_input = item.material.vertex_input if has_vertex_colors else None
-    set_uniform(program, "u_vertexInput", TEXTURE_SLOTS.index(vertex_input) if vertex_input in TEXTURE_SLOTS else -1)
+    bind_vertex_input(program, item, has_vertex_colors)
     set_uniform(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
     set_uniform(program, "u_probeSpecular", item.reflective)
     bind_probes(program, probes, dummy)
+
+
+def bind_vertex_input(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool) -> None:
+    """The slot the geometry's per-vertex primvar feeds (-1: none)."""
+    vertex_input = item.material.vertex_input if has_vertex_colors else None
+    set_uniform(program, "u_vertexInput", TEXTURE_SLOTS.index(vertex_input) if vertex_input in TEXTURE_SLOTS else -1)
 
 
 def bind_material(program: moderngl.Program, material: Material, textures, dummy: DummyTextures) -> None:
@@ -218,6 +275,9 @@ def bind_material(program: moderngl.Program, material: Material, textures, dummy
     set_uniform(program, "u_ior", float(material.ior))
     set_uniform(program, "u_specularColor", tuple(material.specular_color))
     set_uniform(program, "u_useSpecularWorkflow", bool(material.use_specular_workflow))
+    set_uniform(program, "u_occlusion", float(material.occlusion))
+    set_uniform(program, "u_clearcoat", float(material.clearcoat))
+    set_uniform(program, "u_clearcoatRoughness", float(material.clearcoat_roughness))
     if not material.textures:  # its variant reads no texture slot
         return
     scales, biases, channels, wraps, transforms = [], [], [], [], []
