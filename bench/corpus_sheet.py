@@ -21,24 +21,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 from renderer.encode import png_from_pixels, to_srgb8  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
-from test_usd_corpus import corpus_entries  # noqa: E402
-
-PICTURE_FOLDERS = ("screenshots", "screenshot", "thumbnails", "media")
-PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg")
-
-
-def reference_picture(corpus: Path, entry: str) -> Path | None:
-    """The picture in a screenshot folder beside the entry (or above it) whose name best matches the
-    entry's: its stem in the picture's name, else the folder's first picture."""
-    stem = Path(entry).stem.lower()
-    for folder in (corpus / entry).parents:
-        pictures = sorted(p for name in PICTURE_FOLDERS for p in (folder / name).glob("*") if p.suffix.lower() in PICTURE_SUFFIXES)
-        pictures += sorted(p for p in folder.glob("thumbnail*") if p.suffix.lower() in PICTURE_SUFFIXES)
-        if pictures:
-            return next((p for p in pictures if stem in p.stem.lower()), pictures[0])
-        if folder == corpus:
-            return None
-    return None
+from test_usd_corpus import corpus_entries, reference_picture  # noqa: E402
 
 
 def fitted(path: Path, width: int, height: int) -> np.ndarray:

@@ -1,14 +1,18 @@
 """Every entry that ../shared/usd-corpus/README.md lists (real public USD assets, usdview's
-screenshots beside them) renders: not black, not one flat colour, wherever it draws anything."""
+screenshots beside them) renders: not black, not one flat colour, wherever it draws anything; and
+not grey where its reference screenshot is coloured."""
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
 import numpy as np
+import OpenImageIO as oiio
 import pytest
 
+from renderer.encode import to_srgb8
 from renderer.errors import InvalidScene
 from renderer.options import RenderOptions
 
@@ -23,10 +27,69 @@ UNREADABLE_BY_USD = {
 # entries known to author what the renderer skips or approximates: warning features their info must list
 KNOWN_WARNINGS = {
     "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision"},  # creases drawn smooth
-    "full_assets/Teapot/DrawModes.usd": {"draw-mode", "shader-input"},
+    "full_assets/Teapot/DrawModes.usd": {"draw-mode"},
     "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
     "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"asset"},  # its normal maps' files are not in the corpus
 }
+
+
+PICTURE_FOLDERS = ("screenshots", "screenshot", "thumbnails", "media")
+PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+def reference_picture(corpus: Path, entry: str) -> Path | None:
+    """The picture in a screenshot folder beside the entry (or above it) whose name best matches the
+    entry's: its stem in the picture's name, else the folder's first picture."""
+    stem = Path(entry).stem.lower()
+    for folder in (corpus / entry).parents:
+        pictures = sorted(p for name in PICTURE_FOLDERS for p in (folder / name).glob("*") if p.suffix.lower() in PICTURE_SUFFIXES)
+        pictures += sorted(p for p in folder.glob("thumbnail*") if p.suffix.lower() in PICTURE_SUFFIXES)
+        if pictures:
+            return next((p for p in pictures if stem in p.stem.lower()), pictures[0])
+        if folder == corpus:
+            return None
+    return None
+
+
+def picture_pixels(path: Path) -> np.ndarray:
+    """An image file as (H, W, 3) uint8 display RGB (grey repeated; alpha dropped)."""
+    pixels = oiio.ImageBuf(str(path)).get_pixels(oiio.UINT8)
+    return np.repeat(pixels[..., :1], 3, axis=2) if pixels.shape[2] < 3 else pixels[..., :3]
+
+
+# Colour against the reference: the mean display chroma (max - min of R, G, B, 0 to 1) of the most
+# chromatic CHROMA_TOP of a picture's pixels, which framing (how much of the picture the asset
+# covers) changes little while the coloured parts cover that much of it. Where the reference's is
+# at least COLOURED, ours is at least CHROMA_RATIO of it: a grey frame's is under 0.01.
+CHROMA_TOP = 0.05
+COLOURED = 0.1
+CHROMA_RATIO = 0.25
+# entries whose reference is coloured by what the asset does not hold, or frames it apart
+FRAMED_APART = "its thumbnail frames the cubes; the stage's camera (which we draw through) sees them a few pixels across"
+NOT_COLOURED_HERE = {
+    "test_assets/_common/teapot.usda": "the reference's colour is usdview's background photograph; the teapot is white",
+    **{folder: FRAMED_APART for folder in ("test_assets/foundation/stage_configuration/framesPerSecond/",
+                                           "test_assets/foundation/stage_configuration/framesPerSecond_timeCodesPerSecond_mixed/",
+                                           "test_assets/foundation/stage_configuration/timeCodesPerSecond/")},
+}
+
+
+def top_chroma(pixels: np.ndarray) -> float:
+    """The mean display chroma of the CHROMA_TOP most chromatic pixels of (H, W, 3) uint8 RGB."""
+    rgb = np.asarray(pixels, np.int16)
+    chroma = (rgb.max(axis=2) - rgb.min(axis=2)).ravel() / 255.0
+    count = max(1, int(chroma.size * CHROMA_TOP))
+    return float(np.partition(chroma, chroma.size - count)[-count:].mean())
+
+
+@functools.cache
+def reference_chroma(path: Path) -> float:
+    return top_chroma(picture_pixels(path))
+
+
+def not_coloured_here(entry: str) -> str | None:
+    """Why the entry is not held to its reference's colour (NOT_COLOURED_HERE), or None."""
+    return next((why for key, why in NOT_COLOURED_HERE.items() if entry == key or entry.startswith(key)), None)
 
 
 def corpus_entries() -> list[str]:
@@ -73,10 +136,20 @@ def test_corpus_entry_is_neither_black_nor_flat(engine, entry):
     assert rgb.max() > 0.0, f"{entry} is black"
     if result.stats["triangles"]:
         assert np.ptp(rgb) > 1e-3, f"{entry} is one flat colour {rgb[0, 0]}"
+    reference = reference_picture(CORPUS, entry)
+    if reference is not None:
+        ours, theirs = top_chroma(to_srgb8(result.image, alpha=False)), reference_chroma(reference)
+        figures = (f"{entry}: chroma {ours:.3f} against {theirs:.3f} in {reference.relative_to(CORPUS)} "
+                   f"(mean of the top {CHROMA_TOP:.0%} of pixels)")
+        held = theirs >= COLOURED and not_coloured_here(entry) is None
+        assert not held or ours >= CHROMA_RATIO * theirs, f"{figures}: grey where the reference is coloured"
+        if not_coloured_here(entry):
+            assert ours < CHROMA_RATIO * theirs, f"{figures}: coloured now; NOT_COLOURED_HERE says {not_coloured_here(entry)}"
 
 
 def test_known_warnings_name_corpus_entries():
     assert set(KNOWN_WARNINGS) <= set(corpus_entries())
+    assert all(any(e == key or e.startswith(key) for e in corpus_entries()) for key in NOT_COLOURED_HERE)
 
 
 # entries that move: an xform animation and a UsdSkel skinned mesh (startTimeCode, a later time)
