@@ -351,25 +351,36 @@ def test_occlusion_scales_the_indirect_light_only(engine, tmp_path, occluded, te
     assert np.array_equal(lit_strip(engine, tmp_path, "occluded_sun", occluded, texture, dome=False, sun=True), direct)
 
 
-def coated_sphere(engine, tmp_path, clearcoat: float) -> np.ndarray:
+def coated_sphere(engine, tmp_path, clearcoat: float, source: str = "constant") -> np.ndarray:
     """A white, rough (roughness 1), ior 1 (no base specular) unit sphere at the origin, seen from
-    +Z 4 units away under a DistantLight from the camera; the frame."""
+    +Z 4 units away under a DistantLight from the camera, its clearcoat a constant or read by a
+    UsdPrimvarReader_float from the sphere's primvar `coat`; the frame."""
     stage = new_stage(tmp_path / f"coat{clearcoat:g}.usda")
     sphere = UsdGeom.Sphere.Define(stage, "/World/Ball")
-    bind(sphere, preview_material(stage, "/World/Coated", diffuseColor=(1.0, 1.0, 1.0), roughness=1.0, ior=1.0,
-                                  clearcoat=clearcoat, clearcoatRoughness=0.3))
+    coat = {"clearcoat": clearcoat} if source == "constant" else {}
+    material = preview_material(stage, "/World/Coated", diffuseColor=(1.0, 1.0, 1.0), roughness=1.0, ior=1.0,
+                                clearcoatRoughness=0.3, **coat)
+    if source == "primvar":
+        reader = UsdShade.Shader.Define(stage, "/World/Coated/Coat")
+        reader.CreateIdAttr("UsdPrimvarReader_float")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("coat")
+        UsdShade.Shader(stage.GetPrimAtPath("/World/Coated/Surface")).CreateInput(
+            "clearcoat", Sdf.ValueTypeNames.Float).ConnectToSource(reader.CreateOutput("result", Sdf.ValueTypeNames.Float))
+        UsdGeom.PrimvarsAPI(sphere).CreatePrimvar("coat", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.constant).Set([clearcoat])
+    bind(sphere, material)
     distant_light(stage, "/World/Sun", (0.0, 0.0, 0.0))
     camera_on_strip(stage)
     stage.Save()
     return engine.render(str(tmp_path / f"coat{clearcoat:g}.usda"), UNLIT).image[..., :3]
 
 
-def test_a_clearcoat_adds_a_highlight_to_a_rough_diffuse_sphere(engine, tmp_path):
+@pytest.mark.parametrize("source", ["constant", "primvar"])
+def test_a_clearcoat_adds_a_highlight_to_a_rough_diffuse_sphere(engine, tmp_path, source):
     """Clearcoat 1 (roughness 0.3) over a Lambert sphere: at the centre, where n = v = l, the coat's
     lobe adds Fc D V E = 0.04 / (pi 0.09^2) / 4 = 0.39 E to the base's (1 - 0.04) / pi = 0.31 E
     (within 10 %: the tessellated normal); where the lobe has died off the base passes 1 - Fc of
     its light, no more."""
-    bare, coated = coated_sphere(engine, tmp_path, 0.0), coated_sphere(engine, tmp_path, 1.0)
+    bare, coated = coated_sphere(engine, tmp_path, 0.0, source), coated_sphere(engine, tmp_path, 1.0, source)
     height, width = bare.shape[:2]
     centre = (height // 2, width // 2)
     assert bare[centre] == pytest.approx([1.0 / np.pi] * 3, rel=0.02)

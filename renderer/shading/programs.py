@@ -209,10 +209,11 @@ def probe_variant(reflections: str, probes: int) -> int:
 def material_variant(material: Material, textures) -> int:
     """The program variant of a material: bit k set when texture slot k (TEXTURE_SLOTS) is bound
     and its image could be read; CLEARCOAT_VARIANT when it has a clearcoat layer (a constant above
-    0 or a texture), so that surfaces without one compile no second lobe."""
+    0, a texture or a primvar reader), so that surfaces without one compile no second lobe."""
     mask = sum(1 << slot for slot, name in enumerate(TEXTURE_SLOTS)
                if name in material.textures and textures(material.textures[name]) is not None)
-    coated = material.clearcoat > 0.0 or bool(mask & (1 << TEXTURE_SLOTS.index("clearcoat")))
+    coated = (material.clearcoat > 0.0 or "clearcoat" in material.primvars
+              or bool(mask & (1 << TEXTURE_SLOTS.index("clearcoat"))))
     return mask | (CLEARCOAT_VARIANT if coated else 0)
 
 
