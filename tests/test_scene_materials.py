@@ -11,6 +11,8 @@ from pxr import Sdf, UsdUtils
 
 from renderer.errors import InvalidScene
 from renderer.scene import open_scene
+from renderer.scene.materials import CLEARCOAT_NOTE
+from renderer.scene.types import Material
 
 
 def write(tmp_path, body: str, name: str = "scene.usda") -> str:
@@ -108,6 +110,20 @@ def test_preview_surface_inputs_and_texture_refs(tmp_path):
     # the primvar reader's varname picks primvars:uv as the mesh's texture coordinates
     assert frame.geometries["/M"].uvs.tolist() == [[0, 0], [3, 0], [3, 3], [0, 3]]
     assert scene.problems == [] and scene.warnings == []
+
+
+def test_occlusion_and_clearcoat_are_read_and_the_coat_is_said_to_be_approximated(tmp_path):
+    write_image(tmp_path / "tex" / "albedo.png", 2, 2)
+    body = TEXTURED.replace("float inputs:ior = 1.33", "float inputs:ior = 1.33\n"
+                            "        float inputs:occlusion.connect = </Mat/Tex.outputs:g>\n"
+                            "        float inputs:clearcoat = 0.5\n        float inputs:clearcoatRoughness = 0.2")
+    body = body.replace("float outputs:r", "float outputs:r\n        float outputs:g")
+    scene = open_scene(write(tmp_path, body))
+    material = scene.evaluate(0).items[0].material
+    assert material.clearcoat == 0.5 and material.clearcoat_roughness == pytest.approx(0.2)
+    assert material.occlusion == 1.0 and material.textures["occlusion"].channel == "g"
+    assert [w.line for w in scene.warnings] == [f"/Mat/Surface: shader-input: {CLEARCOAT_NOTE}"]
+    assert Material().occlusion == 1.0 and Material().clearcoat == 0.0 and Material().clearcoat_roughness == 0.01
 
 
 def test_texture_defaults(tmp_path):
