@@ -21,6 +21,7 @@ import numpy as np
 from ..gl.constants import INSTANCE_BINDING
 from ..scene.types import DrawItem
 from .draws import CaptureDraw, is_transparent
+from .programs import DepthPrograms
 
 T = TypeVar("T")
 
@@ -100,6 +101,14 @@ def bind_key(draw: CaptureDraw) -> tuple:
     probes = tuple((p.cube.glo, p.influence is None) for p in draw.probes)
     return (id(draw.geometry), id(item.material), item.double_sided, item.mirrored, item.reflection_amount,
             probes, draw.shadow_inset)
+
+
+def depth_key(draw: CaptureDraw, textures) -> tuple:
+    """What a depth-only draw binds besides its instance row: its geometry (at its level) and, for
+    a cutout (DepthPrograms), its material and vertex colours."""
+    if DepthPrograms.variant(draw.item.material, textures) is None:
+        return (id(draw.geometry),)
+    return id(draw.geometry), id(draw.item.material), draw.geometry.has_colors
 
 
 def group_shaded(draws: list[CaptureDraw], instancing: bool = True) -> tuple[list[CaptureDraw], list[Group]]:
