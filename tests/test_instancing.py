@@ -191,11 +191,11 @@ def test_probe_faces_cull_instances_one_by_one(engine, tmp_path, strategy):
     per_face = {Face.PX: 3, Face.NX: 2, Face.PY: 1, Face.NY: 0, Face.PZ: 4, Face.NZ: 0}
     scene = tmp_path / "ring.usda"
     write_ring_scene(scene, per_face)
-    _, draws = capture_draws(engine, str(scene))
+    loaded, draws = capture_draws(engine, str(scene))
     assert len(draws) == 10
     target = CubeTarget(engine.ctx, 16, "instancing-test", with_color=False)
     try:
-        engine.capture.capture_depth(strategy, target, (0.0, 0.0, 0.0), 0.05, 100.0, draws)
+        engine.capture.capture_depth(strategy, target, (0.0, 0.0, 0.0), 0.05, 100.0, draws, loaded.gpu.texture)
         assert engine.capture.face_instances == [per_face[f] for f in Face]
         assert engine.capture.counts.calls == (4 if strategy == "multipass" else 1)
         assert engine.capture.counts.instances == 10
