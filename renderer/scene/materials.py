@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,9 @@ COLOR_FIELDS = ("diffuse", "emissive", "specular_color")
 WRAP_MODES = ("repeat", "clamp", "mirror", "black")
 COLOR_SPACES = ("auto", "sRGB", "raw")
 DEFAULT_FALLBACK = (0.0, 0.0, 0.0, 1.0)  # UsdUVTexture inputs:fallback
+# reads a material with no UsdPreviewSurface (materialx.NetworkReader): the Material and the primvar
+# its textures read as st, or None when it cannot
+NetworkReader = Callable[[UsdShade.Material, Any], "tuple[Material, str | None] | None"]
 
 
 def _source(shader_input: UsdShade.Input) -> tuple[UsdShade.Shader, str] | Usd.Attribute | None:
@@ -99,9 +103,10 @@ def _as_field(field: str, value):
 class MaterialReader:
     """Reads bound materials; a material whose network has no time samples is read once."""
 
-    def __init__(self, textures: TextureCatalog, warnings: Warnings):
+    def __init__(self, textures: TextureCatalog, warnings: Warnings, networks: NetworkReader | None = None):
         self.textures = textures
         self.warnings = warnings
+        self.networks = networks
         self._static: dict[str, Material] = {}
         self._animated: set[str] = set()
         self._uv_primvar: dict[str, str] = {}
@@ -142,6 +147,11 @@ class MaterialReader:
         path = str(material.GetPath())
         shader, _, _ = material.ComputeSurfaceSource()
         if not shader or shader.GetShaderId() != "UsdPreviewSurface":
+            network = self.networks(material, time) if self.networks else None
+            if network is not None:
+                if network[1]:
+                    self._uv_primvar.setdefault(path, network[1])
+                return network[0]
             found = shader or material.ComputeSurfaceSource("mtlx")[0]
             kind = f"surface shader {found.GetShaderId()}" if found else "no surface shader"
             self.warnings.add(path, "shader", f"{kind} is not UsdPreviewSurface; default material used")

@@ -20,6 +20,7 @@ from .assets import TextureCatalog, anchored, authored_assets, confine, inside, 
 from .frame import FrameBuilder, GeometryStore
 from .lights import dome_texture, is_light, light_type
 from .materials import MaterialReader
+from .materialx import NetworkReader, document_file, translate_documents
 from .probes import probe_info
 from .traversal import StageScanner
 from .types import SceneFrame, Warnings
@@ -142,7 +143,7 @@ class StageScene:
         self.up_axis = self._read_up_axis()
         self.stage_to_world = stage_to_world_matrix(self.up_axis)
         self._textures = TextureCatalog(self.asset_root, max_texture_size, self.warnings)
-        self._materials = MaterialReader(self._textures, self.warnings)
+        self._materials = MaterialReader(self._textures, self.warnings, NetworkReader(self._textures, self.warnings))
         self._geometries = GeometryStore(self.warnings, self.max_triangles)
         self._top = StageScanner(self._materials, self.warnings).scan(self._stage.GetPseudoRoot())
         # any UsdLux light, rendered or not, turns SPEC §2's fallback lighting off
@@ -165,6 +166,8 @@ class StageScene:
 
     def _open(self) -> Usd.Stage:
         try:
+            # the layers naming .mtlx documents, edited to name their translations, and those: held with the stage
+            self._mtlx_layers = translate_documents(self.path, self.asset_root, self.warnings)
             stage = Usd.Stage.Open(self.path, Usd.Stage.LoadAll)
         except Tf.ErrorException as error:
             lines = _tf_error_lines(error)
@@ -200,7 +203,7 @@ class StageScene:
             raise InvalidScene(f"{where}: {written} is outside the scene folder",
                                problems=[f"{where}: {written} is outside the scene folder"])
         missing = f"{where}: {written} not found"
-        if "<UDIM>" not in path and not os.path.isfile(outer_file(path)) and missing not in self.missing_assets:
+        if "<UDIM>" not in path and not os.path.isfile(outer_file(document_file(path))) and missing not in self.missing_assets:
             self.missing_assets.append(missing)
 
     def require_assets(self) -> None:
