@@ -11,6 +11,7 @@ import pytest
 
 from renderer.errors import InvalidScene
 from renderer.options import RenderOptions
+from renderer.scene import open_scene
 
 CORPUS = Path(__file__).resolve().parents[1].parent / "shared" / "usd-corpus"
 SCENE_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
@@ -24,7 +25,6 @@ UNREADABLE_BY_USD = {
 KNOWN_WARNINGS = {
     "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision"},  # creases drawn smooth
     "full_assets/Teapot/DrawModes.usd": {"draw-mode", "shader-input"},
-    "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda": {"asset"},  # the .mtlx layer USD cannot read
     "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"asset"},  # its normal maps' files are not in the corpus
 }
 
@@ -93,3 +93,32 @@ def test_moving_entries_change_between_two_times(engine, entry):
               for time in MOVING[entry]]
     engine.evict(scene)
     assert np.abs(images[0] - images[1]).max() > 0.05, f"{entry} does not move"
+
+
+TEXTURE_COORDINATES = "test_assets/TextureCoordinateTest/TextureCoordinateTest"
+
+
+@pytest.mark.skipif(not CORPUS.is_dir(), reason=f"no USD corpus at {CORPUS}")
+def test_the_materialx_texture_coordinate_test_reads_its_document(engine):
+    """TextureCoordinateTestMaterialX.usda references its .mtlx (standard_surface, an image in a
+    nodegraph): it composes without a warning, each card reads the template as the UsdPreviewSurface
+    variant does (same file, st, wrap; the document multiplies by nothing, so the cards are white
+    with the template's black marks where the other variant tints them), and its frame shows them."""
+    path = str(CORPUS / f"{TEXTURE_COORDINATES}MaterialX.usda")
+    scene = open_scene(path)
+    assert scene.info()["warnings"] == []
+    preview_items = open_scene(str(CORPUS / f"{TEXTURE_COORDINATES}.usda")).evaluate().items
+    preview = {item.path.rsplit("/", 3)[-3]: item.material for item in preview_items}
+    for item in scene.evaluate().items:
+        card = item.path.rsplit("/", 3)[-3]
+        if card == "BackPlane":
+            assert item.material.diffuse == pytest.approx(preview[card].diffuse) and not item.material.textures
+            continue
+        texture, reference = item.material.textures["diffuseColor"], preview[card].textures["diffuseColor"]
+        assert (texture.file, texture.wrap_s, texture.wrap_t, texture.st_transform) == (
+            reference.file, reference.wrap_s, reference.wrap_t, reference.st_transform), card
+        assert texture.scale == (1.0, 1.0, 1.0, 1.0) and item.material.roughness == preview[card].roughness == 1.0
+    rgb = engine.render(path, RenderOptions(width=160, height=90, reflections="none", msaa=1)).image[..., :3]
+    engine.evict(path)
+    white = (rgb.min(axis=-1) > 0.5) & (np.ptp(rgb, axis=-1) < 0.02)
+    assert white.mean() > 0.05, "no white card"

@@ -408,6 +408,7 @@ class NetworkReader:
     def __init__(self, textures: TextureCatalog, warnings: Warnings):
         self.textures = textures
         self.warnings = warnings
+        self._uv: str | None = None  # the primvar the material being read reads as st (its first texture's)
         self.nodes: dict[str, Callable[[UsdShade.Shader, str, object, int], Term | None]] = {
             "constant": lambda s, o, t, d: self._in(s, "value", t, d),
             "dot": lambda s, o, t, d: self._in(s, "in", t, d),
@@ -437,13 +438,17 @@ class NetworkReader:
         surface = definition.getNodeString() if definition else ""
         if surface not in SURFACES:
             return None
-        self._uv: str | None = None
+        self._uv = None
         path, where = str(material.GetPath()), str(shader.GetPath())
         terms = {name: self._surface_term(shader, inputs, time) for name, inputs in SURFACES[surface]}
+        notes = []
         if surface in COATS:
-            terms["diffuseColor"] = self._coat(shader, surface, terms["diffuseColor"], time)
+            terms["diffuseColor"], coated = self._coat(shader, surface, terms["diffuseColor"], time)
+            if coated:
+                notes.append(f"inputs:{COATS[surface][0]} approximated (coat_color tints the base; the coat's own "
+                             "highlight is not drawn)")
         self._check_ignored(shader, definition, {name for _, inputs in SURFACES[surface] for name in inputs}
-                            | set(COATS.get(surface, ())), time)
+                            | set(COATS.get(surface, ())), time, notes)
         fields, textures, primvars = {}, {}, {}
         for name, term in terms.items():
             field = PREVIEW_INPUTS.get(name)
@@ -453,7 +458,8 @@ class NetworkReader:
                 continue  # a normal that no normal map feeds: the surface's own
             elif isinstance(term, Const):
                 values, colour = list(term.values), field in COLOR_FIELDS
-                value = _as_field(field, (values * 3)[:3] if colour and len(values) == 1 else values[:3] if colour else values[0])
+                scalar: object = int(values[0]) if field == "use_specular_workflow" else values[0]  # an integer input
+                value = _as_field(field, (values * 3)[:3] if colour and len(values) == 1 else values[:3] if colour else scalar)
                 if value is None:
                     self.warnings.add(where, "shader-input", f"the value of {name} is not valid; default used")
                 else:
@@ -487,17 +493,18 @@ class NetworkReader:
             term = product(term, self._in(shader, name, time, 0))
         return term
 
-    def _coat(self, shader: UsdShade.Shader, surface: str, diffuse: Term | None, time) -> Term | None:
+    def _coat(self, shader: UsdShade.Shader, surface: str, diffuse: Term | None, time) -> tuple[Term | None, bool]:
+        """The diffuse under a coat, diffuse · mix(1, coat_color, coat), and whether there is one."""
         weight, colour = (self._in(shader, name, time, 0) for name in COATS[surface])
-        if not isinstance(weight, Const) or weight.values[0] == 0.0:
-            return diffuse
-        self.warnings.add(shader.GetPath(), "shader-input", f"inputs:{COATS[surface][0]} approximated: coat_color tints "
-                                                           "the base, the coat's own highlight is not drawn")
-        tint = total(Const((1.0 - weight.values[0],)), affine(colour, weight.values[0], 0.0)) if colour else None
-        return product(diffuse, tint) if isinstance(tint, Const) else diffuse
+        if isinstance(weight, Const) and weight.values[0] == 0.0:
+            return diffuse, False
+        tint = total(Const((1.0 - weight.values[0],)), affine(colour, weight.values[0], 0.0)) \
+            if isinstance(weight, Const) else None
+        return (product(diffuse, tint) if isinstance(tint, Const) else diffuse), True
 
-    def _check_ignored(self, shader: UsdShade.Shader, definition: mx.NodeDef, used: set[str], time) -> None:
-        """One warning naming the surface's inputs away from their defaults that are not drawn."""
+    def _check_ignored(self, shader: UsdShade.Shader, definition: mx.NodeDef, used: set[str], time,
+                       notes: list[str]) -> None:
+        """One warning: `notes`, and the surface's inputs away from their defaults that are not drawn."""
         ignored = []
         for inp in shader.GetInputs():
             name = inp.GetBaseName()
@@ -513,8 +520,9 @@ class NetworkReader:
             if value is not None and (given is None or wanted is None or not np.allclose(given, wanted)) \
                     and str(value) != default.getValueString():
                 ignored.append(name)
-        if ignored:
-            self.warnings.add(shader.GetPath(), "shader-input", f"{', '.join('inputs:' + n for n in ignored)} ignored")
+        notes = notes + ([f"{', '.join('inputs:' + n for n in ignored)} ignored"] if ignored else [])
+        if notes:
+            self.warnings.add(shader.GetPath(), "shader-input", "; ".join(notes))
 
     # -- inputs and nodes ----------------------------------------------------------------------
 
