@@ -264,3 +264,73 @@ def test_an_archive_too_large_unpacked_is_refused(api):
     answer = upload(api, stored, "asset.zip")
     assert_refused(api, answer, 413, "unpacks to more than")
     assert uploads_on_disk(api) == before
+
+
+MTLX_ROOT = """#usda 1.0
+(
+    defaultPrim = "World"
+    upAxis = "Y"
+)
+# {tag}
+def Xform "World"
+{{
+    def Camera "Camera"
+    {{
+        double3 xformOp:translate = (0, 0, 3)
+        uniform token[] xformOpOrder = ["xformOp:translate"]
+    }}
+    def DistantLight "Sun"
+    {{
+        float inputs:intensity = 2
+        bool inputs:normalize = 1
+    }}
+    def Mesh "Quad" (prepend apiSchemas = ["MaterialBindingAPI"])
+    {{
+        point3f[] points = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)]
+        int[] faceVertexCounts = [4]
+        int[] faceVertexIndices = [0, 1, 2, 3]
+        texCoord2f[] primvars:st = [(0, 0), (1, 0), (1, 1), (0, 1)] (interpolation = "vertex")
+        rel material:binding = </World/Looks/Checker>
+    }}
+    def Scope "Looks" (prepend references = @{document}@</MaterialX/Materials>)
+    {{
+    }}
+}}
+"""
+
+MTLX_DOCUMENT = """<?xml version="1.0"?>
+<materialx version="1.39" colorspace="lin_rec709">
+  <nodegraph name="checker_graph">
+    <image name="checker" type="color3">
+      <input name="file" type="filename" value="../textures/checker.png" colorspace="srgb_texture" />
+    </image>
+    <output name="base_color" type="color3" nodename="checker" />
+  </nodegraph>
+  <standard_surface name="checker_surface" type="surfaceshader">
+    <input name="base_color" type="color3" nodegraph="checker_graph" output="base_color" />
+    <input name="specular_roughness" type="float" value="0.8" />
+  </standard_surface>
+  <surfacematerial name="Checker" type="material">
+    <input name="surfaceshader" type="surfaceshader" nodename="checker_surface" />
+  </surfacematerial>
+</materialx>
+"""
+
+
+def test_a_zip_whose_layer_references_a_materialx_document_renders_its_material(api):
+    """The document (usd-core cannot read it) is translated for the stage; its texture is drawn."""
+    files = {"asset/root.usda": MTLX_ROOT.format(tag=uuid.uuid4().hex, document="./looks/looks.mtlx").encode(),
+             "asset/looks/looks.mtlx": MTLX_DOCUMENT.encode(), "asset/textures/checker.png": checker_png()}
+    answer = upload(api, archive(files), "materialx.zip")
+    assert answer.status_code == 201, answer.text
+    assert answer.json()["warnings"] == [], answer.json()["warnings"]
+    frame = api.render(answer.json()["id"], format="exr", width=32, height=32, reflections="none")
+    assert frame.status_code == 200, frame.text
+    pixels = decode(frame.content, ".exr").pixels[..., :3]
+    red = pixels[(pixels[..., 0] > 2 * pixels[..., 1]) & (pixels[..., 0] > 0.05)]
+    assert len(red) > 0.2 * 32 * 32, "the checker's red texels are not drawn"  # the default grey has none
+    assert api.delete(f"/v1/scenes/{answer.json()['id']}").status_code == 204
+
+    files.pop("asset/looks/looks.mtlx")
+    missing = upload(api, archive(files), "materialx.zip")
+    assert_refused(api, missing, 422, "./looks/looks.mtlx not found")

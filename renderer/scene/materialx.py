@@ -96,15 +96,18 @@ def translate_documents(path: str, asset_root: str | None, warnings: Warnings) -
         if layer is None:
             continue
         held.append(layer)
+        present = set()
         for written in filter(None, layer.GetCompositionAssetDependencies()):
             target = anchored(layer, written)
             if written.endswith(DOCUMENT_SUFFIX) or document_file(target) != target:
                 document = document_file(target)
                 if os.path.isfile(document):
                     held.append(_translated_layer(document, asset_root, warnings))
+                    if written.endswith(DOCUMENT_SUFFIX):  # not yet renamed (a layer another stage holds is)
+                        present.add(written)
             elif os.path.splitext(target)[1] in LAYER_SUFFIXES and os.path.isfile(target):
                 pending.append(target)
-        _rename_documents(layer)
+        _rename_documents(layer, present)
     return held
 
 
@@ -116,28 +119,29 @@ def _try_open(path: str) -> Sdf.Layer | None:
         return None
 
 
-def _rename(written: str) -> str:
-    return written + TRANSLATED_SUFFIX if written.endswith(DOCUMENT_SUFFIX) else written
-
-
-def _rename_documents(layer: Sdf.Layer) -> None:
-    """Every reference, payload and sublayer of `layer` naming `x.mtlx` names `x.mtlx.usda` instead."""
+def _rename_documents(layer: Sdf.Layer, documents: set[str]) -> None:
+    """Every reference, payload and sublayer of `layer` naming one of `documents` (x.mtlx, as
+    written) names x.mtlx.usda instead."""
+    if not documents:
+        return
     paths = list(layer.subLayerPaths)
-    if any(p.endswith(DOCUMENT_SUFFIX) for p in paths):
-        layer.subLayerPaths = [_rename(p) for p in paths]
+    if documents & set(paths):
+        layer.subLayerPaths = [p + TRANSLATED_SUFFIX if p in documents else p for p in paths]
     specs: list[Sdf.PrimSpec] = []
     layer.Traverse(Sdf.Path.absoluteRootPath,
                    lambda p: specs.append(layer.GetPrimAtPath(p)) if p.IsPrimPath() or p.IsPrimVariantSelectionPath() else None)
     for spec in filter(None, specs):
-        _rename_items(spec.referenceList, lambda r: Sdf.Reference(_rename(r.assetPath), r.primPath, r.layerOffset, r.customData))
-        _rename_items(spec.payloadList, lambda p: Sdf.Payload(_rename(p.assetPath), p.primPath, p.layerOffset))
+        _rename_items(spec.referenceList, documents,
+                      lambda r: Sdf.Reference(r.assetPath + TRANSLATED_SUFFIX, r.primPath, r.layerOffset, r.customData))
+        _rename_items(spec.payloadList, documents,
+                      lambda p: Sdf.Payload(p.assetPath + TRANSLATED_SUFFIX, p.primPath, p.layerOffset))
 
 
-def _rename_items(list_op, renamed: Callable) -> None:
+def _rename_items(list_op, documents: set[str], renamed: Callable) -> None:
     for field in ("explicitItems", "prependedItems", "appendedItems", "deletedItems"):
         items = list(getattr(list_op, field))
-        if any(item.assetPath.endswith(DOCUMENT_SUFFIX) for item in items):
-            setattr(list_op, field, [renamed(item) if item.assetPath.endswith(DOCUMENT_SUFFIX) else item for item in items])
+        if any(item.assetPath in documents for item in items):
+            setattr(list_op, field, [renamed(item) if item.assetPath in documents else item for item in items])
 
 
 def _translated_layer(document: str, asset_root: str | None, warnings: Warnings) -> Sdf.Layer:
