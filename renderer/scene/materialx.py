@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 
 import MaterialX as mx
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdShade
+from pxr import Gf, Sdf, Tf, Usd, UsdShade
 
 from .assets import TextureCatalog, anchored, asset_attribute_path, confine
 from .materials import COLOR_FIELDS, PREVIEW_INPUTS, TEXTURABLE_INPUTS, _as_field, _source, st_transform
@@ -30,6 +30,8 @@ from .types import IDENTITY_ST, Material, PrimvarInput, TextureRef, Vec3, Warnin
 DOCUMENT_SUFFIX = ".mtlx"
 TRANSLATED_SUFFIX = ".usda"  # x.mtlx -> the layer x.mtlx.usda, made in memory
 LAYER_SUFFIXES = (".usd", ".usda", ".usdc")  # layers searched for .mtlx names (a .usdz's members are not)
+# what reading a document raises: malformed XML, a missing include, an include cycle, anything else
+READ_ERRORS = (mx.ExceptionParseError, mx.ExceptionFileMissing, mx.ExceptionFoundCycle, mx.Exception)
 UV0 = "st"  # the primvar of texcoord index 0 and of an image with no texcoord (usdMtlx's primary UV name)
 
 
@@ -159,13 +161,19 @@ def _translated_layer(document: str, asset_root: str | None, warnings: Warnings)
     doc = mx.createDocument()
     try:
         mx.readFromXmlFile(doc, document, mx.FileSearchPath(os.path.dirname(document)))
-    except mx.Exception as error:
-        warnings.add(identifier, "asset", f"MaterialX document {document} is unreadable ({error}); its materials are missing")
+    except READ_ERRORS as error:
+        warnings.add("/", "asset", f"MaterialX document {document} is unreadable ({' '.join(str(error).split())}); "
+                                   "its materials are missing")
         return layer
     for uri in {element.getSourceUri() for element in doc.traverseTree() if element.getSourceUri()}:
         confine(uri, asset_root, "layer")  # xi:include
     doc.importLibrary(standard_library())
-    _DocumentWriter(doc, layer, warnings).write()
+    try:
+        _DocumentWriter(doc, layer, warnings).write()
+    except (Tf.ErrorException, *READ_ERRORS) as error:  # a value its type cannot hold, a malformed element
+        layer.Clear()
+        warnings.add("/", "asset", f"MaterialX document {document} cannot be translated ({' '.join(str(error).split())[:500]}); "
+                                   "its materials are missing")
     layer.customLayerData = {"mtlx:source": stamp}
     return layer
 
@@ -195,7 +203,7 @@ class _DocumentWriter:
         for material in self.doc.getMaterialNodes():
             self._material(material)
         if self.doc.getLooks() or self.doc.getVariantSets():
-            self.warnings.add(self.where, "shader", "MaterialX looks and variantsets are not translated; materials keep their own values")
+            self.warnings.add("/", "shader", f"{self.where}: MaterialX looks and variantsets are not translated; materials keep their own values")
 
     def _prim(self, path: Sdf.Path, type_name: str) -> Sdf.PrimSpec:
         spec = Sdf.CreatePrimInLayer(self.layer, path)
