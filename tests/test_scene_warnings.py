@@ -36,7 +36,7 @@ def test_each_skipped_feature_is_one_warning_in_info():
     details = {w["feature"]: w["detail"] for w in warnings}
     assert details["subdivision"] == "catmullClark drawn as its cage"
     assert "inputs:clearcoat, inputs:occlusion ignored" == details["shader-input"]  # opacityThreshold 0: its default
-    assert "ND_standard_surface_surfaceshader" in details["shader"]
+    assert "ND_gltf_pbr_surfaceshader" in details["shader"]  # a MaterialX surface the mapping does not cover
 
 
 def test_warnings_are_kept_once_per_prim_and_feature():
