@@ -63,6 +63,14 @@ CASES = {
         ({"roughness": 0.3, "ior": 1.5, "diffuseColor": (0.8, 0.8, 0.8)},
          {"diffuseColor": {"transform": ((2.0, 1.0), (-0.25, 0.0))},
           "normal": {"file": "normals.png", "scale": (1.0, 1.0, 2.0, 1.0), "bias": (-0.5, -0.5, -1.0, 0.0)}})),
+    # place2d (scale s, rotate a, offset o, SRT) is UsdTransform2d (scale 1/s, rotation −a, translation −o)
+    "standard_surface place2d": (
+        Network(STANDARD, {"base_color": Link("image")}, {
+            "uv": UV, "image": ("ND_image_color3", {"file": "columns.png", "texcoord": Link("placed")}),
+            "placed": ("ND_place2d_vector2", {"texcoord": Link("uv"), "scale": (0.5, 2.0), "rotate": 30.0,
+                                              "offset": (0.25, 0.125)})}),
+        ({"roughness": 0.2, "ior": 1.5},
+         {"diffuseColor": {"transform": ((2.0, 0.5), (-0.25, -0.125), -30.0)}})),
     "UsdPreviewSurface node textured, primvar": (
         Network(PREVIEW, {"diffuseColor": Link("texture", "rgb"), "metallic": Link("metal"), "roughness": 0.2}, {
             "reader": ("ND_UsdPrimvarReader_vector2", {"varname": "st"}),
@@ -97,7 +105,7 @@ def lit_strip(stage) -> UsdGeom.Mesh:
 
 def preview_network(stage, path: str, constants: dict, textures: dict) -> UsdShade.Material:
     """UsdPreviewSurface with `constants`, and per input a raw UsdUVTexture (file, scale, bias,
-    output, a UsdTransform2d (scale, translation) on st) or a UsdPrimvarReader_float (primvar)."""
+    output, a UsdTransform2d (scale, translation, rotation) on st) or a UsdPrimvarReader_float (primvar)."""
     material = preview_material(stage, path, **constants)
     surface = UsdShade.Shader(stage.GetPrimAtPath(f"{path}/Surface"))
     for name, spec in textures.items():
@@ -120,6 +128,8 @@ def preview_network(stage, path: str, constants: dict, textures: dict) -> UsdSha
             transform.CreateIdAttr("UsdTransform2d")
             transform.CreateInput("scale", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(*spec["transform"][0]))
             transform.CreateInput("translation", Sdf.ValueTypeNames.Float2).Set(Gf.Vec2f(*spec["transform"][1]))
+            if len(spec["transform"]) > 2:
+                transform.CreateInput("rotation", Sdf.ValueTypeNames.Float).Set(spec["transform"][2])
             texture.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
                 transform.CreateOutput("result", Sdf.ValueTypeNames.Float2))
         output = spec.get("output", "rgb")

@@ -381,6 +381,28 @@ def affine(term: Term | None, scale, bias) -> Term | None:
     return None
 
 
+def translation(offset) -> np.ndarray:
+    matrix = np.eye(3)
+    matrix[:2, 2] = offset
+    return matrix
+
+
+def rotation(degrees: float) -> np.ndarray:
+    """MaterialX's rotate2d as a 3 x 3 map of (x, y, 1)."""
+    angle = math.radians(degrees)
+    return np.array([[math.cos(angle), math.sin(angle), 0.0], [-math.sin(angle), math.cos(angle), 0.0], [0.0, 0.0, 1.0]])
+
+
+def mapped(term: Term | None, matrix: np.ndarray) -> Term | None:
+    """A 3 x 3 affine map of (x, y, 1) applied to texture coordinates or a constant vector2."""
+    if isinstance(term, Coord):
+        rows = matrix @ np.vstack([np.array(term.rows), [0.0, 0.0, 1.0]])
+        return Coord(term.primvar, (tuple(rows[0].tolist()), tuple(rows[1].tolist())))
+    if isinstance(term, Const) and len(term.values) == 2:
+        return Const(tuple((matrix @ np.array([*term.values, 1.0]))[:2].tolist()))
+    return None
+
+
 def product(a: Term | None, b: Term | None) -> Term | None:
     if isinstance(b, Const):
         return affine(a, b.values, 0.0)
@@ -438,6 +460,8 @@ class NetworkReader:
             "geompropvalue": lambda s, o, t, d: self._primvar(s, "geomprop", o, t),
             "UsdPrimvarReader": lambda s, o, t, d: self._primvar(s, "varname", o, t),
             "UsdTransform2d": self._transform2d,
+            "rotate2d": self._rotate2d,
+            "place2d": self._place2d,
             "normalmap": self._normalmap,
         }
 
@@ -626,14 +650,35 @@ class NetworkReader:
         given = _floats(inp.Get(t)) if inp and inp.Get(t) is not None else None
         return Primvar(PrimvarInput(primvar=name, fallback=given or fallback or (0.0,)))
 
+    def _coordinates(self, s, name: str, t, d) -> Coord | None:
+        """A node's texture coordinate input: what feeds it, else primvar st."""
+        inp = s.GetInput(name)
+        term = self._in(s, name, t, d) if inp and isinstance(_source(inp), tuple) else Coord(UV0)
+        return term if isinstance(term, Coord) else None
+
     def _transform2d(self, s, o, t, d) -> Term | None:
-        coord = self._in(s, "in", t, d) if s.GetInput("in") else Coord(UV0)
-        if not isinstance(coord, Coord):
-            return None
+        """UsdTransform2d: st' = R(rotation) (scale ∘ st) + translation."""
         rows = st_transform(self._const(s, "rotation", t, d)[0], self._const(s, "scale", t, d)[:2],
                             self._const(s, "translation", t, d)[:2])
-        composed = np.vstack([np.array(rows), [0, 0, 1]]) @ np.vstack([np.array(coord.rows), [0, 0, 1]])
-        return Coord(coord.primvar, (tuple(composed[0].tolist()), tuple(composed[1].tolist())))
+        return mapped(self._coordinates(s, "in", t, d), np.vstack([np.array(rows), [0, 0, 1]]))
+
+    def _rotate2d(self, s, o, t, d) -> Term | None:
+        """rotate2d: (x, y) -> (x cos a + y sin a, −x sin a + y cos a), a in degrees."""
+        return mapped(self._in(s, "in", t, d), rotation(self._const(s, "amount", t, d)[0]))
+
+    def _place2d(self, s, o, t, d) -> Term | None:
+        """place2d, as MaterialX's graph: operationorder 0 (SRT) ((st − pivot) / scale rotated −
+        offset) + pivot, 1 (TRS) ((st − pivot − offset) rotated) / scale + pivot."""
+        pivot, offset = (np.asarray(self._const(s, name, t, d)[:2]) for name in ("pivot", "offset"))
+        scale = np.asarray(self._const(s, "scale", t, d)[:2])
+        if 0.0 in scale:
+            return None
+        inverse_scale, turn = np.diag([*(1.0 / scale), 1.0]), rotation(self._const(s, "rotate", t, d)[0])
+        if int(self._const(s, "operationorder", t, d)[0]) == 0:
+            matrix = translation(pivot - offset) @ turn @ inverse_scale @ translation(-pivot)
+        else:
+            matrix = translation(pivot) @ inverse_scale @ turn @ translation(-pivot - offset)
+        return mapped(self._coordinates(s, "texcoord", t, d), matrix)
 
     def _normalmap(self, s, o, t, d) -> Term | None:
         """n = (2 · in − 1) · (scale, scale, 1)."""
@@ -648,9 +693,7 @@ class NetworkReader:
         category = node_definition(s.GetShaderId()).getNodeString()  # type: ignore[union-attr]
         uv_texture = category == "UsdUVTexture"
         size = 4 if o == "rgba" else 1 if o in CHANNELS else self._output_size(s, o)
-        coord_input = "st" if uv_texture else "texcoord"
-        coord = self._in(s, coord_input, t, d) if isinstance(_source(s.GetInput(coord_input)), tuple) \
-            else Coord(UV0) if s.GetInput(coord_input) is None or not uv_texture else Coord(UV0)
+        coord: Term | None = self._coordinates(s, "st" if uv_texture else "texcoord", t, d)
         if category == "tiledimage":
             coord = affine(coord, self._const(s, "uvtiling", t, d), -np.asarray(self._const(s, "uvoffset", t, d)))
         if not isinstance(coord, Coord):
