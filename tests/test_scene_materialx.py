@@ -178,3 +178,15 @@ def test_usd_mtlx_layout(tmp_path):
     assert surface.GetPath() == Sdf.Path("/MaterialX/Materials/Look/Look_surface")
     noise = UsdShade.Shader(stage.GetPrimAtPath("/MaterialX/NodeGraphs/Look_graph/noise"))
     assert noise.GetShaderId() == "ND_noise2d_color3"
+
+
+@pytest.mark.parametrize("text", [
+    '<?xml version="1.0"?>\n<materialx version="1.39"><standard_surface name="a" type="surfaceshader"><input name=',
+    "not xml at all",
+], ids=["truncated", "not xml"])
+def test_an_unreadable_document_is_an_asset_warning_and_the_stage_still_opens(tmp_path, text):
+    (tmp_path / "looks.mtlx").write_text(text)
+    material, warnings = material_of(scene_with(tmp_path, reference_document("looks.mtlx")))
+    assert material.diffuse == (0.18, 0.18, 0.18)
+    unreadable = [w for w in warnings if w["feature"] == "asset" and w["prim"] == "/"]
+    assert unreadable and "looks.mtlx is unreadable" in unreadable[0]["detail"]
