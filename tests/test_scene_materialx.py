@@ -49,6 +49,20 @@ def test_a_referenced_document_binds_as_usd_mtlx_names_it(tmp_path):
     assert not warnings
 
 
+def test_an_opinion_on_a_documents_material_sets_its_input(tmp_path):
+    """As with usdMtlx, a surface's inputs are its material's: the referencing layer overrides them."""
+    mtlx_document(tmp_path / "looks.mtlx", {"Look": RED})
+
+    def author(stage, mesh):
+        reference_document("looks.mtlx")(stage, mesh)
+        over = stage.OverridePrim("/World/Looks/Look")
+        over.CreateAttribute("inputs:base_color", Sdf.ValueTypeNames.Color3f).Set((0.0, 1.0, 0.0))
+        over.CreateAttribute("inputs:specular_roughness", Sdf.ValueTypeNames.Float).Set(0.5)  # unauthored in the document
+    material, warnings = material_of(scene_with(tmp_path, author))
+    assert (material.diffuse, material.metallic, material.roughness) == ((0.0, 1.0, 0.0), 1.0, 0.5)
+    assert not warnings
+
+
 def test_a_sublayered_document_puts_its_materials_under_materialx(tmp_path):
     mtlx_document(tmp_path / "looks.mtlx", {"Look": BLUE})
     path = scene_with(tmp_path, lambda stage, mesh: (

@@ -226,8 +226,21 @@ class _DocumentWriter:
             self._attribute(shared, "outputs:surface", "token", None)
             local = self._prim(path.AppendChild(shader.getName()), "Shader")
             local.referenceList.Prepend(Sdf.Reference(primPath=shared.path))
-            for inp in shader.getInputs():
-                self._input(local, inp, path.AppendChild("NodeGraphs"), None)
+            # an input a graph or node feeds is the shader's; every other one of its definition's is
+            # the material's (usdMtlx's interface), its value there: an opinion on the material sets it
+            fed = {inp.getName() for inp in shader.getInputs() if inp.getNodeName() or inp.getNodeGraphString()}
+            interface = {inp.getName(): inp for inp in definition.getActiveInputs()} if definition else {}
+            interface.update({inp.getName(): inp for inp in shader.getInputs()})
+            for name, inp in interface.items():
+                if name in fed:
+                    self._input(local, inp, path.AppendChild("NodeGraphs"), None)
+                    continue
+                if inp.getParent() == shader:
+                    self._input(spec, inp, path, None)
+                else:
+                    self._attribute(spec, f"inputs:{name}", inp.getType(), None)
+                self._attribute(local, f"inputs:{name}", inp.getType(), None).connectionPathList.Prepend(
+                    path.AppendProperty(f"inputs:{name}"))
             self._attribute(spec, "outputs:mtlx:surface", "token", None).connectionPathList.Prepend(
                 local.path.AppendProperty("outputs:surface"))
 
