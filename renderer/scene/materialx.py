@@ -167,9 +167,10 @@ def _translated_layer(document: str, asset_root: str | None, warnings: Warnings)
         return layer
     for uri in {element.getSourceUri() for element in doc.traverseTree() if element.getSourceUri()}:
         confine(uri, asset_root, "layer")  # xi:include
-    doc.importLibrary(standard_library())
+    doc.setDataLibrary(standard_library())  # node definitions looked up there, not copied in
     try:
-        _DocumentWriter(doc, layer, warnings).write()
+        with Sdf.ChangeBlock():  # one change notice for the whole layer
+            _DocumentWriter(doc, layer, warnings).write()
     except (Tf.ErrorException, *READ_ERRORS) as error:  # a value its type cannot hold, a malformed element
         layer.Clear()
         warnings.add("/", "asset", f"MaterialX document {document} cannot be translated ({' '.join(str(error).split())[:500]}); "
@@ -192,8 +193,8 @@ class _DocumentWriter:
         for name in ("Materials", "Shaders", "NodeGraphs"):
             self._prim(self.ROOT.AppendChild(name), "")
         graphs = self.ROOT.AppendChild("NodeGraphs")
-        for graph in self.doc.getNodeGraphs():
-            if not graph.hasNodeDefString():  # a graph implementing a definition is no material's
+        for graph in self.doc.getChildren():  # the document's own (getNodeGraphs has the library's too)
+            if isinstance(graph, mx.NodeGraph) and not graph.hasNodeDefString():  # one implementing a definition is no material's
                 self._graph(graph, graphs.AppendChild(graph.getName()))
         shaders = {shader.getName() for material in self.doc.getMaterialNodes() for shader in mx.getShaderNodes(material)}
         for node in self.doc.getNodes():  # nodes outside any graph (usdMtlx keeps them beside the graphs)
