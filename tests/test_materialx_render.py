@@ -1,7 +1,7 @@
 """MaterialX materials drawn, checked by value: each generated network, in both forms (USD shader
-prims and a referenced `.mtlx` document), reads as the same Material as the UsdPreviewSurface it
-stands for, and its frame agrees with that material's within 1e-3 (lit by a DistantLight at an
-angle, so diffuse, metallic, roughness, IOR, emission, opacity and normal all show)."""
+prims and a referenced `.mtlx` document), reads as the same Material (to 6 decimals) as the
+UsdPreviewSurface it stands for, and its frame agrees with that material's within 1e-3 (lit by a
+DistantLight at an angle, so diffuse, metallic, roughness, IOR, emission, opacity and normal show)."""
 
 from __future__ import annotations
 
@@ -71,6 +71,11 @@ CASES = {
                                               "offset": (0.25, 0.125)})}),
         ({"roughness": 0.2, "ior": 1.5},
          {"diffuseColor": {"transform": ((2.0, 0.5), (-0.25, -0.125), -30.0)}})),
+    "UsdPreviewSurface node normal-mapped": (
+        Network(PREVIEW, {"normal": Link("normals", "rgb"), "roughness": 0.3}, {
+            "normals": ("ND_UsdUVTexture", {"file": "normals.png", "scale": (2.0, 2.0, 2.0, 1.0),
+                                            "bias": (-1.0, -1.0, -1.0, 0.0)})}),
+        ({"roughness": 0.3}, {"normal": {"file": "normals.png", "scale": (2.0, 2.0, 2.0, 1.0), "bias": (-1.0, -1.0, -1.0, 0.0)}})),
     "UsdPreviewSurface node textured, primvar": (
         Network(PREVIEW, {"diffuseColor": Link("texture", "rgb"), "metallic": Link("metal"), "roughness": 0.2}, {
             "reader": ("ND_UsdPrimvarReader_vector2", {"varname": "st"}),
@@ -165,10 +170,21 @@ def write_scene(tmp_path, name: str, form: str, case: str) -> str:
     return str(path)
 
 
+def rounded(value):
+    """A Material's values to 6 decimals (USD stores floats in 32 bits, the definitions' defaults too)."""
+    if dataclasses.is_dataclass(value):
+        return tuple(rounded(getattr(value, f.name)) for f in dataclasses.fields(value))
+    if isinstance(value, dict):
+        return {key: rounded(item) for key, item in value.items()}
+    if isinstance(value, (tuple, list)):
+        return tuple(rounded(item) for item in value)
+    return round(value, 6) if isinstance(value, float) else value
+
+
 def read_material(path: str):
     scene = open_scene(path)
     (item,) = scene.evaluate().items
-    return dataclasses.replace(item.material, path=""), scene.info()["warnings"]
+    return rounded(dataclasses.replace(item.material, path="")), scene.info()["warnings"]
 
 
 @pytest.mark.parametrize("form", ["usd", "mtlx"])

@@ -45,8 +45,12 @@ def standard_library() -> mx.Document:
     return library
 
 
+# MaterialX 1.38's names of definitions 1.39 renamed (a 1.38 .mtlx is upgraded on reading; USD prims are not)
+RENAMED_DEFINITIONS = {"ND_normalmap": "ND_normalmap_float"}
+
+
 def node_definition(shader_id: str) -> mx.NodeDef | None:
-    return standard_library().getNodeDef(shader_id) if shader_id else None
+    return standard_library().getNodeDef(RENAMED_DEFINITIONS.get(shader_id, shader_id)) if shader_id else None
 
 
 def mx_value(value) -> object:
@@ -504,8 +508,12 @@ class NetworkReader:
             field = PREVIEW_INPUTS.get(name)
             if isinstance(term, NormalMap):
                 textures[name] = term.ref
+            elif isinstance(term, Texel) and field is None and surface == "UsdPreviewSurface":
+                textures[name] = replace(term.ref, channel="rgb")  # UsdPreviewSurface's normal: a tangent-space texture
             elif field is None:
-                continue  # a normal that no normal map feeds: the surface's own
+                if isinstance(term, (Texel, Coord, Primvar)):
+                    self.warnings.add(where, "shader-input", "a normal not from ND_normalmap is not drawn; the surface's own used")
+                continue  # unconnected, or its node could not be evaluated (warned): the surface's own normal
             elif isinstance(term, Const):
                 values, colour = list(term.values), field in COLOR_FIELDS
                 scalar: object = int(values[0]) if field == "use_specular_workflow" else values[0]  # an integer input
