@@ -124,6 +124,16 @@ def test_outputs_surface_comes_before_outputs_mtlx_surface(tmp_path):
     assert material.diffuse == (0.0, 1.0, 0.0)
 
 
+def test_outputs_mtlx_surface_is_read_where_outputs_surface_is_no_surface_drawn(tmp_path):
+    def author(stage, mesh):
+        material = usd_network(stage, "/World/Looks/Look", BLUE)
+        other = UsdShade.Shader.Define(stage, "/World/Looks/Look/Other")
+        other.CreateIdAttr("PxrSurface")
+        material.CreateSurfaceOutput().ConnectToSource(other.CreateOutput("out", Sdf.ValueTypeNames.Token))
+    material, warnings = material_of(scene_with(tmp_path, author))
+    assert material.diffuse == (0.0, 0.0, 1.0) and not warnings
+
+
 @pytest.mark.parametrize("form", ["usd", "mtlx"])
 def test_a_node_the_mapping_cannot_evaluate_gives_its_default_and_a_warning(tmp_path, form):
     if form == "mtlx":

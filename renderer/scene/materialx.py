@@ -379,14 +379,14 @@ def affine(term: Term | None, scale, bias) -> Term | None:
     if isinstance(term, Texel):
         ref = term.ref
         if ref.channel == "rgb":
-            indices = list(range(max(term.size, scale.size if term.size == 1 else 0, bias.size if term.size == 1 else 0)))
+            indices = list(range(min(4, max(term.size, scale.size, bias.size))))
         elif np.ptp(scale) == 0 and np.ptp(bias) == 0:
             indices = [CHANNELS.index(ref.channel)]
             scale, bias = scale[:1], bias[:1]
         else:
             return None
         tex_scale, tex_bias = np.array(ref.scale), np.array(ref.bias)
-        for k, i in enumerate(indices[:4]):
+        for k, i in enumerate(indices):
             s, b = _broadcast(scale, len(indices))[k], _broadcast(bias, len(indices))[k]
             tex_scale[i], tex_bias[i] = tex_scale[i] * s, tex_bias[i] * s + b
         return Texel(replace(ref, scale=vec4(tex_scale), bias=vec4(tex_bias)), max(term.size, len(indices)))
@@ -473,10 +473,9 @@ class NetworkReader:
             "separate2": self._separate, "separate3": self._separate, "separate4": self._separate,
             "convert": self._convert,
             "image": self._image, "tiledimage": self._image, "UsdUVTexture": self._image,
-            "texcoord": lambda s, o, t, d: Coord(UV0 if int(self._const(s, "index", t, d)[0]) == 0
-                                                 else f"st{int(self._const(s, 'index', t, d)[0])}"),
-            "geompropvalue": lambda s, o, t, d: self._primvar(s, "geomprop", o, t),
-            "UsdPrimvarReader": lambda s, o, t, d: self._primvar(s, "varname", o, t),
+            "texcoord": self._texcoord,
+            "geompropvalue": lambda s, o, t, d: self._primvar(s, "geomprop", o, t, d),
+            "UsdPrimvarReader": lambda s, o, t, d: self._primvar(s, "varname", o, t, d),
             "UsdTransform2d": self._transform2d,
             "rotate2d": self._rotate2d,
             "place2d": self._place2d,
@@ -485,13 +484,11 @@ class NetworkReader:
 
     def __call__(self, material: UsdShade.Material, time) -> tuple[Material, str | None] | None:
         """Material and the primvar its textures read as st; None when the material has no such surface."""
-        shader = self._surface_shader(material)
-        if shader is None:
+        found = self._surface_shader(material)
+        if found is None:
             return None
-        definition = node_definition(shader.GetShaderId())
-        surface = definition.getNodeString() if definition else ""
-        if surface not in SURFACES:
-            return None
+        shader, definition = found
+        surface = definition.getNodeString()
         self._uv = None
         path, where = str(material.GetPath()), str(shader.GetPath())
         terms = {name: self._surface_term(shader, inputs, time) for name, inputs in SURFACES[surface]}
@@ -532,13 +529,14 @@ class NetworkReader:
         return Material(path=path, textures=textures, primvars=primvars, **fields), self._uv
 
     @staticmethod
-    def _surface_shader(material: UsdShade.Material) -> UsdShade.Shader | None:
-        """outputs:surface's shader, else outputs:mtlx:surface's."""
+    def _surface_shader(material: UsdShade.Material) -> tuple[UsdShade.Shader, mx.NodeDef] | None:
+        """The surface node mapped (SURFACES) on outputs:surface, else on outputs:mtlx:surface, and its definition."""
         for context in ("", "mtlx"):
             output = material.GetSurfaceOutput(context)
             source = _source(output) if output else None
-            if isinstance(source, tuple):
-                return source[0]
+            definition = node_definition(source[0].GetShaderId()) if isinstance(source, tuple) else None
+            if definition is not None and definition.getNodeString() in SURFACES:
+                return source[0], definition  # type: ignore[index]
         return None
 
     def _surface_term(self, shader: UsdShade.Shader, inputs: tuple[str, ...], time) -> Term | None:
@@ -663,14 +661,18 @@ class NetworkReader:
             return Texel(term.ref, size)
         return None
 
-    def _primvar(self, s, name_input: str, o, t) -> Term | None:
+    def _primvar(self, s, name_input: str, o, t, d) -> Term | None:
+        """geompropvalue (geomprop, default) / UsdPrimvarReader (varname, fallback): a vector2 is
+        texture coordinates, anything else a primvar reader."""
         name = self._string(s, name_input, t)
         if self._output_size(s, o) == 2:
             return Coord(name or UV0)
-        fallback = _floats(self._default(s, "default" if s.GetInput("default") or name_input == "geomprop" else "fallback").values)
-        inp = s.GetInput("fallback") or s.GetInput("default")
-        given = _floats(inp.Get(t)) if inp and inp.Get(t) is not None else None
-        return Primvar(PrimvarInput(primvar=name, fallback=given or fallback or (0.0,)))
+        return Primvar(PrimvarInput(primvar=name, fallback=self._const(s, "default" if name_input == "geomprop" else "fallback", t, d)))
+
+    def _texcoord(self, s, o, t, d) -> Term | None:
+        """Index 0 reads primvar st, index k stk."""
+        index = int(self._const(s, "index", t, d)[0])
+        return Coord(UV0 if index == 0 else f"{UV0}{index}")
 
     def _coordinates(self, s, name: str, t, d) -> Coord | None:
         """A node's texture coordinate input: what feeds it, else primvar st."""
