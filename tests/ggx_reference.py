@@ -1,6 +1,6 @@
 """GGX prefiltering of a cube map by dense quadrature over its texels: the reference the engine's
-mip chain is measured against (tests/test_prefilter_accuracy.py, bench/prefilter.py), written
-independently of renderer/shaders/cubemap_prefilter.frag.
+mip chain is measured against (tests/test_prefilter_accuracy.py, tests/test_prefilter_sphere.py,
+bench/prefilter.py), written independently of renderer/shaders/cubemap_prefilter.frag.
 
 For an output direction n (N = V = R, as the split sum assumes) and the source texels' directions
 l and exact solid angles omega_l,
@@ -17,29 +17,41 @@ d = 1 + (alpha^2 - 1)(1 + n.l)/2.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import moderngl
 import numpy as np
 
-from renderer.capture.prefilter import Prefilter, level_roughness
+from renderer.capture import prefilter as prefilter_module
+from renderer.capture.prefilter import LOD_BIAS, SAMPLE_COUNT, Prefilter, level_roughness
 from renderer.cubemap.faces import face_directions, texel_solid_angles
 from renderer.gl.framebuffer import CubeTarget
+
+if TYPE_CHECKING:  # an annotation only: bench/prefilter.py imports this file too
+    import pytest
 
 MIN_SIDE = 8  # levels checked: those of at least MIN_SIDE texels a side
 
 CHUNK_ELEMENTS = 1 << 23  # output x source pairs per product (32 MiB per float32 array)
 
 
-def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_exponent: float = 2.0,
+def prefilter_reference(faces: np.ndarray, roughness: float, size: int,
                         out_faces: tuple[int, ...] = tuple(range(6))) -> tuple[np.ndarray, np.ndarray]:
     """The GGX convolution P of `faces` ((6, n, n, C) float, `faces` layout) at the texel centres
-    of a size x size cube's `out_faces`, and dP/d(roughness), both (F, size, size, C) float64. alpha =
-    roughness ** alpha_exponent (2 per SPEC §3; another exponent is a deliberately wrong reference).
-    dP/dr = (sum dw L - P sum dw) / sum w with d ln w / d alpha = -4 alpha (n.h)^2 / d
-    = -4 alpha (1 - 1/d) / (alpha^2 - 1)."""
+    of a size x size cube's `out_faces`, and dP/d(roughness), both (F, size, size, C) float64."""
+    outputs = face_directions(size)[list(out_faces)].reshape(-1, 3)
+    value, slope = ggx_convolution(faces, roughness, outputs)
+    shape = (len(out_faces), size, size, faces.shape[-1])
+    return value.reshape(shape), slope.reshape(shape)
+
+
+def ggx_convolution(faces: np.ndarray, roughness: float, outputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """P of `faces` ((6, n, n, C) float) along unit `outputs` ((K, 3)), and dP/d(roughness), both
+    (K, C) float64, alpha = roughness^2 (SPEC §3). dP/dr = (sum dw L - P sum dw) / sum w with
+    d ln w / d alpha = -4 alpha (n.h)^2 / d = -4 alpha (1 - 1/d) / (alpha^2 - 1), dalpha/dr = 2 r."""
     n, channels = faces.shape[1], faces.shape[-1]
-    alpha = roughness ** alpha_exponent
-    dalpha = alpha_exponent * roughness ** (alpha_exponent - 1.0)
+    alpha = roughness * roughness
+    dalpha = 2.0 * roughness
     a2m1 = alpha * alpha - 1.0
     directions = face_directions(n).reshape(-1, 3)
     omega = np.broadcast_to(texel_solid_angles(n), (6, n, n)).reshape(-1, 1)
@@ -47,14 +59,13 @@ def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_ex
     # the weighted sum and the normalisation in one product
     sources = np.concatenate([directions, np.ones((len(directions), 1))], axis=1).astype(np.float32)
     weighted = np.concatenate([omega * faces.reshape(-1, channels), omega], axis=1).astype(np.float32)
-    outputs = face_directions(size)[list(out_faces)].reshape(-1, 3)
     sums = np.empty((len(outputs), channels + 1))
     dsums = np.empty_like(sums)
     step = max(1, CHUNK_ELEMENTS // len(sources))
     for start in range(0, len(outputs), step):
         block = outputs[start:start + step]
         # only l.m > cos(pi/2 + rho) can have n.l > 0 (m: the block's mean direction, rho: its radius)
-        mean = block.mean(axis=0) / np.linalg.norm(block.mean(axis=0))
+        mean = block.mean(axis=0) / max(float(np.linalg.norm(block.mean(axis=0))), 1e-12)
         rho = np.arccos(np.clip(np.min(block @ mean), -1.0, 1.0))
         near = sources[:, :3] @ mean > np.cos(min(np.pi, 0.5 * np.pi + rho)) - 1e-6
         rows = np.zeros((2 * len(block), 4), np.float32)
@@ -71,8 +82,7 @@ def prefilter_reference(faces: np.ndarray, roughness: float, size: int, alpha_ex
     dsums *= -4.0 * alpha * dalpha / a2m1
     value = sums[:, :-1] / sums[:, -1:]
     slope = (dsums[:, :-1] - value * dsums[:, -1:]) / sums[:, -1:]
-    shape = (len(out_faces), size, size, channels)
-    return value.reshape(shape), slope.reshape(shape)
+    return value, slope
 
 
 def blur_faces(faces: np.ndarray, sigma: float = 1.0) -> np.ndarray:
@@ -120,6 +130,17 @@ def synthetic_source(n: int) -> np.ndarray:
     return np.concatenate([rgb * coverage, coverage], axis=-1).astype(np.float32)
 
 
+def checker_source(n: int, squares: int = 8) -> np.ndarray:
+    """A (6, n, n, 4) float32 cube map of fine detail only: on every face a checker of squares x
+    squares texel-aligned squares of 0.1 and 1.1, coverage 1. Its convolution is nearly flat, so it
+    has no roughness to fit (level_scores' ratio is meaningless on it); a prefilter whose samples
+    all read level 0 aliases on it at every level."""
+    index = np.arange(n) * squares // n
+    checker = ((index[:, None] + index[None, :]) % 2).astype(np.float32)
+    rgb = np.broadcast_to((0.1 + checker)[None, :, :, None], (6, n, n, 3))
+    return np.concatenate([rgb, np.ones((6, n, n, 1), np.float32)], axis=-1)
+
+
 def prefiltered_levels(ctx: moderngl.Context, prefilter: Prefilter, faces: np.ndarray) -> list[np.ndarray]:
     """Every level of `prefilter`'s chain of `faces` ((6, n, n, 4), uploaded as an RGBA16F cube
     like a probe's capture), each (6, side, side, 4) float64."""
@@ -143,14 +164,13 @@ class LevelReference:
     slope: np.ndarray
 
 
-def chain_references(faces: np.ndarray, alpha_exponent: float = 2.0,
-                     out_faces: tuple[int, ...] = tuple(range(6))) -> list[LevelReference]:
+def chain_references(faces: np.ndarray, out_faces: tuple[int, ...] = tuple(range(6))) -> list[LevelReference]:
     """The reference of every rough level of at least MIN_SIDE texels a side of `faces`' chain."""
     n = faces.shape[1]
     levels = int(n).bit_length()
     return [LevelReference(m, level_roughness(m, levels), out_faces,
                            *prefilter_reference(faces.astype(np.float64), level_roughness(m, levels), n >> m,
-                                                alpha_exponent, out_faces))
+                                                out_faces))
             for m in range(1, levels) if n >> m >= MIN_SIDE]
 
 
@@ -162,3 +182,21 @@ def level_scores(chain: list[np.ndarray], references: list[LevelReference]) -> l
         scores.append((ref.level, psnr(blur_faces(result), blur_faces(ref.value)),
                        fitted_roughness(result, ref.value, ref.slope, ref.roughness) / ref.roughness))
     return scores
+
+
+# mistakes a prefilter can make, planted by planted_prefilter
+PREFILTER_MISTAKES = ("roughness read as alpha", "lod bias doubled", "source mips ignored")
+
+
+def planted_prefilter(ctx: moderngl.Context, monkeypatch: pytest.MonkeyPatch, mistake: str) -> Prefilter:
+    """A Prefilter with one of PREFILTER_MISTAKES (the caller releases it): roughness^2 passed
+    as each level's roughness (alpha = r^4, until `monkeypatch` undoes it), the original lod bias
+    + 1 doubled (a zero bias doubles to itself), or every sample read from the source's level 0."""
+    if mistake == "roughness read as alpha":
+        monkeypatch.setattr(prefilter_module, "level_roughness", lambda m, levels: level_roughness(m, levels) ** 2)
+        return Prefilter(ctx)
+    if mistake == "lod bias doubled":
+        return Prefilter(ctx, SAMPLE_COUNT, 2.0 * max(LOD_BIAS, 1.0))
+    if mistake == "source mips ignored":
+        return Prefilter(ctx, SAMPLE_COUNT, LOD_BIAS, source_levels=1)
+    raise ValueError(mistake)
