@@ -53,6 +53,10 @@ CASES = {
             "half": ("ND_multiply_color3FA", {"in1": Link("image"), "in2": 0.5}),
             "green": ("ND_extract_color3", {"in": Link("image"), "index": 1})}),
         ({"metallic": 0.5, "ior": 1.5}, {"diffuseColor": {"scale": (0.5, 0.5, 0.5, 1.0)}, "roughness": {"output": "g"}})),
+    "open_pbr_surface coated": (
+        Network(OPEN_PBR, {"base_color": (0.2, 0.4, 0.8), "coat_weight": 0.75, "coat_roughness": 0.2,
+                           "specular_roughness": 0.6}),
+        ({"diffuseColor": (0.2, 0.4, 0.8), "clearcoat": 0.75, "clearcoatRoughness": 0.2, "roughness": 0.6}, {})),
     "open_pbr_surface tiled, normal-mapped": (
         Network(OPEN_PBR, {"base_color": Link("tiled"), "geometry_normal": Link("bump"), "specular_roughness": 0.3}, {
             "uv": UV,
@@ -194,7 +198,7 @@ def test_materialx_matches_its_usd_preview_surface(engine, tmp_path, case, form)
     path = write_scene(tmp_path, "materialx", form, case)
     material, warnings = read_material(path)
     expected, _ = read_material(expected_path)
-    assert not warnings
+    assert [w for w in warnings if "approximated" not in w["detail"]] == []  # a coat is, as a clearcoat is
     assert material == expected
     result, reference = engine.render(path, LIT).image, engine.render(expected_path, LIT).image
     assert reference[..., :3].max() > 0.05, "the reference frame is dark"

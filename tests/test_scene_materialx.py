@@ -154,6 +154,7 @@ def test_coat_is_approximated_and_undrawn_inputs_named(tmp_path):
                                 "transmission": 0.5, "sheen": 0.0})
     material, warnings = material_of(scene_with(tmp_path, lambda stage, mesh: usd_network(stage, "/World/Looks/Look", coated)))
     assert material.diffuse == pytest.approx((1.0, 0.5, 0.5))  # base_color · mix(1, coat_color, coat)
+    assert (material.clearcoat, material.clearcoat_roughness) == pytest.approx((0.5, 0.1))  # coat_roughness's default
     details = {w["detail"] for w in warnings if w["prim"] == "/World/Looks/Look/Surface"}
     (detail,) = details
     assert detail.startswith("inputs:coat approximated")

@@ -340,18 +340,19 @@ SURFACES: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
     "standard_surface": (
         ("diffuseColor", ("base_color", "base")), ("metallic", ("metalness",)), ("roughness", ("specular_roughness",)),
         ("ior", ("specular_IOR",)), ("emissiveColor", ("emission_color", "emission")), ("opacity", ("opacity",)),
-        ("normal", ("normal",)),
+        ("clearcoat", ("coat",)), ("clearcoatRoughness", ("coat_roughness",)), ("normal", ("normal",)),
     ),
     # emission_luminance in nits taken as the renderer's radiance unit (MaterialX's own graph multiplies them)
     "open_pbr_surface": (
         ("diffuseColor", ("base_color", "base_weight")), ("metallic", ("base_metalness",)),
         ("roughness", ("specular_roughness",)), ("ior", ("specular_ior",)),
         ("emissiveColor", ("emission_color", "emission_luminance")), ("opacity", ("geometry_opacity",)),
-        ("normal", ("geometry_normal",)),
+        ("clearcoat", ("coat_weight",)), ("clearcoatRoughness", ("coat_roughness",)), ("normal", ("geometry_normal",)),
     ),
     "UsdPreviewSurface": tuple((name, (name,)) for name in PREVIEW_INPUTS) + (("normal", ("normal",)),),
 }
-# coat weight and colour: approximated as a tint of the base, base_color · mix(1, coat_color, coat)
+# coat weight and colour: the Material's clearcoat (a clear lobe, F0 0.04), coat_color tinting the
+# base under it, base_color · mix(1, coat_color, coat)
 COATS = {"standard_surface": ("coat", "coat_color"), "open_pbr_surface": ("coat_weight", "coat_color")}
 MAX_DEPTH = 64  # connections followed from a surface input (a cycle stops there)
 
@@ -495,9 +496,11 @@ class NetworkReader:
         notes = []
         if surface in COATS:
             terms["diffuseColor"], coated = self._coat(shader, surface, terms["diffuseColor"], time)
-            if coated:
-                notes.append(f"inputs:{COATS[surface][0]} approximated (coat_color tints the base; the coat's own "
-                             "highlight is not drawn)")
+            if not coated:
+                del terms["clearcoat"], terms["clearcoatRoughness"]  # no coat: the Material's own (none)
+            else:
+                notes.append(f"inputs:{COATS[surface][0]} approximated (a clear GGX lobe, F0 0.04, over the base; "
+                             "coat_color tints the base)")
         self._check_ignored(shader, definition, {name for _, inputs in SURFACES[surface] for name in inputs}
                             | set(COATS.get(surface, ())), time, notes)
         fields, textures, primvars = {}, {}, {}
