@@ -68,6 +68,9 @@ CHROMA_RATIO = 0.25
 FRAMED_APART = "its thumbnail frames the cubes; the stage's camera (which we draw through) sees them a few pixels across"
 NOT_COLOURED_HERE = {
     "test_assets/_common/teapot.usda": "the reference's colour is usdview's background photograph; the teapot is white",
+    "test_assets/TextureCoordinateTest/TextureCoordinateTestMaterialX.usda":
+        "the reference is the UsdPreviewSurface variant's, tinted by its textures' scale; this variant's .mtlx "
+        "feeds the black and white template to base_color as it is",
     **{folder: FRAMED_APART for folder in ("test_assets/foundation/stage_configuration/framesPerSecond/",
                                            "test_assets/foundation/stage_configuration/framesPerSecond_timeCodesPerSecond_mixed/",
                                            "test_assets/foundation/stage_configuration/timeCodesPerSecond/")},
