@@ -1,6 +1,6 @@
 """Hostile scenes over HTTP: a corpus made here (truncated and byte-mutated copies of the bundled
 scenes, .usda and .usdc alike, broken meshes, composition cycles, lying textures, a zip bomb,
-absurd transforms and time codes) is uploaded and rendered. Every answer is a 4xx naming the
+absurd transforms and time codes, broken MaterialX documents) is uploaded and rendered. Every answer is a 4xx naming the
 problem or a valid image: never a 500, never a hung worker; a worker the USD library crashes costs
 only its request."""
 
@@ -122,6 +122,23 @@ def xformed(op: str) -> str:
     return f'def Xform "Odd"\n{{\n    {op}\n    def Sphere "Ball"\n    {{\n    }}\n}}\n' + GOOD_MESH
 
 
+MTLX_BOUND = ('def "Looks" (references = @./looks.mtlx@</MaterialX/Materials>)\n{\n}\n'
+              + mesh(QUAD, "4", "0, 1, 2, 3", name="Good").replace("{\n", '(prepend apiSchemas = ["MaterialBindingAPI"])\n{\n'
+                                                                   '    rel material:binding = </Looks/M>\n', 1))
+MTLX_SURFACE = ('<standard_surface name="s" type="surfaceshader">{inputs}</standard_surface>'
+                '<surfacematerial name="M" type="material"><input name="surfaceshader" type="surfaceshader" '
+                'nodename="s" /></surfacematerial>')
+
+
+def mtlx(body: str) -> bytes:
+    return f'<?xml version="1.0"?>\n<materialx version="1.39" xmlns:xi="http://www.w3.org/2001/XInclude">{body}</materialx>\n'.encode()
+
+
+def mtlx_asset(document: bytes, **others: bytes) -> bytes:
+    """A zip of a layer whose quad is bound to the material M of looks.mtlx beside it."""
+    return usdz({"scene.usda": usda(MTLX_BOUND), "looks.mtlx": document, **others})
+
+
 def fuzzed_crate() -> bytes:
     """The input bench/fuzz_loader.py found: the crate file with two bytes swapped and a stretch of
     its value data replaced (kept as that stretch, xz-compressed). USD reads the values only when
@@ -214,6 +231,22 @@ def crafted_cases() -> list[Case]:
         Case("text that is not UTF-8", "latin1.usda", usda(
             'def Xform "Tagged" (doc = "caf\xe9")\n{\n    string note = "na\xefve"\n    token kind = "\xff\xfe"\n'
             '    asset custom:file = @./\xe9t\xe9.png@\n}\n', '    doc = "r\xe9sum\xe9"').decode().encode("latin-1")),
+        Case("MaterialX document that is not XML", "mtlx_garbage.zip", mtlx_asset(b"<materialx><<<" + bytes(300))),
+        Case("MaterialX document including itself", "mtlx_self.zip",
+             mtlx_asset(mtlx('<xi:include href="looks.mtlx" />' + MTLX_SURFACE.format(inputs="")))),
+        Case("MaterialX include outside the folder", "mtlx_escape.zip",
+             mtlx_asset(mtlx('<xi:include href="../../../etc/passwd" />' + MTLX_SURFACE.format(inputs="")))),
+        Case("MaterialX values of the wrong type and a node cycle", "mtlx_values.zip", mtlx_asset(mtlx(
+            '<nodegraph name="g"><multiply name="a" type="color3"><input name="in1" type="color3" nodename="b" />'
+            '</multiply><add name="b" type="color3"><input name="in1" type="color3" nodename="a" /></add>'
+            '<output name="out" type="color3" nodename="a" /></nodegraph>'
+            + MTLX_SURFACE.format(inputs='<input name="base" type="float" value="much" /><input name="base_color" '
+                                         'type="color3" nodegraph="g" output="out" /><input name="metalness" '
+                                         'type="float" value="1e999" /><input name="opacity" type="color3" value="1, 2" />')))),
+        Case("MaterialX image of a texture that is not an image", "mtlx_image.zip", mtlx_asset(mtlx(
+            '<image name="i" type="color3"><input name="file" type="filename" value="tex.png" /></image>'
+            + MTLX_SURFACE.format(inputs='<input name="base_color" type="color3" nodename="i" />')),
+            **{"tex.png": b"not a PNG\n" * 40})),
         Case("binary garbage", "garbage.usdc", bytes(random.Random(7).getrandbits(8) for _ in range(4096))),
         Case("crate magic, no body", "magic.usdc", b"PXR-USDC" + bytes(80)),
         Case("crate with corrupt values (fuzzer find)", "fuzzed.usdc", fuzzed_crate(), mentions="unpacking a value"),

@@ -170,7 +170,7 @@ def _translated_layer(document: str, asset_root: str | None, warnings: Warnings)
                                    "its materials are missing")
         return layer
     for uri in {element.getSourceUri() for element in doc.traverseTree() if element.getSourceUri()}:
-        confine(uri, asset_root, "layer")  # xi:include
+        confine(os.path.join(os.path.dirname(document), uri), asset_root, "layer")  # xi:include, as written
     doc.setDataLibrary(standard_library())  # node definitions looked up there, not copied in
     try:
         with Sdf.ChangeBlock():  # one change notice for the whole layer
