@@ -215,3 +215,15 @@ def test_an_unreadable_document_is_an_asset_warning_and_the_stage_still_opens(tm
     assert material.diffuse == (0.18, 0.18, 0.18)
     unreadable = [w for w in warnings if w["feature"] == "asset" and w["prim"] == "/"]
     assert unreadable and "looks.mtlx is unreadable" in unreadable[0]["detail"]
+
+
+def test_a_document_including_one_outside_the_scene_folder_is_refused(tmp_path):
+    mtlx_document(tmp_path / "outside.mtlx", {"Other": BLUE})
+    (tmp_path / "scene").mkdir()
+    (tmp_path / "scene" / "looks.mtlx").write_text(
+        '<?xml version="1.0"?>\n<materialx version="1.39" xmlns:xi="http://www.w3.org/2001/XInclude">\n'
+        '  <xi:include href="../outside.mtlx" />\n</materialx>\n')
+    path = scene_with(tmp_path / "scene", reference_document("looks.mtlx"))
+    with pytest.raises(InvalidScene, match="outside.mtlx is outside the scene folder"):
+        open_scene(path, asset_root=str(tmp_path / "scene"))
+    assert open_scene(path, asset_root=str(tmp_path)).info()["warnings"] == []  # inside a wider folder it reads
