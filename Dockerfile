@@ -54,13 +54,25 @@ RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
     /opt/uv/bin/uv sync --frozen --no-install-project --no-default-groups --no-build --inexact --extra dev \
       --python /usr/bin/python3
 
-# Python, the EGL/GL runtime (no compilers) and the venv with the installed wheel: the shaders, the
+# The KTX2 encoder's npm packages (package-lock.json's dependencies, not the test-only devDependencies):
+# renderer/ktx2.py runs them with Node.js for the `three` preset's KTX2 cube.
+FROM ${BASE_IMAGE} AS node-deps
+# hadolint ignore=DL3008
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends nodejs npm ca-certificates \
+ && rm -rf /var/lib/apt/lists/*
+WORKDIR /opt/node
+COPY package.json package-lock.json ./
+RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
+    NPM_CONFIG_CAFILE=/etc/ssl/certs/ca-certificates.crt npm ci --omit=dev --no-audit --no-fund
+
+# Python, Node.js (the KTX2 encoder), the EGL/GL runtime (no compilers) and the venv with the installed wheel: the shaders, the
 # viewer and the bundled scenes come from inside the package.
 FROM ${BASE_IMAGE} AS app
 # hadolint ignore=DL3008
 RUN apt-get update \
  && apt-get install -y --no-install-recommends \
-      python3 tini \
+      python3 tini nodejs \
       libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 \
  && rm -rf /var/lib/apt/lists/*
 # glvnd tries the NVIDIA EGL driver first where the NVIDIA container runtime mounts it, then Mesa.
@@ -75,8 +87,10 @@ ENV PATH=/opt/venv/bin:$PATH \
     EGL_PLATFORM=surfaceless \
     NVIDIA_VISIBLE_DEVICES=all \
     NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility \
-    PROBE_DATA_DIR=/data
+    PROBE_DATA_DIR=/data \
+    PROBE_NODE_MODULES=/opt/node_modules
 COPY --from=builder /opt/venv /opt/venv
+COPY --from=node-deps /opt/node/node_modules /opt/node_modules
 WORKDIR /app
 
 # `docker run --network NET -e API_URL=http://service:8000 probe-render:api-tests`

@@ -1,8 +1,10 @@
 """`--preset three` in three.js itself (the npm package pinned in package-lock.json, in Chromium through
 SwiftShader's WebGL2): looking along ±X, ±Y, ±Z and two off-axis directions of cubemap_markers, each of
 the bake's loaders (CubeTextureLoader, HDRCubeTextureLoader, EXRLoader, HDRLoader with
-EquirectangularReflectionMapping) shows the marker's colour where the USD scene puts it, and the
-LightProbe from lightprobe.json lights a white sphere with the raw SH9's irradiance."""
+EquirectangularReflectionMapping, KTX2Loader) shows the marker's colour where the USD scene puts it, and the
+LightProbe from lightprobe.json lights a white sphere with the raw SH9's irradiance. KTX2Loader gives a
+cube with the bake's whole mip chain: every texel of every level as the GPU decodes it against the raw
+EXR levels (PSNR per face, printed), and rough spheres reading their roughness's prefiltered level."""
 
 from __future__ import annotations
 
@@ -15,7 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from renderer.cubemap.faces import FACE_AXES, FACE_NAMES
+from renderer.cubemap.layouts import sample_cubemap
+from renderer.cubemap.presets import THREE_CUBE_MIRROR, three_faces
 from renderer.cubemap.sh import sh_irradiance
+from renderer.encode import read_image
 
 from .support import CHROMIUM, REPO_ROOT, WEBGL_CHROMIUM_FLAGS, marker_table, needs_chromium, open_stage
 
@@ -25,6 +31,13 @@ ORIGIN = "http://engines.test"
 EXPOSURE = -2.0  # PNG faces: markers of radiance 4 land below 1, so their colours survive the clamp
 LOOKS = ("px", "nx", "py", "ny", "pz", "nz", "edge_px_near_pz", "off_axis_pz")
 PROBE_INTENSITY = 64.0  # the markers scene is dark: the sphere's radiance E/pi is ~0.01 otherwise
+SIZE = 64  # face size: 7 mip levels, roughness m/6
+ROUGH_LOOKS = ("px", "py", "nz", "off_axis_pz")
+ROUGHNESSES = (1 / 3, 0.5, 2 / 3)  # levels 2, 3 and 4 of the chain
+# UASTC HDR 4x4 (transcoded by three to BC6H here), per face, peak = the level's largest radiance. Level 0
+# measured 68-92 dB; levels 1-5 24.9-59 dB, lowest at 4x4 and 8x8, where one 4x4 block holds the blur of
+# two or three saturated markers and one endpoint line cannot (the RGBA16F transcode measured the same).
+KTX2_MIN_PSNR_DB = {0: 60.0, "other": 22.0}
 
 needs_three = pytest.mark.skipif(not (THREE_ROOT / "build").is_dir(),
                                  reason="three.js is not installed (`make venv` runs npm ci)")
@@ -39,7 +52,7 @@ def three_bake(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("three-bake")
     scene = REPO_ROOT / "service" / "bundled_scenes" / "cubemap_markers.usda"
     subprocess.run([sys.executable, "-m", "renderer", "bake", str(scene), "--probe", "/World/MarkerProbe",
-                    "--size", "64", "--preset", "three", "--format", "png", "--exposure", str(EXPOSURE),
+                    "--size", str(SIZE), "--mips", "--preset", "three", "--format", "png", "--exposure", str(EXPOSURE),
                     "--quiet", "--out", str(out)], check=True, cwd=REPO_ROOT)
     return out
 
@@ -75,10 +88,11 @@ def three_views(three_bake, tmp_path_factory) -> dict:
             errors: list[str] = []
             page.on("pageerror", lambda error: errors.append(str(error)))
             page.goto(f"{ORIGIN}/index.html")
-            views = page.evaluate("""async ([directions, intensity]) => {
-                const { measure } = await import('/engines/three_presets.js');
-                return await measure(directions, intensity);
-            }""", [directions, PROBE_INTENSITY])
+            looks = [[list(markers[name]["direction"]), r] for name in ROUGH_LOOKS for r in ROUGHNESSES]
+            views = page.evaluate("""async ([directions, intensity, axes, looks]) => {
+                const { measure, measureKtx2 } = await import('/engines/three_presets.js');
+                return { ...await measure(directions, intensity), ...await measureKtx2(directions, axes, looks) };
+            }""", [directions, PROBE_INTENSITY, FACE_AXES.tolist(), looks])
         finally:
             context.close()
     assert not errors, errors
@@ -92,7 +106,7 @@ def expected_colour(markers: dict, name: str, ldr: bool) -> np.ndarray:
 
 @needs_chromium
 @needs_three
-@pytest.mark.parametrize("loader", ["png_faces", "hdr_faces", "exr_latlong", "hdr_latlong"])
+@pytest.mark.parametrize("loader", ["png_faces", "hdr_faces", "exr_latlong", "hdr_latlong", "ktx2_cube"])
 def test_three_shows_each_marker_where_the_usd_scene_puts_it(three_views, loader):
     assert three_views["revision"] == json.loads((THREE_ROOT / "package.json").read_text())["version"].split(".")[1]
     for name, seen in zip(LOOKS, three_views[loader]):
@@ -114,3 +128,55 @@ def test_three_light_probe_from_json_gives_the_raw_sh9_irradiance(three_views, t
     expected = PROBE_INTENSITY * sh_irradiance(sh9, normals) / np.pi  # white Lambert: L = albedo E / pi
     np.testing.assert_allclose(three_views["light_probe"], expected, rtol=0.02, atol=0.002 * expected.max())
     assert np.argmax(three_views["light_probe"][0]) == 0, "+X is lit by the red px marker"
+
+
+def raw_levels(bake: Path) -> list[np.ndarray]:
+    """The bake's raw EXR faces per mip level, RGB, (6, n, n, 3) each."""
+    count = len(json.loads((bake / "manifest.json").read_text())["mips"])
+    return [np.stack([read_image(bake / f"{face}{f'_mip{m}' if m else ''}.exr")[0][..., :3] for face in FACE_NAMES])
+            for m in range(count)]
+
+
+@needs_chromium
+@needs_three
+def test_ktx2_loader_gives_a_cube_with_the_whole_mip_chain(three_views, three_bake):
+    texture = three_views["texture"]
+    assert texture["isCubeTexture"] and texture["isCompressedCubeTexture"], texture
+    assert texture["size"] == SIZE and texture["levels"] == len(raw_levels(three_bake)) == 7, texture
+
+
+@needs_chromium
+@needs_three
+def test_ktx2_cube_texels_as_decoded_match_the_raw_levels(three_views, three_bake):
+    """The round trip raw EXR -> UASTC HDR KTX2 -> KTX2Loader -> GPU: each level's faces are three_faces of
+    the raw level (three's flipEnvMap mirror), within KTX2_MIN_PSNR_DB."""
+    for m, raw in enumerate(raw_levels(three_bake)):
+        expected = three_faces(raw)
+        n = expected.shape[1]
+        peak = float(expected.max())
+        for f, face in enumerate(FACE_NAMES):
+            seen = np.asarray(three_views["texels"][m][f], np.float64).reshape(n, n, 3)
+            mse = float(np.mean((seen - expected[f]) ** 2))
+            psnr = 10 * np.log10(peak**2 / max(mse, 1e-20))
+            print(f"KTX2 level {m} ({n}x{n}) face {face}: PSNR {psnr:.1f} dB (peak {peak:.3g})")
+            assert psnr >= KTX2_MIN_PSNR_DB.get(m, KTX2_MIN_PSNR_DB["other"]), f"level {m} face {face}: {psnr:.1f} dB"
+
+
+@needs_chromium
+@needs_three
+def test_rough_sphere_reads_the_prefiltered_level_of_its_roughness(three_views):
+    """The sphere's centre pixel (R = N = d) against each decoded level sampled along three's flipEnvMap
+    direction: nearest to the level roughness (levels - 1), and within the GPU's filtering of it."""
+    decoded = [np.asarray(level, np.float64).reshape(6, int(np.sqrt(len(level[0]) // 3)), -1, 3)
+               for level in three_views["texels"]]
+    markers = three_views["markers"]
+    seen = np.asarray(three_views["rough"], np.float64).reshape(len(ROUGH_LOOKS), len(ROUGHNESSES), 3)
+    for i, name in enumerate(ROUGH_LOOKS):
+        d = THREE_CUBE_MIRROR @ np.asarray(markers[name]["direction"], np.float64)
+        per_level = np.array([sample_cubemap(level, d[None])[0] for level in decoded])
+        for j, roughness in enumerate(ROUGHNESSES):
+            level = round(roughness * (len(decoded) - 1))  # an integer lod for each of ROUGHNESSES
+            distance = np.abs(per_level - seen[i, j]).max(axis=1)
+            assert np.argmin(distance) == level, f"marker {name}, roughness {roughness:.3f}: {distance}"
+            np.testing.assert_allclose(seen[i, j], per_level[level], rtol=0.03, atol=0.01 * decoded[level].max(),
+                                       err_msg=f"marker {name}, roughness {roughness:.3f} (level {level})")

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from .cubemap.sh import radiance_sh9
-from .encode import write_bake, write_preset
+from .encode import write_bake
+from .engine_files import write_preset
 from .gl.framebuffer import CubeTarget
 from .gl.timing import PhaseTimer
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
@@ -51,7 +52,7 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
     sh9 = radiance_sh9(levels[0])
     files = write_bake(out_dir, levels, options.layout, options.format, pixel_type, attributes,
                        exposure=options.exposure, tonemap=options.tonemap)
-    files += write_preset(out_dir, levels[0], options.preset, sh9, pixel_type, attributes,
+    files += write_preset(out_dir, levels, options.preset, sh9, pixel_type, attributes,
                           exposure=options.exposure, tonemap=options.tonemap)
     timer.add("encode", (time.perf_counter() - encode_start) * 1e3)
     timer.finish()

@@ -13,7 +13,6 @@ within noise of level 1 in time, level 6 took 0.3-0.5 for 0.97x the bytes.
 
 from __future__ import annotations
 
-import json
 import os
 import struct
 import tempfile
@@ -27,9 +26,8 @@ import OpenImageIO as oiio
 
 from .cubemap.faces import FACE_NAMES
 from .cubemap.layouts import check_faces, to_cross, to_cube, to_latlong
-from .cubemap.presets import PRESET_README, three_faces, three_light_probe, to_latlong_centred_x
 from .errors import BadOption
-from .options import BAKE_FORMATS, BAKE_TONEMAP, LAYOUTS, PRESETS, TONEMAPS
+from .options import BAKE_FORMATS, BAKE_TONEMAP, LAYOUTS, TONEMAPS
 
 PIXEL_TYPES = ("half", "float")
 EXR_COMPRESSIONS = ("none", "zip", "zips", "rle", "piz", "pxr24", "b44", "b44a", "dwaa", "dwab")
@@ -358,7 +356,7 @@ def _layout_levels(make_layout, faces_mips: list[np.ndarray]) -> tuple[np.ndarra
     return images[0], images[1:] if fits else []
 
 
-def _opaque(faces: np.ndarray) -> np.ndarray:
+def opaque(faces: np.ndarray) -> np.ndarray:
     """RGB with alpha 1: an LDR or engine file is a complete environment (coverage stays in the EXR faces)."""
     return np.concatenate([faces[..., :3], np.ones_like(faces[..., :1])], axis=-1)
 
@@ -400,7 +398,7 @@ def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pix
             emit(f"{face_name}{level_suffix(m)}.exr", write_exr, faces[f], attributes, pixel_type)
 
     if fmt == "png":
-        opaque_levels = [_opaque(level) for level in levels]
+        opaque_levels = [opaque(level) for level in levels]
         for m, faces in enumerate(opaque_levels):
             for f, face_name in enumerate(FACE_NAMES):
                 emit(f"{face_name}{level_suffix(m)}.png", write_png, faces[f], exposure, tonemap)
@@ -413,37 +411,6 @@ def write_bake(out_dir, faces_mips, layout: str = "faces", fmt: str = "exr", pix
         make_layout, envmap = single_file[layout]
         image, mips = _layout_levels(make_layout, levels)
         emit(f"{layout}.exr", write_exr, image, attributes, pixel_type, envmap=envmap, mips=mips)
-    return names
-
-
-def write_preset(out_dir, faces, preset: str, sh9, pixel_type: str = "half", attributes: dict | None = None,
-                 exposure: float = 0.0, tonemap: str = BAKE_TONEMAP) -> list[str]:
-    """Write what `preset`'s engine loads with no fix-up (cubemap/presets.py) from level 0 faces
-    (6, n, n, 4) and their SH9 (9, 3), plus README.txt; return the names (none for `raw`).
-    three: three_px.png ... (sRGB after exposure and tonemap), three_px.hdr ..., three_latlong.exr and
-    .hdr, lightprobe.json; blender: blender_latlong.exr and .hdr. Engine files are opaque (alpha 1)."""
-    if preset not in PRESETS:
-        raise BadOption(f"preset must be one of {', '.join(PRESETS)} (got {preset!r})")
-    if preset == "raw":
-        return []
-    faces = _opaque(check_faces(faces))
-    names: list[str] = []
-
-    def emit(name: str, write, *args, **kwargs) -> None:
-        write(os.path.join(out_dir, name), *args, **kwargs)
-        names.append(name)
-
-    if preset == "three":
-        cube = three_faces(faces)
-        for f, face_name in enumerate(FACE_NAMES):
-            emit(f"three_{face_name}.png", write_png, cube[f], exposure, tonemap)
-        for f, face_name in enumerate(FACE_NAMES):
-            emit(f"three_{face_name}.hdr", write_hdr, cube[f])
-        emit("lightprobe.json", write_text, json.dumps(three_light_probe(sh9), indent=2))
-    latlong = to_latlong_centred_x(faces)
-    emit(f"{preset}_latlong.exr", write_exr, latlong, attributes, pixel_type, envmap="latlong")
-    emit(f"{preset}_latlong.hdr", write_hdr, latlong)
-    emit("README.txt", write_text, PRESET_README[preset])
     return names
 
 

@@ -19,6 +19,7 @@ from .camera import camera_view, default_camera, frame_size
 from .capture.cube import CubeCapture, program_variants
 from .capture.prefilter import Prefilter
 from .culling.lod import MAX_SAGITTA_TEXELS
+from .engine_files import check_preset_tools
 from .errors import NotFound
 from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
@@ -355,6 +356,7 @@ class RenderEngine:
         would, sky-composite it (rgb + sky (1 - a), coverage kept in A) and write SPEC §4's files
         and manifest.json into `out_dir`. Returns the manifest."""
         options.validate()
+        check_preset_tools(options.preset)  # before the capture: a missing encoder is a one-line BadOption
         render = options.render
         timer = PhaseTimer(self.ctx, self.queries)
         with timer.phase("load", gl_pass=False):

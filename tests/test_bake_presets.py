@@ -6,6 +6,7 @@ encoding; lightprobe.json is the raw SH9 in three.js' order."""
 from __future__ import annotations
 
 import json
+import struct
 
 import numpy as np
 import pytest
@@ -13,8 +14,10 @@ import pytest
 from renderer.cubemap.faces import direction_to_face_texel, face_directions
 from renderer.cubemap.layouts import sample_cubemap
 from renderer.cubemap.sh import radiance_sh9, sh_irradiance
-from renderer.encode import read_image, to_srgb8, write_bake, write_preset
+from renderer.encode import read_image, to_srgb8, write_bake
+from renderer.engine_files import write_preset
 from renderer.errors import BadOption
+from renderer.ktx2 import missing_encoder, write_ktx2_cube
 
 N = 16
 EXPOSURE = -1.0
@@ -30,7 +33,7 @@ def faces() -> np.ndarray:
 
 def bake(folder, faces, preset: str) -> list[str]:
     names = write_bake(folder, [faces], "faces", "png", exposure=EXPOSURE)
-    return names + write_preset(folder, faces, preset, radiance_sh9(faces), exposure=EXPOSURE)
+    return names + write_preset(folder, [faces], preset, radiance_sh9(faces), exposure=EXPOSURE)
 
 
 def raw_faces(folder) -> np.ndarray:
@@ -109,9 +112,9 @@ def test_three_light_probe_is_the_raw_sh9_in_three_order(tmp_path, faces):
 
 
 def test_raw_writes_no_engine_files_and_bad_presets_are_refused(tmp_path, faces):
-    assert write_preset(tmp_path, faces, "raw", radiance_sh9(faces)) == []
+    assert write_preset(tmp_path, [faces], "raw", radiance_sh9(faces)) == []
     with pytest.raises(BadOption, match="preset must be one of raw, three, blender"):
-        write_preset(tmp_path, faces, "unity", radiance_sh9(faces))
+        write_preset(tmp_path, [faces], "maya", radiance_sh9(faces))
 
 
 def test_bake_pngs_are_srgb_radiance_without_a_tone_map(tmp_path, faces):
@@ -121,3 +124,40 @@ def test_bake_pngs_are_srgb_radiance_without_a_tone_map(tmp_path, faces):
     srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
     np.testing.assert_allclose(png, srgb, atol=0.5 / 255 + 1e-3)
     assert (tmp_path / "cross.png").is_file()
+
+
+KTX2_IDENTIFIER = b"\xabKTX 20\xbb\r\n\x1a\n"
+VK_FORMAT_ASTC_4X4_SFLOAT_BLOCK = 1000066000  # UASTC HDR 4x4 is stored as ASTC 4x4 HDR blocks
+needs_ktx2_encoder = pytest.mark.skipif(missing_encoder() is not None, reason=f"{missing_encoder()}")
+
+
+@needs_ktx2_encoder
+def test_ktx2_cube_holds_every_level_of_the_chain_as_astc_hdr_blocks(tmp_path, faces):
+    """The KTX 2.0 header and level index (KTX 2.0 spec, section 3): a cube (faceCount 6) of N x N with
+    the three given levels, each 6 faces of ceil(n/4)^2 16-byte blocks, no supercompression. Its texels
+    round trip through three.js' KTX2Loader in api_tests/test_engine_presets.py."""
+    chain = [faces, faces[:, ::2, ::2], faces[:, ::4, ::4]]
+    write_ktx2_cube(tmp_path / "cube.ktx2", chain)
+    data = (tmp_path / "cube.ktx2").read_bytes()
+    assert data[:12] == KTX2_IDENTIFIER
+    vk_format, _, width, height, depth, layers, face_count, level_count, scheme = struct.unpack_from("<9I", data, 12)
+    assert (vk_format, width, height, depth, layers, face_count, level_count, scheme) == (
+        VK_FORMAT_ASTC_4X4_SFLOAT_BLOCK, N, N, 0, 0, 6, 3, 0)
+    for m in range(3):
+        offset, length, uncompressed = struct.unpack_from("<3Q", data, 80 + 24 * m)
+        blocks = ((max(1, N >> m) + 3) // 4) ** 2
+        assert length == uncompressed == 6 * blocks * 16 and offset + length <= len(data), m
+
+
+@needs_ktx2_encoder
+def test_ktx2_cube_refuses_a_chain_that_does_not_halve(tmp_path, faces):
+    with pytest.raises(BadOption, match="KTX2 level 1 is 16 texels wide, not 8"):
+        write_ktx2_cube(tmp_path / "cube.ktx2", [faces, faces])
+
+
+def test_a_missing_ktx2_encoder_is_one_line_naming_it(tmp_path, faces, monkeypatch):
+    monkeypatch.setenv("PROBE_NODE_MODULES", str(tmp_path / "absent"))
+    with pytest.raises(BadOption, match=r"preset three needs the KTX2 encoder: npm package\(s\) ktx2-encoder, ktx-parse "
+                                        r"not in .*absent \(npm ci; or set PROBE_NODE_MODULES\)"):
+        bake(tmp_path, faces, "three")
+    assert not (tmp_path / "three_px.png").exists()

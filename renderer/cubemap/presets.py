@@ -46,6 +46,8 @@ PRESET_CONVENTIONS = {
         "sh9": "THREE.SphericalHarmonics3 order and basis = manifest sh9 (no change): lightprobe.json sh is "
                "SphericalHarmonics3.toArray, intensity LightProbe.intensity",
         "png": "sRGB-encoded radiance (texture.colorSpace = SRGBColorSpace)",
+        "ktx2": "three_cube.ktx2: KTX2 cube, UASTC HDR 4x4 (Basis Universal), the faces of three-cubetexture, "
+                "level m = the bake's mip m (perceptual roughness m/(M-1)), KTX2Loader gives a CompressedCubeTexture",
     },
     "blender": {
         "latlong": f"{LATLONG_CENTRED_X}: Blender Environment Texture, Z-up b = (x, -z, y) of the Y-up stage "
@@ -65,6 +67,13 @@ three_px.png ... three_nz.png  cube faces, sRGB-encoded radiance
     cube.colorSpace = THREE.SRGBColorSpace; scene.background = cube; scene.environment = cube;
 three_px.hdr ... three_nz.hdr  cube faces, linear radiance (Radiance RGBE)
     new HDRCubeTextureLoader().load([...the six names...], (cube) => { scene.environment = cube; });
+three_cube.ktx2  cube, linear radiance, UASTC HDR 4x4, the bake's whole mip chain (with --mips): level m
+    is GGX-prefiltered for perceptual roughness m / (levels - 1)
+    const ktx2 = new KTX2Loader().setTranscoderPath('three/examples/jsm/libs/basis/').detectSupport(renderer);
+    const cube = await ktx2.loadAsync('three_cube.ktx2');  // a CompressedCubeTexture
+    scene.background = cube;
+    (MeshStandardMaterial re-prefilters any environment with PMREMGenerator; a shader of your own reads
+    the chain as textureLod(envMap, vec3(-r.x, r.yz), roughness * (levels - 1)).)
 three_latlong.exr, three_latlong.hdr  lat-long, linear radiance
     new EXRLoader().load('three_latlong.exr', (t) => { t.mapping = THREE.EquirectangularReflectionMapping;
         scene.background = t; scene.environment = t; });
