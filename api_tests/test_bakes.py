@@ -134,6 +134,6 @@ def test_preset_exposure_and_tonemap(api):
     assert {"blender_latlong.exr", "blender_latlong.hdr", "README.txt", "px.png"} <= set(manifest["files"])
     readme = api.get(manifest["urls"]["files"]["README.txt"])
     assert readme.status_code == 200 and "Environment Texture" in readme.text
-    for body in ({"preset": "unity"}, {"tonemap": "filmic"}, {"exposure": "1"}):
+    for body in ({"preset": "maya"}, {"tonemap": "filmic"}, {"exposure": "1"}):
         refused = api.post("/v1/bakes", json={"scene": "cubemap_markers", "position": [0, 1, 0], "size": 8, **body})
         assert refused.status_code == 400, (body, refused.text)

@@ -8,8 +8,17 @@ import os
 
 from .cubemap.faces import FACE_NAMES
 from .cubemap.layouts import check_faces
-from .cubemap.presets import PRESET_README, three_faces, three_light_probe, to_latlong_centred_x
-from .encode import opaque, write_exr, write_hdr, write_png, write_text
+from .cubemap.presets import (
+    GLTF_MIN_MIP_SIZE,
+    LATLONG_DIRECTIONS,
+    PRESET_README,
+    gltf_irradiance_coefficients,
+    preset_latlong,
+    rgbd_encode,
+    three_faces,
+    three_light_probe,
+)
+from .encode import atomic_target, opaque, png_from_pixels, write_exr, write_hdr, write_png, write_text
 from .errors import BadOption
 from .ktx2 import check_encoder, write_ktx2_cube
 from .options import BAKE_TONEMAP, PRESETS
@@ -29,7 +38,8 @@ def write_preset(out_dir, levels, preset: str, sh9, pixel_type: str = "half", at
     level 0 alone without --mips) and their SH9 (9, 3), plus README.txt; return the names (none for
     `raw`). Engine files are opaque (alpha 1).
     three: three_px.png ... (sRGB after exposure and tonemap), three_px.hdr ..., three_cube.ktx2 (every
-    level), three_latlong.exr and .hdr, lightprobe.json; blender: blender_latlong.exr and .hdr."""
+    level), three_latlong.exr and .hdr, lightprobe.json; blender, godot, unity, unreal: PRESET_latlong.exr
+    and .hdr; gltf: gltf_ibl.gltf and gltf_specular_M_FACE.png (RGBD, levels down to GLTF_MIN_MIP_SIZE)."""
     if preset not in PRESETS:
         raise BadOption(f"preset must be one of {', '.join(PRESETS)} (got {preset!r})")
     if preset == "raw":
@@ -51,8 +61,41 @@ def write_preset(out_dir, levels, preset: str, sh9, pixel_type: str = "half", at
             emit(f"three_{face_name}.hdr", write_hdr, cube[f])
         emit("three_cube.ktx2", write_ktx2_cube, [three_faces(level) for level in chain], "preset three")
         emit("lightprobe.json", write_text, json.dumps(three_light_probe(sh9), indent=2))
-    latlong = to_latlong_centred_x(faces)
-    emit(f"{preset}_latlong.exr", write_exr, latlong, attributes, pixel_type, envmap="latlong")
-    emit(f"{preset}_latlong.hdr", write_hdr, latlong)
+    if preset == "gltf":
+        images = []
+        for m, level in enumerate(chain):
+            if m and level.shape[1] < GLTF_MIN_MIP_SIZE:
+                break
+            images.append([f"gltf_specular_{m}_{face_name}.png" for face_name in FACE_NAMES])
+            for f, name in enumerate(images[-1]):
+                emit(name, write_bytes, png_from_pixels(rgbd_encode(level[f])))
+        emit("gltf_ibl.gltf", write_text, json.dumps(gltf_ibl(images, faces.shape[1], sh9), indent=2))
+    if preset in LATLONG_DIRECTIONS:
+        latlong = preset_latlong(faces, preset)
+        emit(f"{preset}_latlong.exr", write_exr, latlong, attributes, pixel_type, envmap="latlong")
+        emit(f"{preset}_latlong.hdr", write_hdr, latlong)
     emit("README.txt", write_text, PRESET_README[preset])
     return names
+
+
+def gltf_ibl(images: list[list[str]], size: int, sh9) -> dict:
+    """A glTF 2.0 asset with one EXT_lights_image_based light (identity rotation, intensity 1) used by
+    scene 0; images[m][f] is the file of mip m, face f."""
+    return {
+        "asset": {"version": "2.0", "generator": "probe-render"},
+        "extensionsUsed": ["EXT_lights_image_based"],
+        "images": [{"uri": name, "mimeType": "image/png"} for level in images for name in level],
+        "extensions": {"EXT_lights_image_based": {"lights": [{
+            "name": "probe", "rotation": [0.0, 0.0, 0.0, 1.0], "intensity": 1.0,
+            "irradianceCoefficients": gltf_irradiance_coefficients(sh9), "specularImageSize": size,
+            "specularImages": [[6 * m + f for f in range(6)] for m in range(len(images))]}]}},
+        "scenes": [{"nodes": [], "extensions": {"EXT_lights_image_based": {"light": 0}}}],
+        "scene": 0,
+    }
+
+
+def write_bytes(path, data: bytes) -> None:
+    """A file of `data`, written atomically."""
+    with atomic_target(path) as temporary:
+        with open(temporary, "xb") as f:
+            f.write(data)

@@ -11,7 +11,7 @@ import struct
 import numpy as np
 import pytest
 
-from renderer.cubemap.faces import direction_to_face_texel, face_directions
+from renderer.cubemap.faces import FACE_NAMES, direction_to_face_texel, face_directions
 from renderer.cubemap.layouts import sample_cubemap
 from renderer.cubemap.sh import radiance_sh9, sh_irradiance
 from renderer.encode import read_image, to_srgb8, write_bake
@@ -111,9 +111,119 @@ def test_three_light_probe_is_the_raw_sh9_in_three_order(tmp_path, faces):
     np.testing.assert_allclose(three, sh_irradiance(sh9, n), rtol=1e-4)
 
 
+def bilinear_latlong(image: np.ndarray, u, v_top) -> np.ndarray:
+    """GL's bilinear filter of a lat-long file at (u, v_top), v_top = 0 on the top row: u wraps, rows clamp."""
+    h, w = image.shape[:2]
+    x, y = np.asarray(u) * w - 0.5, np.clip(np.asarray(v_top) * h - 0.5, 0, h - 1)
+    x0, y0 = np.floor(x).astype(int), np.minimum(np.floor(y).astype(int), h - 2)
+    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    at = lambda yy, xx: image[yy, xx % w]  # noqa: E731
+    top = at(y0, x0) * (1 - fx) + at(y0, x0 + 1) * fx
+    bottom = at(y0 + 1, x0) * (1 - fx) + at(y0 + 1, x0 + 1) * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def godot_lookup(image, d):
+    """Godot 4 sky.glsl: panorama_coords = (atan(n.x, -n.z), acos(n.y)), x wrapped to [0, 2pi), / (2pi, pi);
+    Godot's axes are the stage's."""
+    u = np.mod(np.arctan2(d[..., 0], -d[..., 2]), 2 * np.pi) / (2 * np.pi)
+    return bilinear_latlong(image, u, np.arccos(np.clip(d[..., 1], -1, 1)) / np.pi)
+
+
+def unity_lookup(image, d):
+    """Unity Skybox-Panoramic.shader ToRadialCoords: (0.5, 1) - (atan2(z, x) / 2pi, acos(y) / pi), v = 0 on
+    the bottom row, of the Unity direction (x, y, -z) (USD importer: the forward axis inverted)."""
+    w = d * np.array([1.0, 1.0, -1.0])
+    u = 0.5 - np.arctan2(w[..., 2], w[..., 0]) / (2 * np.pi)
+    v = 1.0 - np.arccos(np.clip(w[..., 1], -1, 1)) / np.pi
+    return bilinear_latlong(image, np.mod(u, 1.0), 1.0 - v)
+
+
+def unreal_lookup(image, d):
+    """Unreal TextureCompressorModule DirectionToLongLat: ((1 + atan2(X, -Z) / pi) / 2, acos(Y) / pi) of
+    the cube direction, which TransformSideToWorldSpace gives as (w_x, w_z, w_y) of the UE direction w;
+    w = (x, z, y) of the stage direction (UsdToUnreal::ConvertVector, Y-up stage)."""
+    w = d[..., [0, 2, 1]]
+    cube = w[..., [0, 2, 1]]
+    u = (1 + np.arctan2(cube[..., 0], -cube[..., 2]) / np.pi) / 2
+    return bilinear_latlong(image, np.mod(u, 1.0), np.arccos(np.clip(cube[..., 1], -1, 1)) / np.pi)
+
+
+def random_directions(count: int) -> np.ndarray:
+    d = np.random.default_rng(7).normal(size=(count, 3))
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("preset, lookup", [("godot", godot_lookup), ("unity", unity_lookup), ("unreal", unreal_lookup)])
+def test_engine_latlong_lookup_gives_the_raw_radiance(tmp_path, faces, preset, lookup):
+    """Each engine's documented lookup (written out above from its shader or importer source) of
+    PRESET_latlong.exr along 2000 stage directions gives the raw cube's radiance (two bilinear
+    resamplings of a smooth field that varies 7:1: 2 %, measured up to 1.2 % near the poles); .hdr
+    within RGBE's 1 % more. A wrong axis or mirror is off by tens of per cent."""
+    names = bake(tmp_path, faces, preset)
+    assert {f"{preset}_latlong.exr", f"{preset}_latlong.hdr", "README.txt"} <= set(names)
+    d = random_directions(2000)
+    expected = sample_cubemap(raw_faces(tmp_path), d)[..., :3]
+    exr, attributes = read_image(tmp_path / f"{preset}_latlong.exr")
+    assert exr.shape == (2 * N, 4 * N, 4) and attributes["envmap"] == "latlong"
+    np.testing.assert_allclose(lookup(exr, d)[..., :3], expected, rtol=0.02)
+    hdr_error = np.abs(lookup(read_image(tmp_path / f"{preset}_latlong.hdr")[0], d)[..., :3] - expected)
+    assert np.all(hdr_error <= 0.02 * expected + 0.01 * expected.max(axis=-1, keepdims=True)), hdr_error.max()
+
+
+@pytest.mark.parametrize("preset, centre, quarter", [
+    ("godot", (0, 0, 1), (1, 0, 0)),  # sky.glsl: +Z at u = 1/2, +X at u = 1/4
+    ("unity", (1, 0, 0), (0, 0, -1)),  # ToRadialCoords: Unity +X at u = 1/2, Unity +Z (stage -Z) at u = 1/4
+    ("unreal", (0, 0, -1), (-1, 0, 0)),  # DirectionToLongLat: UE -Y (stage -Z) at u = 1/2, UE -X at u = 1/4
+])
+def test_engine_latlong_landmarks(tmp_path, preset, centre, quarter):
+    """A cube whose faces are six distinct colours: the file's centre and quarter columns on the horizon
+    hold the faces each engine's documentation puts there."""
+    colours = np.array([[1, 0, 0], [0, 1, 1], [0, 1, 0], [1, 0, 1], [0, 0, 1], [1, 1, 0]], np.float32)
+    cube = np.concatenate([np.broadcast_to(colours[:, None, None], (6, N, N, 3)), np.ones((6, N, N, 1), np.float32)], -1)
+    bake(tmp_path, cube, preset)
+    exr = read_image(tmp_path / f"{preset}_latlong.exr")[0][..., :3]
+    face_of = {tuple(v): FACE_NAMES.index(name) for v, name in zip(np.vstack([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]], FACE_NAMES)}
+    for column, axis in ((2 * N, centre), (N, quarter)):
+        np.testing.assert_array_equal(exr[N, column], colours[face_of[tuple(float(a) for a in axis)]], err_msg=f"{preset} {axis}")
+
+
+def rgbd_decode(pixels) -> np.ndarray:
+    """Babylon.js fromRGBD: rgb = toLinearSpace(rgb) = rgb^2.2, then rgb / a."""
+    p = np.asarray(pixels, np.float64)
+    return p[..., :3] ** 2.2 / p[..., 3:]
+
+
+def test_gltf_lights_image_based_holds_the_mip_chain_and_the_irradiance_sh(tmp_path, faces):
+    """EXT_lights_image_based: specularImages[m] are mip m's faces px ... nz as the raw bake's, RGBD
+    within 8-bit precision (2 %), down to 16 x 16; irradianceCoefficients evaluated with the real SH
+    basis give the raw SH9's irradiance."""
+    big = faces.repeat(2, axis=1).repeat(2, axis=2)  # 32 x 32, then 16 x 16 and 8 x 8
+    chain = [big, faces, faces[:, ::2, ::2]]
+    names = write_preset(tmp_path, chain, "gltf", radiance_sh9(big))
+    asset = json.loads((tmp_path / "gltf_ibl.gltf").read_text())
+    assert asset["asset"]["version"] == "2.0" and asset["extensionsUsed"] == ["EXT_lights_image_based"]
+    assert asset["scenes"][asset["scene"]]["extensions"]["EXT_lights_image_based"] == {"light": 0}
+    light = asset["extensions"]["EXT_lights_image_based"]["lights"][0]
+    assert light["rotation"] == [0, 0, 0, 1] and light["intensity"] == 1 and light["specularImageSize"] == 2 * N
+    assert len(light["specularImages"]) == 2, "the chain stops at 16 x 16"
+    for m, level in enumerate(light["specularImages"]):
+        for f, index in enumerate(level):
+            uri = asset["images"][index]["uri"]
+            assert uri in names and uri == f"gltf_specular_{m}_{FACE_NAMES[f]}.png"
+            decoded = rgbd_decode(read_image(tmp_path / uri)[0])
+            np.testing.assert_allclose(decoded, chain[m][f, ..., :3], rtol=0.02, atol=0.002)
+    c = np.asarray(light["irradianceCoefficients"])
+    n = random_directions(50)
+    x, y, z = n[:, :1], n[:, 1:2], n[:, 2:]
+    basis = [0.282095 + 0 * x, 0.488603 * y, 0.488603 * z, 0.488603 * x, 1.092548 * x * y, 1.092548 * y * z,
+             0.315392 * (3 * z * z - 1), 1.092548 * x * z, 0.546274 * (x * x - y * y)]
+    np.testing.assert_allclose(sum(b * c[k] for k, b in enumerate(basis)), sh_irradiance(radiance_sh9(big), n), rtol=1e-5)
+
+
 def test_raw_writes_no_engine_files_and_bad_presets_are_refused(tmp_path, faces):
     assert write_preset(tmp_path, [faces], "raw", radiance_sh9(faces)) == []
-    with pytest.raises(BadOption, match="preset must be one of raw, three, blender"):
+    with pytest.raises(BadOption, match="preset must be one of raw, three, blender, godot, unity, unreal, gltf "):
         write_preset(tmp_path, [faces], "maya", radiance_sh9(faces))
 
 

@@ -19,6 +19,32 @@ v = atan2(b_z, hypot(b_x, b_y)) / pi + 1/2 of a Blender direction b. Blender's U
 Y-up stage to Z-up by +90 degrees about X: b = (x, -z, y). Substituted, pixel (x, y) looks along the
 same d as three.js', so both presets share LATLONG_CENTRED_X.
 
+Godot 4 (PanoramaSkyMaterial; servers/rendering/renderer_rd/shaders/environment/sky.glsl): a sky
+direction g (Godot: Y-up, right-handed, the stage's own axes) reads u = atan2(g_x, -g_z) / 2 pi wrapped to
+[0, 1), v = acos(g_y) / pi, v = 0 at the file's top row: pixel (x, y) looks along
+    theta = 2 pi (x + 1/2)/W, phi = pi (y + 1/2)/H, d = (sin phi sin theta, cos phi, -sin phi cos theta)
+(-Z at the left edge, +X at 1/4 W, +Z at the centre).
+
+Unity (Skybox/Panoramic, Latitude Longitude Layout: ToRadialCoords of Skybox-Panoramic.shader): a Unity
+direction w (Y-up, left-handed) reads u = 1/2 - atan2(w_z, w_x) / 2 pi, v = 1 - acos(w_y) / pi, v = 0 at
+the bottom row. Unity's USD importer inverts the forward axis (usd-unity-sdk, BasisTransformation):
+w = (x, y, -z) of a stage direction. Pixel (x, y) looks along
+    lon = 2 pi (1/2 - (x + 1/2)/W), lat = pi (y + 1/2)/H, w = (sin lat cos lon, cos lat, sin lat sin lon)
+(+X at the centre, stage -Z (Unity +Z) at 1/4 W).
+
+Unreal (a long-lat .hdr/.exr imported as a TextureCube; TextureCompressorModule.cpp's
+TransformSideToWorldSpace and DirectionToLongLat): a UE direction w (Z-up, left-handed) reads
+u = (1 + atan2(w_x, -w_y) / pi) / 2, v = acos(w_z) / pi, v = 0 at the top row. Unreal's USD importer
+maps a Y-up stage by w = (x, z, y) (UsdToUnreal::ConvertVector). Pixel (x, y) looks along
+    lon = pi (2 (x + 1/2)/W - 1), lat = pi (y + 1/2)/H, w = (sin lat sin lon, -sin lat cos lon, cos lat)
+(UE -Y = stage -Z at the centre, UE +X = stage +X at 3/4 W).
+
+glTF EXT_lights_image_based: glTF is Y-up and right-handed like the stage (rotation [0, 0, 0, 1]).
+specularImages[m] are GL faces px nx py ny pz nz of mip m (the raw faces, first row = t = 0 as glTF's
+texture space uploads it), as RGBD PNGs: Babylon.js' toRGBD, D = clamp(floor(max(255 / max(r, g, b), 1))
+/ 255, 0, 1), rgb = (L D)^(1/2.2), a = D, and fromRGBD L = rgb^2.2 / a. irradianceCoefficients are the
+SH of the irradiance, A_l c_k in sh.py's order and basis (l00, l1-1, l10, l11, l2-2, ..., l22).
+
 SH9: three.js' SphericalHarmonics3 stores coefficients 0..8 as the Vector3 of
 1, y, z, x, xy, yz, 3z^2 - 1, xz, x^2 - y^2 in world coordinates (LightProbe irradiance
 sum_k A_l c_k Y_k(n), unflipped), which is sh.py's order and basis: no change of basis.
@@ -31,11 +57,15 @@ import numpy as np
 from ..errors import BadOption
 from .faces import face_directions
 from .layouts import check_faces, nearest_texels, sample_cubemap
+from .sh import COSINE_LOBE, SH_BAND
 
 THREE_CUBE_MIRROR = np.diag([-1.0, 1.0, 1.0])  # three.js flipEnvMap: the texture is read along M d
 # Blender world direction of a Y-up stage direction d: b = BLENDER_FROM_STAGE d (+90 degrees about X)
 BLENDER_FROM_STAGE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 LATLONG_CENTRED_X = "equirect-centre-x"  # convention name of the three.js / Blender lat-long
+RGBD_MAX_RANGE = 255.0  # Babylon.js rgbdMaxRange: the largest radiance an RGBD texel holds
+RGBD_GAMMA = 2.2  # Babylon.js LinearEncodePowerApprox: RGBD's rgb is (L D)^(1/2.2)
+GLTF_MIN_MIP_SIZE = 16  # EXT_lights_image_based: the chain ends at about 16 x 16, the runtime makes the rest
 
 # The conventions each preset's files follow, as the manifest names them.
 PRESET_CONVENTIONS = {
@@ -48,6 +78,25 @@ PRESET_CONVENTIONS = {
         "png": "sRGB-encoded radiance (texture.colorSpace = SRGBColorSpace)",
         "ktx2": "three_cube.ktx2: KTX2 cube, UASTC HDR 4x4 (Basis Universal), the faces of three-cubetexture, "
                 "level m = the bake's mip m (perceptual roughness m/(M-1)), KTX2Loader gives a CompressedCubeTexture",
+    },
+    "godot": {
+        "latlong": "godot-panorama: u = atan2(x, -z)/2pi in [0, 1), v = acos(y)/pi (top row v = 0), stage axes "
+                   "(Y-up, right-handed)",
+    },
+    "unity": {
+        "latlong": "unity-panoramic: u = 1/2 - atan2(w_z, w_x)/2pi, v = 1 - acos(w_y)/pi (bottom row v = 0), "
+                   "w = (x, y, -z) (Unity's USD importer)",
+        "up_axis": "Y-up, left-handed: Unity +Z is the stage's -Z",
+    },
+    "unreal": {
+        "latlong": "unreal-longlat-cube: u = (1 + atan2(w_x, -w_y)/pi)/2, v = acos(w_z)/pi (top row v = 0), "
+                   "w = (x, z, y) (Unreal's USD importer)",
+        "up_axis": "Z-up, left-handed: UE (X, Y, Z) = stage (X, Z, Y)",
+    },
+    "gltf": {
+        "cube": "EXT_lights_image_based specularImages: GL faces px nx py ny pz nz per mip, first row t = 0, "
+                "RGBD PNG (Babylon.js toRGBD: gamma 2.2, D = floor(255/max)/255)",
+        "sh9": "irradianceCoefficients: A_l c_k (irradiance), manifest sh9 order and basis, glTF axes = stage",
     },
     "blender": {
         "latlong": f"{LATLONG_CENTRED_X}: Blender Environment Texture, Z-up b = (x, -z, y) of the Y-up stage "
@@ -82,6 +131,39 @@ lightprobe.json  SH9 irradiance
     const probe = await (await fetch('lightprobe.json')).json();
     scene.add(new THREE.LightProbe(new THREE.SphericalHarmonics3().fromArray(probe.sh), probe.intensity));
 """,
+    "godot": """Godot 4: files of this bake and how to use them (no fix-up needed)
+
+godot_latlong.exr, godot_latlong.hdr  panorama (equirectangular), linear radiance, Godot's axes (Y-up,
+    right-handed: the stage's own)
+    Import the file (Import dock: Texture2D, HDR as is), then WorldEnvironment > Environment >
+    Background: Sky, Sky > Sky Material: New PanoramaSkyMaterial > Panorama: godot_latlong.exr.
+    Ambient light and reflections: Sky. Leave Sky Rotation at 0.
+""",
+    "unity": """Unity: files of this bake and how to use them (no fix-up needed)
+
+unity_latlong.exr, unity_latlong.hdr  latitude-longitude panorama, linear radiance, Unity's left-handed
+    Y-up axes: Unity +Z is the stage's -Z, as Unity's USD importer (com.unity.formats.usd) maps it
+    Texture import settings: Texture Shape 2D, sRGB off, Wrap Mode Clamp, Generate Mip Maps on.
+    Material: Shader Skybox/Panoramic, Mapping Latitude Longitude Layout, Image Type 360 Degrees,
+    Rotation 0, Exposure 1; Lighting > Environment > Skybox Material: that material.
+""",
+    "unreal": """Unreal Engine: files of this bake and how to use them (no fix-up needed)
+
+unreal_latlong.exr, unreal_latlong.hdr  long-lat panorama, linear radiance, Unreal's Z-up left-handed
+    axes: UE (X, Y, Z) = stage (X, Z, Y), as Unreal's USD importer maps a Y-up stage
+    Import unreal_latlong.hdr (or .exr): Unreal makes a TextureCube from a long-lat image.
+    Sky Light: Source Type SLS Specified Cubemap, Cubemap: that texture, Source Cubemap Angle 0.
+""",
+    "gltf": """glTF 2.0: files of this bake and how to use them (no fix-up needed)
+
+gltf_ibl.gltf  a glTF asset whose scene 0 uses EXT_lights_image_based light 0: irradianceCoefficients
+    (the irradiance's SH, 9 x 3), specularImageSize and specularImages (per mip, faces px nx py ny pz nz)
+gltf_specular_M_FACE.png  the GGX-prefiltered cube, mip M, RGBD-packed HDR (alpha = D, radiance =
+    rgb^2.2 / D), levels down to 16 x 16 (the runtime makes the rest)
+    Load gltf_ibl.gltf with a runtime that implements EXT_lights_image_based (Babylon.js'
+    glTF loader), or merge its `extensions`, `extensionsUsed`, `images` and the scene's extension into
+    your own asset. glTF's axes are the stage's (Y-up, right-handed): rotation [0, 0, 0, 1].
+""",
     "blender": """Blender: files of this bake and how to use them (no fix-up needed)
 
 blender_latlong.exr, blender_latlong.hdr  lat-long, linear radiance, Blender's Z-up world
@@ -115,11 +197,69 @@ def latlong_centred_x_directions(height: int, width: int) -> np.ndarray:
     return np.stack([np.cos(p) * np.cos(t), np.sin(p), np.cos(p) * np.sin(t)], axis=-1)
 
 
-def to_latlong_centred_x(faces) -> np.ndarray:
-    """The three.js / Blender lat-long of a cubemap, (2N, 4N, C) float32, bilinear across edges."""
+def _pixel_angles(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x + 1/2)/W and (y + 1/2)/H at every pixel, (H, W) each."""
+    return np.meshgrid((np.arange(width) + 0.5) / width, (np.arange(height) + 0.5) / height, indexing="xy")
+
+
+def godot_latlong_directions(height: int, width: int) -> np.ndarray:
+    """Stage directions (H, W, 3) of Godot's panorama pixel centres (module docstring)."""
+    u, v = _pixel_angles(height, width)
+    theta, phi = 2.0 * np.pi * u, np.pi * v
+    return np.stack([np.sin(phi) * np.sin(theta), np.cos(phi), -np.sin(phi) * np.cos(theta)], axis=-1)
+
+
+def unity_latlong_directions(height: int, width: int) -> np.ndarray:
+    """Stage directions (H, W, 3) of Unity's panoramic pixel centres: w = (x, y, -z) undone."""
+    u, v = _pixel_angles(height, width)
+    lon, lat = 2.0 * np.pi * (0.5 - u), np.pi * v
+    w = np.stack([np.sin(lat) * np.cos(lon), np.cos(lat), np.sin(lat) * np.sin(lon)], axis=-1)
+    return w * np.array([1.0, 1.0, -1.0])
+
+
+def unreal_latlong_directions(height: int, width: int) -> np.ndarray:
+    """Stage directions (H, W, 3) of Unreal's long-lat pixel centres: w = (x, z, y) undone."""
+    u, v = _pixel_angles(height, width)
+    lon, lat = np.pi * (2.0 * u - 1.0), np.pi * v
+    w = np.stack([np.sin(lat) * np.sin(lon), -np.sin(lat) * np.cos(lon), np.cos(lat)], axis=-1)
+    return w[..., [0, 2, 1]]
+
+
+# Each lat-long preset's pixel-centre directions, in stage coordinates.
+LATLONG_DIRECTIONS = {"three": latlong_centred_x_directions, "blender": latlong_centred_x_directions,
+                      "godot": godot_latlong_directions, "unity": unity_latlong_directions,
+                      "unreal": unreal_latlong_directions}
+
+
+def preset_latlong(faces, preset: str) -> np.ndarray:
+    """`preset`'s lat-long of a cubemap, (2N, 4N, C) float32, bilinear across edges."""
     a = check_faces(faces)
     n = a.shape[1]
-    return sample_cubemap(a, latlong_centred_x_directions(2 * n, 4 * n))
+    return sample_cubemap(a, LATLONG_DIRECTIONS[preset](2 * n, 4 * n))
+
+
+def rgbd_encode(linear) -> np.ndarray:
+    """Babylon.js' toRGBD of linear RGB (..., 3): (..., 4) uint8, rgb = (L D)^(1/2.2), a = D (module
+    docstring); radiance above RGBD_MAX_RANGE clamps."""
+    rgb = np.maximum(np.asarray(linear, np.float64)[..., :3], 0.0)
+    peak = np.maximum(rgb.max(axis=-1, keepdims=True), 1e-7)
+    d = np.clip(np.floor(np.maximum(RGBD_MAX_RANGE / peak, 1.0)) / 255.0, 0.0, 1.0)
+    encoded = np.concatenate([np.clip(rgb * d, 0.0, 1.0) ** (1.0 / RGBD_GAMMA), d], axis=-1)
+    return np.round(encoded * 255.0).astype(np.uint8)
+
+
+def rgbd_decode(pixels) -> np.ndarray:
+    """Babylon.js' fromRGBD of 8-bit RGBD (..., 4): linear RGB (..., 3) float64."""
+    p = np.asarray(pixels, np.float64) / 255.0
+    return p[..., :3] ** RGBD_GAMMA / np.maximum(p[..., 3:], 1.0 / 255.0)
+
+
+def gltf_irradiance_coefficients(sh9) -> list[list[float]]:
+    """EXT_lights_image_based irradianceCoefficients (9 x 3): the irradiance's SH, A_l c_k."""
+    c = np.asarray(sh9, np.float64)
+    if c.shape != (9, 3):
+        raise BadOption(f"SH9 coefficients must be 9 x 3 (got shape {c.shape})")
+    return (c * COSINE_LOBE[SH_BAND][:, None]).tolist()
 
 
 def three_light_probe(sh9) -> dict:
