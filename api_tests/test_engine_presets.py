@@ -35,8 +35,8 @@ SIZE = 64  # face size: 7 mip levels, roughness m/6
 ROUGH_LOOKS = ("px", "py", "nz", "off_axis_pz")
 ROUGHNESSES = (1 / 3, 0.5, 2 / 3)  # levels 2, 3 and 4 of the chain
 # UASTC HDR 4x4 (transcoded by three to BC6H here), per face, peak = the level's largest radiance. Level 0
-# measured 68-92 dB; levels 1-5 24.9-59 dB, lowest at 4x4 and 8x8, where one 4x4 block holds the blur of
-# two or three saturated markers and one endpoint line cannot (the RGBA16F transcode measured the same).
+# measured 68.4-92.1 dB; levels 1-5 25.0-53.2 dB, lowest at 8x8 and 4x4, where one 4x4 block holds the blur
+# of two or three saturated markers and one endpoint line cannot (the RGBA16F transcode: 64.4 and 24.9 dB).
 KTX2_MIN_PSNR_DB = {0: 60.0, "other": 22.0}
 
 needs_three = pytest.mark.skipif(not (THREE_ROOT / "build").is_dir(),

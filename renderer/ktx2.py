@@ -26,7 +26,10 @@ from .errors import BadOption
 
 SCRIPT = Path(__file__).with_name("ktx2_cube.mjs")
 NODE_PACKAGES = ("ktx2-encoder", "ktx-parse")
-ENCODE_TIMEOUT_S = 120.0
+# Encoding time: measured 10.6 s, 18.7 s, 39.5 s for the whole chains of 128, 256, 512 faces (about 19 us
+# per texel on this 2-core machine, busy); the encoder is stopped after 5 times that (and 60 s).
+ENCODE_TIMEOUT_S_PER_TEXEL = 1e-4
+ENCODE_TIMEOUT_S_MIN = 60.0
 
 
 def node_modules() -> Path:
@@ -65,8 +68,10 @@ def write_ktx2_cube(path, levels, purpose: str = "a KTX2 cube") -> None:
                 face_files.append(os.path.join(work, f"{m}_{name}.exr"))
                 rgb = np.concatenate([level[f, ..., :3], np.ones_like(level[f, ..., :1])], axis=-1)
                 write_exr(face_files[-1], rgb, None, "float", compression="none")
+        texels = sum(level.shape[0] * level.shape[1] * level.shape[2] for level in chain)
+        timeout = ENCODE_TIMEOUT_S_MIN + ENCODE_TIMEOUT_S_PER_TEXEL * texels
         done = subprocess.run(["node", str(SCRIPT), str(node_modules()), temporary, *face_files],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=ENCODE_TIMEOUT_S)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=timeout)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["no message"])[-1]
             raise RuntimeError(f"the KTX2 encoder failed ({done.returncode}): {last}")

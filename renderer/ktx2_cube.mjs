@@ -23,7 +23,7 @@ let base = null;
 for (let start = 0; start < faceFiles.length; start += 6) {
   const faces = faceFiles.slice(start, start + 6).map((file) => new Uint8Array(readFileSync(file)));
   const encoded = read(await encodeToKTX2(faces, {
-    isHDR: true, imageType: 'exr', hdrQualityLevel: 4, generateMipmap: false, needSupercompression: false,
+    isHDR: true, imageType: 'exr', generateMipmap: false, needSupercompression: false,
   }));
   if (encoded.faceCount !== 6 || encoded.levels.length !== 1) {
     throw new Error(`level ${start / 6}: the encoder wrote ${encoded.faceCount} faces, ${encoded.levels.length} levels`);
