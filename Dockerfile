@@ -66,8 +66,8 @@ COPY package.json package-lock.json ./
 RUN --mount=type=secret,id=ca,target=/etc/ssl/certs/ca-certificates.crt \
     NPM_CONFIG_CAFILE=/etc/ssl/certs/ca-certificates.crt npm ci --omit=dev --no-audit --no-fund
 
-# Python, Node.js (the KTX2 encoder), the EGL/GL runtime (no compilers) and the venv with the installed wheel: the shaders, the
-# viewer and the bundled scenes come from inside the package.
+# Python, Node.js (the KTX2 encoder), the EGL/GL runtime (no compilers) and the venv with the installed
+# wheel: the shaders, the viewer and the bundled scenes come from inside the package.
 FROM ${BASE_IMAGE} AS app
 # hadolint ignore=DL3008
 RUN apt-get update \
@@ -88,7 +88,7 @@ ENV PATH=/opt/venv/bin:$PATH \
     NVIDIA_VISIBLE_DEVICES=all \
     NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility \
     PROBE_DATA_DIR=/data \
-    PROBE_NODE_MODULES=/opt/node_modules
+    KTX2_NODE_MODULES=/opt/node_modules
 COPY --from=builder /opt/venv /opt/venv
 COPY --from=node-deps /opt/node/node_modules /opt/node_modules
 WORKDIR /app

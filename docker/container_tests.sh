@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Container tests: build the image, run it, and check it from outside —
-#   api_tests pass against it (server_control tests deselected), it runs as a non-root user,
+#   api_tests pass against it (server_control tests deselected), it runs as a non-root user, it bakes
+#   the `three` preset's KTX2 cube (Node.js and the encoder are in the image),
 #   /readyz reports a GL renderer, moderngl opens an EGL 4.3 context as that user, and
 #   `docker stop` lets an in-flight render finish with 200 before the container exits.
 # Prints the image size and build time. Always removes the containers, volumes and images it made;
@@ -169,6 +170,15 @@ assert renderer, f"/readyz names no GL renderer: {ready}"
 print(f"[container] /readyz: GL_RENDERER {renderer!r}")
 EOF
 "$DOCKER" exec "$container" python -c "import moderngl; ctx = moderngl.create_context(standalone=True, backend='egl', require=430); print('[container] moderngl as', __import__('os').getuid(), 'on', ctx.info['GL_RENDERER'])"
+# The image bakes the `three` preset's KTX2 cube: Node.js and the encoder's npm packages are in it.
+"$PYTHON" - "$API_URL" <<'EOF'
+import json, sys, urllib.request
+body = json.dumps({"scene": "cubemap_markers", "position": [0, 1, 0], "size": 16, "mips": True, "preset": "three"})
+request = urllib.request.Request(sys.argv[1] + "/v1/bakes", body.encode(), {"Content-Type": "application/json"})
+manifest = json.load(urllib.request.urlopen(request, timeout=120))
+assert "three_cube.ktx2" in manifest["files"], manifest["files"]
+print(f"[container] a three bake with mips writes three_cube.ktx2 ({len(manifest['mips'])} levels)")
+EOF
 
 # A failure here is reported at the end, after the stop check has run too.
 api_tests_status=0

@@ -6,7 +6,8 @@ Why these: three.js r187's KTX2Loader returns a flat 2D DataTexture for an uncom
 loads cubes only in Basis formats (ETC1S, UASTC, UASTC HDR) or GPU block formats; UASTC HDR is the
 one that keeps HDR radiance. KTX-Software's Python bindings (PyPI `pyktx`, an sdist) need an
 installed libktx, which Debian 12 does not package. The node packages are pinned in
-package-lock.json; PROBE_NODE_MODULES names their folder (default: the checkout's node_modules).
+package-lock.json; KTX2_NODE_MODULES names their folder (default: the checkout's node_modules). It is
+not a PROBE_ variable: those are the service's settings, which refuse names they do not know.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ ENCODE_TIMEOUT_S_MIN = 60.0
 
 
 def node_modules() -> Path:
-    return Path(os.environ.get("PROBE_NODE_MODULES", Path(__file__).resolve().parents[1] / "node_modules"))
+    return Path(os.environ.get("KTX2_NODE_MODULES", Path(__file__).resolve().parents[1] / "node_modules"))
 
 
 def missing_encoder() -> str | None:
@@ -42,7 +43,7 @@ def missing_encoder() -> str | None:
         return "Node.js (`node`) is not on PATH"
     absent = [name for name in NODE_PACKAGES if not (node_modules() / name / "package.json").is_file()]
     if absent:
-        return f"npm package(s) {', '.join(absent)} not in {node_modules()} (npm ci; or set PROBE_NODE_MODULES)"
+        return f"npm package(s) {', '.join(absent)} not in {node_modules()} (npm ci; or set KTX2_NODE_MODULES)"
     return None
 
 

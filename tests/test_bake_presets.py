@@ -266,8 +266,8 @@ def test_ktx2_cube_refuses_a_chain_that_does_not_halve(tmp_path, faces):
 
 
 def test_a_missing_ktx2_encoder_is_one_line_naming_it(tmp_path, faces, monkeypatch):
-    monkeypatch.setenv("PROBE_NODE_MODULES", str(tmp_path / "absent"))
+    monkeypatch.setenv("KTX2_NODE_MODULES", str(tmp_path / "absent"))
     with pytest.raises(BadOption, match=r"preset three needs the KTX2 encoder: npm package\(s\) ktx2-encoder, ktx-parse "
-                                        r"not in .*absent \(npm ci; or set PROBE_NODE_MODULES\)"):
+                                        r"not in .*absent \(npm ci; or set KTX2_NODE_MODULES\)"):
         bake(tmp_path, faces, "three")
     assert not (tmp_path / "three_px.png").exists()
