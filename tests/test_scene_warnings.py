@@ -38,7 +38,7 @@ def test_each_skipped_feature_is_one_warning_in_info():
     assert details["subdivision"] == "catmullClark drawn as its cage"
     # opacityThreshold 0: its default; clearcoat is drawn, approximated
     assert details["shader-input"] == f"inputs:displacement ignored; {CLEARCOAT_NOTE}"
-    assert "ND_standard_surface_surfaceshader" in details["shader"]
+    assert "ND_gltf_pbr_surfaceshader" in details["shader"]  # a MaterialX surface the mapping does not cover
 
 
 def test_warnings_are_kept_once_per_prim_and_feature():
