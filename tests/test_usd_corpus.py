@@ -28,7 +28,6 @@ UNREADABLE_BY_USD = {
 # entries known to author what the renderer skips or approximates: warning features their info must list
 KNOWN_WARNINGS = {
     "full_assets/SubdivisionSurfaces/Creases_SpinningPyramids.usda": {"subdivision"},  # creases drawn smooth
-    "full_assets/Teapot/DrawModes.usd": {"draw-mode"},
     "test_assets/AlphaBlendModeTest/AlphaBlendModeTest.usd": {"asset"},  # its normal maps' files are not in the corpus
 }
 

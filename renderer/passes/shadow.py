@@ -13,7 +13,9 @@ from ..culling.lod import MAX_SAGITTA_TEXELS, pick_level
 from ..gl.constants import CaptureTarget
 from ..gl.uniforms import gl_matrix, set_uniform
 from ..scene.types import Light
+from ..shading.draws import CaptureDraw
 from ..shading.environment import DummyTextures
+from ..shading.instances import InstanceRows, StreamBuffer, depth_key, grouped, instanced_commands
 from ..shading.programs import DepthPrograms
 
 SHADOW_MAP_SIZE = 2048
@@ -30,6 +32,8 @@ class DistantShadowPass:
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
         self.programs = DepthPrograms(ctx)
+        self.instances = InstanceRows(ctx)
+        self.commands = StreamBuffer(ctx)
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""
@@ -57,12 +61,17 @@ class DistantShadowPass:
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         view_proj = gl_matrix(view_projection)
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
-        for (item, geometry), scale in zip(draws, scales):
-            level, _ = pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)
-            program = self.programs.bind(CaptureTarget.FRAME, item, geometry.has_colors, textures, self.dummy)
+        levels = [CaptureDraw(item, pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0], [])
+                  for (item, geometry), scale in zip(draws, scales)]
+        levels, groups = grouped(levels, lambda d: depth_key(d, textures), lambda d: False)  # one call per group
+        self.instances.upload([d.item for d in levels])
+        commands = self.commands.write(instanced_commands(groups, [levels[g.first].geometry.triangle_count for g in groups]).tobytes())
+        for index, group in enumerate(groups):
+            draw = levels[group.first]
+            program = self.programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures, self.dummy)
             set_uniform(program, "u_viewProj", view_proj)
-            level.vao(self.ctx, program).render(moderngl.TRIANGLES)
+            draw.geometry.vao(self.ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
 
     def release(self) -> None:
-        for obj in (self.fbo, self.depth, self.programs):
+        for obj in (self.fbo, self.depth, self.programs, self.instances, self.commands):
             obj.release()

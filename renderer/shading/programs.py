@@ -141,10 +141,10 @@ class DepthPrograms:
 
     def bind(self, target: CaptureTarget, item: DrawItem, has_vertex_colors: bool, textures,
              dummy: DummyTextures) -> moderngl.Program:
-        """The item's depth program for `target`, with its model matrix and, for a cutout, its material."""
+        """The item's depth program for `target`, with, for a cutout, its material (its matrices
+        are its instance row)."""
         variant = self.variant(item.material, textures)
         program = self.get(target, variant)
-        set_uniform(program, "u_model", item.gl_world)
         if variant is not None:
             bind_material(program, item.material, textures, dummy)
             bind_vertex_input(program, item, has_vertex_colors)
@@ -192,7 +192,7 @@ class ForwardPass:
     def bind(self, item: DrawItem, has_vertex_colors: bool, textures, dummy: DummyTextures,
              probes: list[ProbeBinding], target: CaptureTarget | None = None, vertex_shading: bool = False,
              shadow_inset: float = 0.0) -> moderngl.Program:
-        """The item's program, with its model matrix, material and probes set; `shadow_inset`: world
+        """The item's program, with its material and probes set; `shadow_inset`: world
         units its geometry may lie inside what cast the shadows (scene_lights.glsl)."""
         program = self.program(material_variant(item.material, textures), target, len(probes), vertex_shading)
         bind_item(program, item, has_vertex_colors, textures, dummy, probes)
@@ -250,9 +250,7 @@ def bind_environment(program: moderngl.Program, env: Environment, packed: Packed
 
 def bind_item(program: moderngl.Program, item: DrawItem, has_vertex_colors: bool, textures,
               dummy: DummyTextures, probes: list[ProbeBinding]) -> None:
-    """Model matrix, material and the probes that may shade this item."""
-    set_uniform(program, "u_model", item.gl_world)
-    set_uniform(program, "u_normalMatrix", item.gl_normal_matrix)
+    """Material and the probes that may shade this item (its matrices are its instance row)."""
     bind_material(program, item.material, textures, dummy)
     bind_vertex_input(program, item, has_vertex_colors)
     set_uniform(program, "u_reflectionAmount", -1.0 if item.reflection_amount is None else float(item.reflection_amount))
