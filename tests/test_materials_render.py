@@ -308,24 +308,28 @@ def test_a_normal_map_tilts_the_lambert_term(engine, tmp_path, axis, green_down)
 
 
 
-def lit_strip(engine, tmp_path, name: str, inputs: dict, texture: tuple[str, float] | None = None,
+def lit_strip(engine, tmp_path, name: str, inputs: dict, texture: tuple[str, float | tuple[float, float, float]] | None = None,
               dome: bool = True, sun: bool = False) -> np.ndarray:
     """A grey strip (roughness 0.5, ior 1.5: diffuse and specular) lit by a white DomeLight (indirect
     light only: the sky's SH and its reflection) and/or a DistantLight along the view, with
-    `inputs` and (input, texel) read from a constant texture; its faces' centre pixels."""
+    `inputs` and (input, texel) read from a constant texture (a float texel through its `r`
+    output, a colour through `rgb`); its faces' centre pixels."""
     stage = new_stage(tmp_path / f"{name}.usda")
     mesh = strip(stage, "/World/Strip")
     UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex).Set(
         [Gf.Vec2f(i / 3.0, row) for row in (0, 1) for i in range(4)])
-    material = preview_material(stage, "/World/Grey", diffuseColor=(0.5, 0.5, 0.5), **inputs)
+    material = preview_material(stage, "/World/Grey", **({"diffuseColor": (0.5, 0.5, 0.5)} | inputs))
     if texture is not None:
-        constant_texture(tmp_path / f"{name}.exr", (texture[1],) * 3)
+        input_name, texel = texture
+        colour = isinstance(texel, tuple)
+        constant_texture(tmp_path / f"{name}.exr", texel if colour else (texel,) * 3)
         node = UsdShade.Shader.Define(stage, "/World/Grey/Map")
         node.CreateIdAttr("UsdUVTexture")
         node.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"./{name}.exr")
         surface = UsdShade.Shader(stage.GetPrimAtPath("/World/Grey/Surface"))
-        surface.CreateInput(texture[0], Sdf.ValueTypeNames.Float).ConnectToSource(
-            node.CreateOutput("r", Sdf.ValueTypeNames.Float))
+        value_type = Sdf.ValueTypeNames.Color3f if colour else Sdf.ValueTypeNames.Float
+        surface.CreateInput(input_name, value_type).ConnectToSource(
+            node.CreateOutput("rgb" if colour else "r", Sdf.ValueTypeNames.Float3 if colour else Sdf.ValueTypeNames.Float))
     bind(mesh, material)
     if dome:
         dome_light(stage, "/World/Sky", (1.0, 1.0, 1.0))
@@ -349,6 +353,20 @@ def test_occlusion_scales_the_indirect_light_only(engine, tmp_path, occluded, te
     assert np.allclose(part / full, ratio, rtol=0.01), part / full
     direct = lit_strip(engine, tmp_path, "open_sun", {"occlusion": 1.0}, dome=False, sun=True)
     assert np.array_equal(lit_strip(engine, tmp_path, "occluded_sun", occluded, texture, dome=False, sun=True), direct)
+
+
+def test_a_specular_color_texture_is_the_specular_workflows_f0(engine, tmp_path):
+    """A black-diffuse strip in the specular workflow under a white DomeLight reflects only its
+    specularColor: read from a constant texture it gives the same pixels as the same constant
+    (within 1 %: half-float texels and frames), and far more than the default specularColor 0."""
+    specular = (0.6, 0.3, 0.1)
+    workflow = {"diffuseColor": (0.0, 0.0, 0.0), "useSpecularWorkflow": True}
+    constant = lit_strip(engine, tmp_path, "constant", workflow | {"specularColor": specular})
+    textured = lit_strip(engine, tmp_path, "textured", workflow, ("specularColor", specular))
+    unset = lit_strip(engine, tmp_path, "unset", workflow)
+    assert constant.min() > 0.02
+    assert np.allclose(textured, constant, rtol=0.01), (textured, constant)
+    assert unset.max() < 0.1 * constant.max(), (unset, constant)
 
 
 def coated_sphere(engine, tmp_path, clearcoat: float, source: str = "constant") -> np.ndarray:

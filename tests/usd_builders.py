@@ -17,11 +17,15 @@ def new_stage(path: Path, start: float = 0.0, end: float = 0.0) -> Usd.Stage:
 
 
 def preview_material(stage: Usd.Stage, path: str, **inputs) -> UsdShade.Material:
-    """A UsdPreviewSurface material; inputs by UsdPreviewSurface name (diffuseColor=(r, g, b), ...)."""
+    """A UsdPreviewSurface material; inputs by UsdPreviewSurface name (diffuseColor=(r, g, b),
+    roughness=0.5, useSpecularWorkflow=True: a bool is an int input)."""
     material = UsdShade.Material.Define(stage, path)
     shader = UsdShade.Shader.Define(stage, f"{path}/Surface")
     shader.CreateIdAttr("UsdPreviewSurface")
     for name, value in inputs.items():
+        if isinstance(value, bool):
+            shader.CreateInput(name, Sdf.ValueTypeNames.Int).Set(int(value))
+            continue
         kind = Sdf.ValueTypeNames.Color3f if isinstance(value, tuple) else Sdf.ValueTypeNames.Float
         shader.CreateInput(name, kind).Set(Gf.Vec3f(*value) if isinstance(value, tuple) else float(value))
     material.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")

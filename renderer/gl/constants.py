@@ -17,7 +17,7 @@ SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
 INSTANCE_BINDING = 0  # shader storage binding of the mesh passes' instance rows (shading/instances.py)
 # units MATERIAL + k, in order; GLSL SLOT_*
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal", "occlusion", "clearcoat",
-                 "clearcoatRoughness")
+                 "clearcoatRoughness", "specularColor")
 
 
 class CaptureTarget(IntEnum):

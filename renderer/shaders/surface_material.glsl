@@ -37,7 +37,7 @@ uniform int u_vertexInput;          // the slot (SLOT_*) the per-vertex primvar 
 // variant per set of bound slots, renderer/shading/programs.py ForwardPass), so an unbound slot
 // costs no texture fetch even where both sides of a branch run under a mask.
 // SLOT_DIFFUSE_COLOR, SLOT_EMISSIVE_COLOR, SLOT_METALLIC, SLOT_ROUGHNESS, SLOT_OPACITY, SLOT_NORMAL,
-// SLOT_OCCLUSION, SLOT_CLEARCOAT, SLOT_CLEARCOAT_ROUGHNESS (TEXTURE_SLOTS)
+// SLOT_OCCLUSION, SLOT_CLEARCOAT, SLOT_CLEARCOAT_ROUGHNESS, SLOT_SPECULAR_COLOR (TEXTURE_SLOTS)
 uniform sampler2D u_texDiffuse;
 uniform sampler2D u_texEmissive;
 uniform sampler2D u_texMetallic;
@@ -47,6 +47,7 @@ uniform sampler2D u_texNormal;
 uniform sampler2D u_texOcclusion;
 uniform sampler2D u_texClearcoat;
 uniform sampler2D u_texClearcoatRoughness;
+uniform sampler2D u_texSpecularColor;
 uniform vec4 u_texScale[TEXTURE_SLOT_COUNT];
 uniform vec4 u_texBias[TEXTURE_SLOT_COUNT];
 uniform int u_texChannel[TEXTURE_SLOT_COUNT];        // CHANNEL_RGB, CHANNEL_R … CHANNEL_A
@@ -128,7 +129,8 @@ SurfaceMaterial evaluateMaterial(vec2 uv, vec3 vertexColor) {
         : constantOr(SLOT_CLEARCOAT_ROUGHNESS, vec3(u_clearcoatRoughness), vertexColor).r);
 #endif
     if (u_useSpecularWorkflow) {
-        m.F0 = u_specularColor;
+        m.F0 = hasTexture(SLOT_SPECULAR_COLOR) ? sampleSlot(u_texSpecularColor, SLOT_SPECULAR_COLOR, uv).rgb
+                                               : constantOr(SLOT_SPECULAR_COLOR, u_specularColor, vertexColor);
         m.albedo = m.diffuse;
     } else {
         // F0 from ior for dielectrics: ((ior - 1) / (ior + 1))^2 (0.04 at 1.5); metals reflect their colour.

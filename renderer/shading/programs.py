@@ -39,7 +39,7 @@ from .targets import GS_TARGETS, capture_extensions
 MAX_PROGRAMS = 128  # forward program variants kept per engine (ForwardPrograms.trim)
 CLEARCOAT_VARIANT = 1 << len(TEXTURE_SLOTS)  # material_variant's bit above the texture slots
 SAMPLER_NAMES = ("u_texDiffuse", "u_texEmissive", "u_texMetallic", "u_texRoughness", "u_texOpacity", "u_texNormal",
-                 "u_texOcclusion", "u_texClearcoat", "u_texClearcoatRoughness")  # TEXTURE_SLOTS
+                 "u_texOcclusion", "u_texClearcoat", "u_texClearcoatRoughness", "u_texSpecularColor")  # TEXTURE_SLOTS
 
 
 class ForwardPrograms:
