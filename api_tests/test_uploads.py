@@ -35,6 +35,7 @@ def Xform "World"
     def DistantLight "Sun"
     {{
         float inputs:intensity = 2
+        bool inputs:normalize = 1
     }}
     def Xform "Part" (prepend references = @{part}@)
     {{
@@ -159,7 +160,11 @@ def test_a_zipped_asset_renders_the_pixels_of_the_same_asset_opened_from_disk(ap
     assert result.returncode == 0, result.stderr
     served, local = decode(frame.content, ".png").pixels, decode(out.read_bytes(), ".png").pixels
     assert np.array_equal(served[..., :3], local[..., :3])  # the CLI writes RGB, the service RGBA
-    assert served.std() > 0  # the textured quad is drawn, not an empty frame
+    # the lit checker is drawn (display values 0-1): red (sRGB 230, 40, 20 texels) and, bilinear
+    # between its red and black texels, in stripes (the texture's own, not its mean colour)
+    red = served[..., 0]
+    assert red.mean() > 3 * served[..., 1].mean(), served.mean(axis=(0, 1))
+    assert np.percentile(red, 95) - np.percentile(red, 5) > 0.25, np.percentile(red, [5, 95])
     assert api.delete(f"/v1/scenes/{scene_id}").status_code == 204
 
 
