@@ -26,6 +26,7 @@ from renderer.encode import read_image
 from .support import CHROMIUM, REPO_ROOT, WEBGL_CHROMIUM_FLAGS, marker_table, needs_chromium, open_stage
 
 THREE_ROOT = REPO_ROOT / "node_modules" / "three"
+FILAMENT_ROOT = REPO_ROOT / "node_modules" / "filament"
 ENGINE_PAGES = Path(__file__).parent / "engines"
 ORIGIN = "http://engines.test"
 EXPOSURE = -2.0  # PNG faces: markers of radiance 4 land below 1, so their colours survive the clamp
@@ -57,17 +58,18 @@ def three_bake(tmp_path_factory) -> Path:
     return out
 
 
-def serve(route, bake: Path) -> None:
-    """The page, three's module files and the bake's files, from disk: no network."""
+def serve(route, bake: Path, page: str = PAGE) -> None:
+    """The page, three's and Filament's files and the bake's files, from disk: no network."""
     path = route.request.url.removeprefix(ORIGIN).split("?")[0]
-    roots = {"/three/": THREE_ROOT, "/bake/": bake, "/engines/": ENGINE_PAGES}
+    roots = {"/three/": THREE_ROOT, "/filament/": FILAMENT_ROOT, "/bake/": bake, "/engines/": ENGINE_PAGES}
     if path == "/index.html":
-        return route.fulfill(body=PAGE, content_type="text/html")
+        return route.fulfill(body=page, content_type="text/html")
     for prefix, root in roots.items():
         if path.startswith(prefix):
             file = (root / path.removeprefix(prefix)).resolve()
             if file.is_file() and file.is_relative_to(root.resolve()):
-                kind = "text/javascript" if file.suffix == ".js" else mimetypes.guess_type(file.name)[0]
+                kinds = {".js": "text/javascript", ".wasm": "application/wasm"}
+                kind = kinds.get(file.suffix) or mimetypes.guess_type(file.name)[0]
                 return route.fulfill(body=file.read_bytes(), content_type=kind or "application/octet-stream")
     return route.fulfill(status=404, body="not found")
 
@@ -180,3 +182,46 @@ def test_rough_sphere_reads_the_prefiltered_level_of_its_roughness(three_views):
             assert np.argmin(distance) == level, f"marker {name}, roughness {roughness:.3f}: {distance}"
             np.testing.assert_allclose(seen[i, j], per_level[level], rtol=0.03, atol=0.01 * decoded[level].max(),
                                        err_msg=f"marker {name}, roughness {roughness:.3f} (level {level})")
+
+
+needs_filament = pytest.mark.skipif(not (FILAMENT_ROOT / "filament.wasm").is_file(),
+                                    reason="Filament's web runtime is not installed (`make venv` runs npm ci)")
+FILAMENT_PAGE = '<!doctype html><html><head><script src="/filament/filament.js"></script></head><body></body></html>'
+FILAMENT_SIZE = 64  # cmgen's chain of 64 x 64 faces: 64, 32, 16
+
+
+@needs_chromium
+@needs_filament
+def test_filament_web_runtime_loads_the_ibl_and_the_skybox(tmp_path_factory):
+    """createIblFromKtx1 of filament_ibl.ktx gives a reflections cube of cmgen's levels (N down to 16) and
+    `shfloats` equal to sh.txt (parsed as cmgen writes it); createSkyFromKtx1 gives an N x N cube of one
+    level. Not checked in Filament: which texel each direction shows (see README)."""
+    from playwright.sync_api import sync_playwright
+
+    out = tmp_path_factory.mktemp("filament-bake")
+    scene = REPO_ROOT / "service" / "bundled_scenes" / "cubemap_markers.usda"
+    subprocess.run([sys.executable, "-m", "renderer", "bake", str(scene), "--probe", "/World/MarkerProbe",
+                    "--size", str(FILAMENT_SIZE), "--preset", "filament", "--quiet", "--out", str(out)],
+                   check=True, cwd=REPO_ROOT)
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")), executable_path=str(CHROMIUM), headless=True,
+            args=WEBGL_CHROMIUM_FLAGS)
+        try:
+            context.route(f"{ORIGIN}/**", lambda route: serve(route, out, FILAMENT_PAGE))
+            page = context.new_page()
+            errors: list[str] = []
+            page.on("pageerror", lambda error: errors.append(str(error)))
+            page.goto(f"{ORIGIN}/index.html")
+            seen = page.evaluate("""async () => {
+                const { measure } = await import('/engines/filament_presets.js');
+                return await measure();
+            }""")
+        finally:
+            context.close()
+    assert not errors, errors
+    assert seen["ibl"]["levels"] == 3 and seen["ibl"]["width"] == FILAMENT_SIZE, seen["ibl"]
+    assert seen["skybox"] == {"levels": 1, "width": FILAMENT_SIZE}, seen["skybox"]
+    lines = (out / "sh.txt").read_text().splitlines()
+    sh_txt = np.array([[float(v) for v in line[1:line.index(")")].split(",")] for line in lines])
+    np.testing.assert_allclose(np.reshape(seen["ibl"]["sh"], (9, 3)), sh_txt, rtol=1e-6, atol=1e-12)

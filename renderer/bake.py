@@ -37,11 +37,12 @@ def read_probe_levels(probes: ProbeSystem, path: str, sky_filtered: CubeTarget |
 
 def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptions, probe: ProbeDef, frame: SceneFrame,
                      scene_path: Path, size: int, stage_up_axis: str, used: dict, timer: PhaseTimer,
-                     gl_renderer: str) -> dict:
+                     gl_renderer: str, filament_levels: list[np.ndarray] | None = None) -> dict:
     """Write the layout's and the preset's files (the encode phase of `timer`) and manifest.json into `out_dir`,
     positions and boxes in stage coordinates; returns the manifest. `used`: what the bake chose where
     the options left it open (`strategy_used`, `fallback_light_used`) and the scene's warning count
-    (`scene_warnings`), recorded beside the options."""
+    (`scene_warnings`), recorded beside the options; `filament_levels`: the filament preset's own
+    prefiltered chain (engine_files.write_preset)."""
     pixel_type = "float" if options.float32 else "half"
     stage_from_world = np.linalg.inv(np.asarray(frame.stage_to_world, np.float64))
     position_stage = (stage_from_world @ np.append(np.asarray(probe.position, np.float64), 1.0))[:3]
@@ -53,7 +54,7 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
     files = write_bake(out_dir, levels, options.layout, options.format, pixel_type, attributes,
                        exposure=options.exposure, tonemap=options.tonemap)
     files += write_preset(out_dir, levels, options.preset, sh9, pixel_type, attributes,
-                          exposure=options.exposure, tonemap=options.tonemap)
+                          exposure=options.exposure, tonemap=options.tonemap, filament_levels=filament_levels)
     timer.add("encode", (time.perf_counter() - encode_start) * 1e3)
     timer.finish()
     boxes = (probe.box_min, probe.box_max) if probe.box_min is not None else None

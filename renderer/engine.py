@@ -18,6 +18,7 @@ from .bake import read_probe_levels, write_probe_bake
 from .camera import camera_view, default_camera, frame_size
 from .capture.cube import CubeCapture, program_variants
 from .capture.prefilter import Prefilter
+from .cubemap.presets import filament_level_count, filament_level_roughness
 from .culling.lod import MAX_SAGITTA_TEXELS
 from .engine_files import check_preset_tools
 from .errors import NotFound
@@ -382,10 +383,14 @@ class RenderEngine:
                                  mips_also={probe.path} if options.mips else ())
         with timer.phase("readback"):
             levels = read_probe_levels(loaded.probes, probe.path, loaded.sky.filtered, options.mips)
+            # Filament's chain: level 0 prefiltered again at cmgen's roughness per level (presets.py)
+            filament_levels = (self.prefilter.prefilter_faces(levels[0], filament_level_count(size),
+                                                              filament_level_roughness)
+                               if options.preset == "filament" else None)
         used = {"strategy_used": strategy, "fallback_light_used": loaded.fallback,
                 "scene_warnings": len(loaded.stage.warnings)}
         manifest = write_probe_bake(Path(out_dir), levels, options, probe, frame, Path(scene_path), size,
-                                    loaded.stage.up_axis, used, timer, self.gl_renderer)
+                                    loaded.stage.up_axis, used, timer, self.gl_renderer, filament_levels)
         if options.probe is None:
             loaded.probes.forget(probe.path)
         self.forward.trim()

@@ -9,17 +9,23 @@ import os
 from .cubemap.faces import FACE_NAMES
 from .cubemap.layouts import check_faces
 from .cubemap.presets import (
+    FILAMENT_CUBE_MIRROR,
     GLTF_MIN_MIP_SIZE,
     LATLONG_DIRECTIONS,
     PRESET_README,
+    filament_level_count,
+    filament_sh_metadata,
+    filament_sh_text,
     gltf_irradiance_coefficients,
     preset_latlong,
+    remap_faces,
     rgbd_encode,
     three_faces,
     three_light_probe,
 )
 from .encode import atomic_target, opaque, png_from_pixels, write_exr, write_hdr, write_png, write_text
 from .errors import BadOption
+from .ktx1 import write_ktx1_cube
 from .ktx2 import check_encoder, write_ktx2_cube
 from .options import BAKE_TONEMAP, PRESETS
 
@@ -33,13 +39,15 @@ def check_preset_tools(preset: str) -> None:
 
 
 def write_preset(out_dir, levels, preset: str, sh9, pixel_type: str = "half", attributes: dict | None = None,
-                 exposure: float = 0.0, tonemap: str = BAKE_TONEMAP) -> list[str]:
+                 exposure: float = 0.0, tonemap: str = BAKE_TONEMAP, filament_levels=None) -> list[str]:
     """Write what `preset`'s engine loads with no fix-up from the bake's levels (each (6, n, n, 4);
     level 0 alone without --mips) and their SH9 (9, 3), plus README.txt; return the names (none for
     `raw`). Engine files are opaque (alpha 1).
     three: three_px.png ... (sRGB after exposure and tonemap), three_px.hdr ..., three_cube.ktx2 (every
     level), three_latlong.exr and .hdr, lightprobe.json; blender, godot, unity, unreal: PRESET_latlong.exr
-    and .hdr; gltf: gltf_ibl.gltf and gltf_specular_M_FACE.png (RGBD, levels down to GLTF_MIN_MIP_SIZE)."""
+    and .hdr; gltf: gltf_ibl.gltf and gltf_specular_M_FACE.png (RGBD, levels down to GLTF_MIN_MIP_SIZE);
+    filament: filament_ibl.ktx (`filament_levels`: level 0 prefiltered again at cmgen's roughness per
+    level, filament_level_count of them), filament_skybox.ktx (levels[0]) and sh.txt."""
     if preset not in PRESETS:
         raise BadOption(f"preset must be one of {', '.join(PRESETS)} (got {preset!r})")
     if preset == "raw":
@@ -61,6 +69,15 @@ def write_preset(out_dir, levels, preset: str, sh9, pixel_type: str = "half", at
             emit(f"three_{face_name}.hdr", write_hdr, cube[f])
         emit("three_cube.ktx2", write_ktx2_cube, [three_faces(level) for level in chain], "preset three")
         emit("lightprobe.json", write_text, json.dumps(three_light_probe(sh9), indent=2))
+    if preset == "filament":
+        ibl = [opaque(check_faces(level)) for level in filament_levels or ()]
+        if len(ibl) != filament_level_count(faces.shape[1]):
+            raise BadOption(f"the filament preset needs {filament_level_count(faces.shape[1])} prefiltered levels "
+                            f"(got {len(ibl)})")
+        emit("filament_ibl.ktx", write_ktx1_cube, [remap_faces(level, FILAMENT_CUBE_MIRROR) for level in ibl],
+             {"sh": filament_sh_metadata(sh9)})
+        emit("filament_skybox.ktx", write_ktx1_cube, [remap_faces(faces, FILAMENT_CUBE_MIRROR)])
+        emit("sh.txt", write_text, filament_sh_text(sh9))
     if preset == "gltf":
         images = []
         for m, level in enumerate(chain):

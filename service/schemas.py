@@ -31,7 +31,7 @@ FaceName = Literal["px", "nx", "py", "ny", "pz", "nz"]
 CONFORM_HELP = "how the camera's aperture meets the image's aspect: fit shows all of it (CameraUtil's policies)"
 FALLBACK_LIGHT_HELP = "auto: a stage with no light gets a camera light and a neutral environment; none: unlit"
 PURPOSES_HELP = "the UsdGeom purposes drawn (in a query string: one purposes= per purpose)"
-PRESET_HELP = ("also write what an engine loads with no fix-up (three, blender, godot, unity, unreal, gltf); "
+PRESET_HELP = ("also write what an engine loads with no fix-up (three, blender, godot, unity, unreal, filament, gltf); "
                "raw: the SPEC §4 files only")
 BAKE_EXPOSURE_HELP = "EV, PNG files only: radiance · 2^exposure before the tonemap and sRGB"
 # Published in the schema (the viewer reads it); the renderer's check_exposure refuses the rest (bad_option).

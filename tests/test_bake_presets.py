@@ -13,10 +13,12 @@ import pytest
 
 from renderer.cubemap.faces import FACE_NAMES, direction_to_face_texel, face_directions
 from renderer.cubemap.layouts import sample_cubemap
+from renderer.cubemap.presets import filament_level_count, filament_level_roughness
 from renderer.cubemap.sh import radiance_sh9, sh_irradiance
 from renderer.encode import read_image, to_srgb8, write_bake
 from renderer.engine_files import write_preset
 from renderer.errors import BadOption
+from renderer.ktx1 import unpack_r11g11b10
 from renderer.ktx2 import missing_encoder, write_ktx2_cube
 
 N = 16
@@ -223,7 +225,7 @@ def test_gltf_lights_image_based_holds_the_mip_chain_and_the_irradiance_sh(tmp_p
 
 def test_raw_writes_no_engine_files_and_bad_presets_are_refused(tmp_path, faces):
     assert write_preset(tmp_path, [faces], "raw", radiance_sh9(faces)) == []
-    with pytest.raises(BadOption, match="preset must be one of raw, three, blender, godot, unity, unreal, gltf "):
+    with pytest.raises(BadOption, match="preset must be one of raw, three, blender, godot, unity, unreal, filament, gltf "):
         write_preset(tmp_path, [faces], "maya", radiance_sh9(faces))
 
 
@@ -271,3 +273,51 @@ def test_a_missing_ktx2_encoder_is_one_line_naming_it(tmp_path, faces, monkeypat
                                         r"not in .*absent \(npm ci; or set KTX2_NODE_MODULES\)"):
         bake(tmp_path, faces, "three")
     assert not (tmp_path / "three_px.png").exists()
+
+
+def test_filament_files_are_cmgen_ktx1_cubes_and_prescaled_sh(tmp_path, faces):
+    """KTX 1.1 header (identifier, endianness, GL_R11F_G11F_B10F, a cube of N x N), cmgen's chain (N down to
+    16: 3 levels for 64), each level's imageSize and texels (R11F_G11F_B10F keeps 6 or 5 mantissa bits:
+    within 2^-7 / 2^-6 relative) and sh.txt, whose sum F_k p_k(n) is the raw SH9's E(n)/pi to 1e-9."""
+    big = faces.repeat(4, axis=1).repeat(4, axis=2)  # 64 x 64
+    chain = [big, faces.repeat(2, axis=1).repeat(2, axis=2), faces]
+    sh9 = radiance_sh9(big)
+    names = write_preset(tmp_path, [big], "filament", sh9, filament_levels=chain)
+    assert {"filament_ibl.ktx", "filament_skybox.ktx", "sh.txt", "README.txt"} <= set(names)
+    for name, levels in (("filament_ibl.ktx", chain), ("filament_skybox.ktx", [big])):
+        data = (tmp_path / name).read_bytes()
+        assert data[:12] == b"\xabKTX 11\xbb\r\n\x1a\n"
+        header = struct.unpack_from("<13I", data, 12)
+        assert header[:12] == (0x04030201, 0x8C3A, 4, 0x1907, 0x8C3A, 0x1907, 64, 64, 0, 0, 6, len(levels)), header
+        offset = 64 + header[12]
+        for m, level in enumerate(levels):
+            side = 64 >> m
+            (image_size,) = struct.unpack_from("<I", data, offset)
+            assert image_size == side * side * 4, (name, m)
+            texels = np.frombuffer(data, "<u4", 6 * side * side, offset + 4).reshape(6, side, side)
+            np.testing.assert_allclose(unpack_r11g11b10(texels), level[..., :3], rtol=2**-6, err_msg=f"{name} {m}")
+            offset += 4 + 6 * image_size
+        assert offset == len(data)
+    coefficients = np.array([[float(v) for v in line[1:line.index(")")].split(",")]
+                             for line in (tmp_path / "sh.txt").read_text().splitlines()])
+    n = np.random.default_rng(3).normal(size=(50, 3))
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    x, y, z = n[:, :1], n[:, 1:2], n[:, 2:]
+    polynomials = [1 + 0 * x, y, z, x, y * x, y * z, 3 * z * z - 1, z * x, x * x - y * y]  # Filament's shader
+    np.testing.assert_allclose(sum(p * coefficients[k] for k, p in enumerate(polynomials)),
+                               sh_irradiance(sh9, n) / np.pi, rtol=1e-9, atol=1e-12)
+
+
+def test_filament_chain_follows_cmgen_levels_and_roughness():
+    """cmgen: N down to 16 (to 1 when N <= 16); level m of L at perceptual roughness r with Filament's shader
+    lod (L - 1) r (2 - r) = m."""
+    assert [filament_level_count(n) for n in (8, 16, 32, 64, 256)] == [4, 5, 2, 3, 5]
+    for levels in (3, 5):
+        for m in range(levels):
+            r = filament_level_roughness(m, levels)
+            assert abs((levels - 1) * r * (2 - r) - m) < 1e-12, (levels, m)
+
+
+def test_filament_preset_refuses_a_chain_of_the_wrong_length(tmp_path, faces):
+    with pytest.raises(BadOption, match="the filament preset needs 5 prefiltered levels"):
+        write_preset(tmp_path, [faces], "filament", radiance_sh9(faces), filament_levels=[faces])

@@ -4,7 +4,10 @@ sampling with SAMPLE_COUNT samples per texel (renderer/shaders/cubemap_prefilter
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import moderngl
+import numpy as np
 
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
@@ -36,9 +39,11 @@ class Prefilter:
                                     defines={"SAMPLE_COUNT": sample_count}, extensions=LAYER_EXTENSION)
         self.vao = ctx.vertex_array(self.program, [])
 
-    def run(self, source: moderngl.TextureCube, source_size: int, destination: CubeTarget) -> None:
+    def run(self, source: moderngl.TextureCube, source_size: int, destination: CubeTarget,
+            roughness: Callable[[int, int], float] = level_roughness) -> None:
         """Fill every mip level of `destination` from `source` (whose own mips are rebuilt here
-        as the lower-resolution reads of filtered importance sampling)."""
+        as the lower-resolution reads of filtered importance sampling); level m of M is filtered for
+        perceptual roughness `roughness(m, M)`."""
         levels = destination.levels
         source_levels = int(source_size).bit_length()
         source.build_mipmaps(0, source_levels - 1)
@@ -56,8 +61,23 @@ class Prefilter:
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         for level in range(levels):
             destination.use(destination.color_level(level), level)
-            uniform(self.program, "u_roughness").value = level_roughness(level, levels)
+            uniform(self.program, "u_roughness").value = roughness(level, levels)
             self.vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
+
+    def prefilter_faces(self, faces, levels: int, roughness: Callable[[int, int], float]) -> list[np.ndarray]:
+        """The first `levels` mips of the cube `faces` ((6, n, n, 4), linear) prefiltered for
+        perceptual roughness roughness(m, levels) at level m, read back as (6, n >> m, n >> m, 4) float32."""
+        n = int(np.asarray(faces).shape[1])
+        source = self.ctx.texture_cube((n, n), 4, dtype="f2")
+        for f in range(6):
+            source.write(face=f, data=np.ascontiguousarray(faces[f], np.float16).tobytes())
+        destination = CubeTarget(self.ctx, n, "prefilter.faces", color_mips=True, with_depth=False)
+        try:
+            self.run(source, n, destination, lambda m, _: roughness(min(m, levels - 1), levels))
+            return [destination.read_level(m) for m in range(levels)]
+        finally:
+            destination.release()
+            source.release()
 
     def release(self) -> None:
         self.vao.release()

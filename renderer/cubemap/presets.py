@@ -45,6 +45,17 @@ texture space uploads it), as RGBD PNGs: Babylon.js' toRGBD, D = clamp(floor(max
 / 255, 0, 1), rgb = (L D)^(1/2.2), a = D, and fromRGBD L = rgb^2.2 / a. irradianceCoefficients are the
 SH of the irradiance, A_l c_k in sh.py's order and basis (l00, l1-1, l10, l11, l2-2, ..., l22).
 
+Filament (cmgen --format=ktx --deploy, tools/cmgen/src/cmgen.cpp; libs/ibl; IndirectLight.cpp; shaders'
+light_indirect.fs): NAME_ibl.ktx is a KTX1 cube of GL_R11F_G11F_B10F whose level m (of L, from N x N down to
+16 x 16, IBL_DEFAULT_MIN_LOD_SIZE; to 1 x 1 when N <= 16) is GGX-prefiltered for perceptual roughness
+r_m = 1 - sqrt(1 - m/(L - 1)) (cmgen's lodToPerceptualRoughness), the inverse of the shader's
+lod = (L - 1) r (2 - r) (perceptualRoughnessToLod, iblRoughnessOneLevel = getLevelCount() - 1);
+NAME_skybox.ktx is level 0 alone. sh.txt (and the ibl's "sh" key/value) are cmgen's "pre-scaled" irradiance
+SH (CubemapSH::computeIrradianceSH3Bands): nine RGB F_k with sum_k F_k p_k(n) = E(n)/pi (Filament's
+Lambert 1/pi folded in), p_k = 1, y, z, x, yx, yz, 3z^2 - 1, zx, x^2 - y^2, so F_k = A_l K_k c_k / pi in
+sh.py's terms: IndirectLight.Builder.irradiance(3, sh) takes them as they are. Filament is Y-up and
+right-handed like the stage; FILAMENT_CUBE_MIRROR below is how its cube lookup reads the faces.
+
 SH9: three.js' SphericalHarmonics3 stores coefficients 0..8 as the Vector3 of
 1, y, z, x, xy, yz, 3z^2 - 1, xz, x^2 - y^2 in world coordinates (LightProbe irradiance
 sum_k A_l c_k Y_k(n), unflipped), which is sh.py's order and basis: no change of basis.
@@ -57,7 +68,7 @@ import numpy as np
 from ..errors import BadOption
 from .faces import face_directions
 from .layouts import check_faces, nearest_texels, sample_cubemap
-from .sh import COSINE_LOBE, SH_BAND
+from .sh import COSINE_LOBE, SH_BAND, sh9_shader_uniform
 
 THREE_CUBE_MIRROR = np.diag([-1.0, 1.0, 1.0])  # three.js flipEnvMap: the texture is read along M d
 # Blender world direction of a Y-up stage direction d: b = BLENDER_FROM_STAGE d (+90 degrees about X)
@@ -65,6 +76,8 @@ BLENDER_FROM_STAGE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0
 LATLONG_CENTRED_X = "equirect-centre-x"  # convention name of the three.js / Blender lat-long
 RGBD_MAX_RANGE = 255.0  # Babylon.js rgbdMaxRange: the largest radiance an RGBD texel holds
 RGBD_GAMMA = 2.2  # Babylon.js LinearEncodePowerApprox: RGBD's rgb is (L D)^(1/2.2)
+FILAMENT_CUBE_MIRROR = np.eye(3)  # a Filament cube texel with GL direction g holds the radiance along M g
+FILAMENT_MIN_LOD_SIZE = 16  # cmgen IBL_DEFAULT_MIN_LOD_SIZE: the prefiltered chain stops at 16 x 16
 GLTF_MIN_MIP_SIZE = 16  # EXT_lights_image_based: the chain ends at about 16 x 16, the runtime makes the rest
 
 # The conventions each preset's files follow, as the manifest names them.
@@ -97,6 +110,13 @@ PRESET_CONVENTIONS = {
         "cube": "EXT_lights_image_based specularImages: GL faces px nx py ny pz nz per mip, first row t = 0, "
                 "RGBD PNG (Babylon.js toRGBD: gamma 2.2, D = floor(255/max)/255)",
         "sh9": "irradianceCoefficients: A_l c_k (irradiance), manifest sh9 order and basis, glTF axes = stage",
+    },
+    "filament": {
+        "cube": "filament-ktx1: filament_ibl.ktx (KTX1 cube, GL_R11F_G11F_B10F, levels N down to 16, level m "
+                "GGX-prefiltered for perceptual roughness 1 - sqrt(1 - m/(L-1)), Filament's lod = (L-1) r (2 - r)) and "
+                "filament_skybox.ktx (level 0), faces +X -X +Y -Y +Z -Z as Filament samples them",
+        "sh9": "sh.txt: cmgen's pre-scaled irradiance SH, F_k = A_l K_k c_k / pi (sum F_k p_k(n) = E(n)/pi), "
+               "Filament's axes = stage, for IndirectLight.Builder.irradiance(3, sh)",
     },
     "blender": {
         "latlong": f"{LATLONG_CENTRED_X}: Blender Environment Texture, Z-up b = (x, -z, y) of the Y-up stage "
@@ -163,6 +183,31 @@ gltf_specular_M_FACE.png  the GGX-prefiltered cube, mip M, RGBD-packed HDR (alph
     Load gltf_ibl.gltf with a runtime that implements EXT_lights_image_based (Babylon.js'
     glTF loader), or merge its `extensions`, `extensionsUsed`, `images` and the scene's extension into
     your own asset. glTF's axes are the stage's (Y-up, right-handed): rotation [0, 0, 0, 1].
+""",
+    "filament": """Filament: files of this bake and how to load them (no fix-up needed)
+
+filament_ibl.ktx  the IBL as cmgen --format=ktx --deploy writes it: a KTX1 cube, GL_R11F_G11F_B10F,
+    linear radiance, the GGX-prefiltered chain from N x N down to 16 x 16 (level m of L for perceptual
+    roughness 1 - sqrt(1 - m/(L - 1)), the inverse of Filament's lod = (L - 1) r (2 - r)); its "sh"
+    key/value holds the irradiance SH of sh.txt
+filament_skybox.ktx  the sky: a KTX1 cube, GL_R11F_G11F_B10F, level 0 (unfiltered)
+sh.txt  3 bands, 9 RGB coefficients, cmgen's pre-scaled irradiance form (one "(r, g, b); // Llm" a line)
+    C++ (libs/ktxreader, libs/image):
+        auto* iblKtx = new image::Ktx1Bundle(data, size);
+        float3 sh[9]; iblKtx->getSphericalHarmonics(sh);   // or parse sh.txt
+        Texture* cube = ktxreader::Ktx1Reader::createTexture(engine, iblKtx, false);
+        IndirectLight* ibl = IndirectLight::Builder().reflections(cube).irradiance(3, sh).build(*engine);
+        scene->setIndirectLight(ibl);
+        Skybox* sky = Skybox::Builder().environment(
+            ktxreader::Ktx1Reader::createTexture(engine, skyKtx, false)).build(*engine);
+        scene->setSkybox(sky);
+    JavaScript (npm filament):
+        const ibl = engine.createIblFromKtx1('filament_ibl.ktx');   // ibl.shfloats: the 27 SH numbers
+        scene.setIndirectLight(ibl);
+        scene.setSkybox(engine.createSkyFromKtx1('filament_skybox.ktx'));
+    The radiance is the bake's (physical units as rendered): set IndirectLight intensity and the camera
+    exposure so that intensity x exposure = 1 to see it unscaled (Filament's default intensity is 30000).
+    No rotation: Filament's axes are the stage's (Y-up, right-handed).
 """,
     "blender": """Blender: files of this bake and how to use them (no fix-up needed)
 
@@ -260,6 +305,35 @@ def gltf_irradiance_coefficients(sh9) -> list[list[float]]:
     if c.shape != (9, 3):
         raise BadOption(f"SH9 coefficients must be 9 x 3 (got shape {c.shape})")
     return (c * COSINE_LOBE[SH_BAND][:, None]).tolist()
+
+
+def filament_level_count(size: int) -> int:
+    """Levels of cmgen's prefiltered chain for N x N faces: N down to FILAMENT_MIN_LOD_SIZE, or to 1 x 1
+    when N <= FILAMENT_MIN_LOD_SIZE."""
+    base, lowest = int(size).bit_length() - 1, FILAMENT_MIN_LOD_SIZE.bit_length() - 1
+    return base + 1 - (lowest if lowest < base else 0)
+
+
+def filament_level_roughness(level: int, levels: int) -> float:
+    """Perceptual roughness cmgen prefilters level `level` of `levels` with: 1 - sqrt(1 - m/(L - 1))."""
+    return 1.0 - float(np.sqrt(1.0 - min(level / (levels - 1), 1.0))) if levels > 1 else 0.0
+
+
+def filament_sh(sh9) -> np.ndarray:
+    """cmgen's pre-scaled irradiance SH (9, 3) of radiance SH9: F_k = A_l K_k c_k / pi."""
+    return np.asarray(sh9_shader_uniform(sh9), np.float64) / np.pi
+
+
+def filament_sh_text(sh9) -> str:
+    """sh.txt as cmgen writes it: one `(r, g, b); // Llm, irradiance, pre-scaled base` a coefficient."""
+    names = [f"L{band}{m}" for band in range(3) for m in range(-band, band + 1)]
+    return "".join(f"({r:18.15f}, {g:18.15f}, {b:18.15f}); // {name}, irradiance, pre-scaled base\n"
+                   for (r, g, b), name in zip(filament_sh(sh9), names))
+
+
+def filament_sh_metadata(sh9) -> str:
+    """The KTX "sh" value cmgen writes into NAME_ibl.ktx: `r g b` a line, the coefficients of sh.txt."""
+    return "".join(f"{r:.9g} {g:.9g} {b:.9g}\n" for r, g, b in filament_sh(sh9))
 
 
 def three_light_probe(sh9) -> dict:
