@@ -188,14 +188,11 @@ needs_filament = pytest.mark.skipif(not (FILAMENT_ROOT / "filament.wasm").is_fil
                                     reason="Filament's web runtime is not installed (`make venv` runs npm ci)")
 FILAMENT_PAGE = '<!doctype html><html><head><script src="/filament/filament.js"></script></head><body></body></html>'
 FILAMENT_SIZE = 64  # cmgen's chain of 64 x 64 faces: 64, 32, 16
+FILAMENT_INTENSITY = 0.125  # IndirectLight intensity (exposure 1): markers of radiance 4 land at 0.5
 
 
-@needs_chromium
-@needs_filament
-def test_filament_web_runtime_loads_the_ibl_and_the_skybox(tmp_path_factory):
-    """createIblFromKtx1 of filament_ibl.ktx gives a reflections cube of cmgen's levels (N down to 16) and
-    `shfloats` equal to sh.txt (parsed as cmgen writes it); createSkyFromKtx1 gives an N x N cube of one
-    level. Not checked in Filament: which texel each direction shows (see README)."""
+@pytest.fixture(scope="module")
+def filament_views(tmp_path_factory) -> dict:
     from playwright.sync_api import sync_playwright
 
     out = tmp_path_factory.mktemp("filament-bake")
@@ -203,6 +200,7 @@ def test_filament_web_runtime_loads_the_ibl_and_the_skybox(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "renderer", "bake", str(scene), "--probe", "/World/MarkerProbe",
                     "--size", str(FILAMENT_SIZE), "--preset", "filament", "--quiet", "--out", str(out)],
                    check=True, cwd=REPO_ROOT)
+    markers = marker_table(open_stage("cubemap_markers"))
     with sync_playwright() as playwright:
         context = playwright.chromium.launch_persistent_context(
             str(tmp_path_factory.mktemp("chromium-profile")), executable_path=str(CHROMIUM), headless=True,
@@ -213,15 +211,37 @@ def test_filament_web_runtime_loads_the_ibl_and_the_skybox(tmp_path_factory):
             errors: list[str] = []
             page.on("pageerror", lambda error: errors.append(str(error)))
             page.goto(f"{ORIGIN}/index.html")
-            seen = page.evaluate("""async () => {
+            views = page.evaluate("""async ([directions, intensity]) => {
                 const { measure } = await import('/engines/filament_presets.js');
-                return await measure();
-            }""")
+                return await measure(directions, intensity);
+            }""", [[list(markers[name]["direction"]) for name in LOOKS], FILAMENT_INTENSITY])
         finally:
             context.close()
     assert not errors, errors
-    assert seen["ibl"]["levels"] == 3 and seen["ibl"]["width"] == FILAMENT_SIZE, seen["ibl"]
-    assert seen["skybox"] == {"levels": 1, "width": FILAMENT_SIZE}, seen["skybox"]
-    lines = (out / "sh.txt").read_text().splitlines()
+    return {"markers": markers, "bake": out, **views}
+
+
+@needs_chromium
+@needs_filament
+def test_filament_web_runtime_loads_cmgens_chain_and_sh(filament_views):
+    """createIblFromKtx1 of filament_ibl.ktx gives a reflections cube of cmgen's levels (N down to 16) and
+    `shfloats` equal to sh.txt (parsed as cmgen writes it); createSkyFromKtx1 an N x N cube of one level."""
+    assert filament_views["ibl"]["levels"] == 3 and filament_views["ibl"]["width"] == FILAMENT_SIZE
+    assert filament_views["sky"] == {"levels": 1, "width": FILAMENT_SIZE}
+    lines = (filament_views["bake"] / "sh.txt").read_text().splitlines()
     sh_txt = np.array([[float(v) for v in line[1:line.index(")")].split(",")] for line in lines])
-    np.testing.assert_allclose(np.reshape(seen["ibl"]["sh"], (9, 3)), sh_txt, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(np.reshape(filament_views["ibl"]["sh"], (9, 3)), sh_txt, rtol=1e-6, atol=1e-12)
+
+
+@needs_chromium
+@needs_filament
+@pytest.mark.parametrize("sky", ["skybox", "ibl_level0"])
+def test_filament_shows_each_marker_where_the_usd_scene_puts_it(filament_views, sky):
+    """Filament's Skybox looking along ±X, ±Y, ±Z and two off-axis directions (a face edge, a face's
+    inside) shows the marker's colour x intensity: chromaticity within 8-bit steps (0.03), level 0.8-1.03x."""
+    for name, seen in zip(LOOKS, filament_views[sky]):
+        expected = np.asarray(filament_views["markers"][name]["emissiveColor"], np.float64) * FILAMENT_INTENSITY
+        seen = np.asarray(seen)
+        np.testing.assert_allclose(seen / seen.max(), expected / expected.max(), atol=0.03,
+                                   err_msg=f"Filament {sky} looking at marker {name}")
+        assert 0.8 * expected.max() <= seen.max() <= 1.03 * expected.max(), f"Filament {sky} at marker {name}: {seen}"

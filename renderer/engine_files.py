@@ -9,7 +9,6 @@ import os
 from .cubemap.faces import FACE_NAMES
 from .cubemap.layouts import check_faces
 from .cubemap.presets import (
-    FILAMENT_CUBE_MIRROR,
     GLTF_MIN_MIP_SIZE,
     LATLONG_DIRECTIONS,
     PRESET_README,
@@ -18,7 +17,6 @@ from .cubemap.presets import (
     filament_sh_text,
     gltf_irradiance_coefficients,
     preset_latlong,
-    remap_faces,
     rgbd_encode,
     three_faces,
     three_light_probe,
@@ -74,9 +72,8 @@ def write_preset(out_dir, levels, preset: str, sh9, pixel_type: str = "half", at
         if len(ibl) != filament_level_count(faces.shape[1]):
             raise BadOption(f"the filament preset needs {filament_level_count(faces.shape[1])} prefiltered levels "
                             f"(got {len(ibl)})")
-        emit("filament_ibl.ktx", write_ktx1_cube, [remap_faces(level, FILAMENT_CUBE_MIRROR) for level in ibl],
-             {"sh": filament_sh_metadata(sh9)})
-        emit("filament_skybox.ktx", write_ktx1_cube, [remap_faces(faces, FILAMENT_CUBE_MIRROR)])
+        emit("filament_ibl.ktx", write_ktx1_cube, ibl, {"sh": filament_sh_metadata(sh9)})
+        emit("filament_skybox.ktx", write_ktx1_cube, [faces])
         emit("sh.txt", write_text, filament_sh_text(sh9))
     if preset == "gltf":
         images = []

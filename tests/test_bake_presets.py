@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import json
 import struct
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +25,7 @@ from renderer.ktx1 import unpack_r11g11b10
 from renderer.ktx2 import missing_encoder, write_ktx2_cube
 
 N = 16
+REPO_ROOT = Path(__file__).resolve().parents[1]
 EXPOSURE = -1.0
 
 
@@ -321,3 +325,33 @@ def test_filament_chain_follows_cmgen_levels_and_roughness():
 def test_filament_preset_refuses_a_chain_of_the_wrong_length(tmp_path, faces):
     with pytest.raises(BadOption, match="the filament preset needs 5 prefiltered levels"):
         write_preset(tmp_path, [faces], "filament", radiance_sh9(faces), filament_levels=[faces])
+
+
+def test_filament_ibl_levels_are_prefiltered_at_cmgens_roughness(tmp_path):
+    """A real bake (cubemap_markers, 64 x 64): filament_ibl.ktx level 0 is the raw faces (R11F_G11F_B10F
+    precision) and level 1 (32 x 32) is the GGX convolution of the raw level 0 at cmgen's roughness
+    1 - sqrt(1/2) = 0.293 (tests/ggx_reference.py): measured 33.7 dB (peak = the reference's largest
+    radiance), against 7.8 dB at the bake's own mapping m/(L - 1) = 0.5. Level 2 (16 x 16, roughness 1)
+    is left to the prefilter's own accuracy tests (64 samples over small saturated markers: 16.9 dB)."""
+    from ggx_reference import prefilter_reference
+
+    scene = REPO_ROOT / "service" / "bundled_scenes" / "cubemap_markers.usda"
+    subprocess.run([sys.executable, "-m", "renderer", "bake", str(scene), "--probe", "/World/MarkerProbe", "--size", "64",
+                    "--preset", "filament", "--quiet", "--out", str(tmp_path)], check=True, cwd=REPO_ROOT)
+    raw = raw_faces(tmp_path)[..., :3].astype(np.float64)
+    data = (tmp_path / "filament_ibl.ktx").read_bytes()
+    offset = 64 + struct.unpack_from("<I", data, 60)[0]
+    levels = []
+    for m in range(2):
+        side = 64 >> m
+        levels.append(unpack_r11g11b10(np.frombuffer(data, "<u4", 6 * side * side, offset + 4).reshape(6, side, side)))
+        offset += 4 + 6 * side * side * 4
+    np.testing.assert_allclose(levels[0], raw, rtol=2**-6, atol=1e-4)  # roughness 0 through the prefilter: ~1e-5 leaks
+
+    def psnr(roughness: float) -> float:
+        reference = prefilter_reference(raw, roughness, 32)[0]
+        return float(10 * np.log10(reference.max() ** 2 / np.mean((levels[1] - reference) ** 2)))
+
+    at_filament, at_linear = psnr(filament_level_roughness(1, 3)), psnr(0.5)
+    print(f"filament_ibl.ktx level 1: {at_filament:.1f} dB at r = 0.293, {at_linear:.1f} dB at r = 0.5")
+    assert at_filament >= 30.0 and at_filament >= at_linear + 15.0, (at_filament, at_linear)

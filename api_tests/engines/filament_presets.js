@@ -1,17 +1,58 @@
 // What Filament's web runtime (npm `filament`) makes of a `--preset filament` bake: the IndirectLight of
 // createIblFromKtx1(filament_ibl.ktx) (its reflections cube's levels and size, and `shfloats`, the SH it
-// read from the file's "sh" key/value) and the Skybox of createSkyFromKtx1(filament_skybox.ktx).
-export async function measure() {
+// read from the file's "sh" key/value), and the colour seen along each direction through a Skybox of
+// createSkyFromKtx1(filament_skybox.ktx) and one of the IBL's reflections cube (the skybox reads level
+// 0), read back from the canvas: post-processing off, so 8-bit radiance x IBL intensity, no tone map.
+const SIDE = 9;
+const FRAMES = 8; // frames per look: Filament skips a frame while the GPU is behind, one frame per animation frame
+
+function upFor(d) {
+  return Math.abs(d[1]) > 0.9 ? [0, 0, 1] : [0, 1, 0];
+}
+
+export async function measure(directions, intensity) {
   await new Promise((resolve) => Filament.init([], resolve));
   const canvas = document.createElement('canvas');
+  canvas.width = canvas.height = SIDE;
   document.body.appendChild(canvas);
   const engine = Filament.Engine.create(canvas);
+  const gl = canvas.getContext('webgl2'); // Filament's own context: its default framebuffer is read below
   const load = async (name) => new Uint8Array(await (await fetch(`/bake/${name}`)).arrayBuffer());
   const ibl = engine.createIblFromKtx1(await load('filament_ibl.ktx'));
+  ibl.setIntensity(intensity); // the skybox's luminance is the IBL's intensity x exposure
   const reflections = ibl.getReflectionsTexture();
-  const sky = engine.createSkyFromKtx1(await load('filament_skybox.ktx')).getTexture();
-  return {
+  const skybox = engine.createSkyFromKtx1(await load('filament_skybox.ktx'));
+  const skies = { skybox, ibl_level0: Filament.Skybox.Builder().environment(reflections).build(engine) };
+  const scene = engine.createScene();
+  scene.setIndirectLight(ibl);
+  const camera = engine.createCamera(Filament.EntityManager.get().create());
+  camera.setProjectionFov(1, 1, 0.1, 10, Filament.Camera$Fov.VERTICAL);
+  camera.setExposureDirect(1.0);
+  const view = engine.createView();
+  view.setCamera(camera);
+  view.setScene(scene);
+  view.setViewport([0, 0, SIDE, SIDE]);
+  view.setPostProcessingEnabled(false);
+  const swapChain = engine.createSwapChain();
+  const renderer = engine.createRenderer();
+  const result = {
     ibl: { levels: reflections.getLevels(engine), width: reflections.getWidth(engine, 0), sh: ibl.shfloats },
-    skybox: { levels: sky.getLevels(engine), width: sky.getWidth(engine, 0) },
+    sky: { levels: skybox.getTexture().getLevels(engine), width: skybox.getTexture().getWidth(engine, 0) },
   };
+  for (const [name, sky] of Object.entries(skies)) {
+    scene.setSkybox(sky);
+    result[name] = [];
+    for (const d of directions) {
+      camera.lookAt([0, 0, 0], d, upFor(d));
+      for (let i = 0; i < FRAMES; i++) {
+        await new Promise(requestAnimationFrame);
+        renderer.render(swapChain, view);
+      }
+      const pixel = new Uint8Array(4);
+      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+      gl.readPixels((SIDE - 1) / 2, (SIDE - 1) / 2, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+      result[name].push(Array.from(pixel.slice(0, 3)).map((v) => v / 255));
+    }
+  }
+  return result;
 }

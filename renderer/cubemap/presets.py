@@ -54,7 +54,9 @@ NAME_skybox.ktx is level 0 alone. sh.txt (and the ibl's "sh" key/value) are cmge
 SH (CubemapSH::computeIrradianceSH3Bands): nine RGB F_k with sum_k F_k p_k(n) = E(n)/pi (Filament's
 Lambert 1/pi folded in), p_k = 1, y, z, x, yx, yz, 3z^2 - 1, zx, x^2 - y^2, so F_k = A_l K_k c_k / pi in
 sh.py's terms: IndirectLight.Builder.irradiance(3, sh) takes them as they are. Filament is Y-up and
-right-handed like the stage; FILAMENT_CUBE_MIRROR below is how its cube lookup reads the faces.
+right-handed like the stage, and its cube lookup (Skybox, IBL) reads GL faces along the world direction
+itself, rows as uploaded: the files hold the raw faces, no mirror (cmgen's default mirror is of its input
+lat-long, seen from inside; checked in Filament's web runtime).
 
 SH9: three.js' SphericalHarmonics3 stores coefficients 0..8 as the Vector3 of
 1, y, z, x, xy, yz, 3z^2 - 1, xz, x^2 - y^2 in world coordinates (LightProbe irradiance
@@ -76,7 +78,6 @@ BLENDER_FROM_STAGE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0
 LATLONG_CENTRED_X = "equirect-centre-x"  # convention name of the three.js / Blender lat-long
 RGBD_MAX_RANGE = 255.0  # Babylon.js rgbdMaxRange: the largest radiance an RGBD texel holds
 RGBD_GAMMA = 2.2  # Babylon.js LinearEncodePowerApprox: RGBD's rgb is (L D)^(1/2.2)
-FILAMENT_CUBE_MIRROR = np.eye(3)  # a Filament cube texel with GL direction g holds the radiance along M g
 FILAMENT_MIN_LOD_SIZE = 16  # cmgen IBL_DEFAULT_MIN_LOD_SIZE: the prefiltered chain stops at 16 x 16
 GLTF_MIN_MIP_SIZE = 16  # EXT_lights_image_based: the chain ends at about 16 x 16, the runtime makes the rest
 
@@ -114,7 +115,7 @@ PRESET_CONVENTIONS = {
     "filament": {
         "cube": "filament-ktx1: filament_ibl.ktx (KTX1 cube, GL_R11F_G11F_B10F, levels N down to 16, level m "
                 "GGX-prefiltered for perceptual roughness 1 - sqrt(1 - m/(L-1)), Filament's lod = (L-1) r (2 - r)) and "
-                "filament_skybox.ktx (level 0), faces +X -X +Y -Y +Z -Z as Filament samples them",
+                "filament_skybox.ktx (level 0), the raw GL faces +X -X +Y -Y +Z -Z (Filament reads them along d)",
         "sh9": "sh.txt: cmgen's pre-scaled irradiance SH, F_k = A_l K_k c_k / pi (sum F_k p_k(n) = E(n)/pi), "
                "Filament's axes = stage, for IndirectLight.Builder.irradiance(3, sh)",
     },
