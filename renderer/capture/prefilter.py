@@ -40,11 +40,12 @@ class Prefilter:
         self.vao = ctx.vertex_array(self.program, [])
 
     def run(self, source: moderngl.TextureCube, source_size: int, destination: CubeTarget,
-            roughness: Callable[[int, int], float] = level_roughness) -> None:
+            roughness: Callable[[int, int], float] | None = None) -> None:
         """Fill every mip level of `destination` from `source` (whose own mips are rebuilt here
         as the lower-resolution reads of filtered importance sampling); level m of M is filtered for
-        perceptual roughness `roughness(m, M)`."""
+        perceptual roughness `roughness(m, M)` (None: level_roughness)."""
         levels = destination.levels
+        roughness = roughness or level_roughness
         source_levels = int(source_size).bit_length()
         source.build_mipmaps(0, source_levels - 1)
         if self.source_levels is not None:
