@@ -206,8 +206,9 @@ sh.txt  3 bands, 9 RGB coefficients, cmgen's pre-scaled irradiance form (one "(r
         const ibl = engine.createIblFromKtx1('filament_ibl.ktx');   // ibl.shfloats: the 27 SH numbers
         scene.setIndirectLight(ibl);
         scene.setSkybox(engine.createSkyFromKtx1('filament_skybox.ktx'));
-    The radiance is the bake's (physical units as rendered): set IndirectLight intensity and the camera
-    exposure so that intensity x exposure = 1 to see it unscaled (Filament's default intensity is 30000).
+    The radiance is the bake's, linear: Filament scales the sky and the IBL by the IndirectLight's
+    intensity x the camera's exposure (iblLuminance; the default intensity is 30000), so
+    ibl.setIntensity(1 / exposure) shows it unscaled.
     No rotation: Filament's axes are the stage's (Y-up, right-handed).
 """,
     "blender": """Blender: files of this bake and how to use them (no fix-up needed)
