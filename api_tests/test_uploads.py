@@ -19,7 +19,8 @@ import pytest
 
 from .support import REPO_ROOT, SCENES_DIR, decode
 
-ROOT_LAYER = """#usda 1.0
+# a stage seen by a camera on +Z and lit along -Z (irradiance 2), its World left open
+WORLD_HEAD = """#usda 1.0
 (
     defaultPrim = "World"
     upAxis = "Y"
@@ -37,7 +38,8 @@ def Xform "World"
         float inputs:intensity = 2
         bool inputs:normalize = 1
     }}
-    def Xform "Part" (prepend references = @{part}@)
+"""
+ROOT_LAYER = WORLD_HEAD + """    def Xform "Part" (prepend references = @{part}@)
     {{
     }}
 }}
@@ -271,25 +273,7 @@ def test_an_archive_too_large_unpacked_is_refused(api):
     assert uploads_on_disk(api) == before
 
 
-MTLX_ROOT = """#usda 1.0
-(
-    defaultPrim = "World"
-    upAxis = "Y"
-)
-# {tag}
-def Xform "World"
-{{
-    def Camera "Camera"
-    {{
-        double3 xformOp:translate = (0, 0, 3)
-        uniform token[] xformOpOrder = ["xformOp:translate"]
-    }}
-    def DistantLight "Sun"
-    {{
-        float inputs:intensity = 2
-        bool inputs:normalize = 1
-    }}
-    def Mesh "Quad" (prepend apiSchemas = ["MaterialBindingAPI"])
+MTLX_ROOT = WORLD_HEAD + """    def Mesh "Quad" (prepend apiSchemas = ["MaterialBindingAPI"])
     {{
         point3f[] points = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)]
         int[] faceVertexCounts = [4]
