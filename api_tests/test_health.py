@@ -33,7 +33,8 @@ def test_stats_have_percentiles_per_phase_after_a_render(api):
     assert api.render("mirror_room", width=48, height=27, probe_size=16, strategy="multipass").status_code == 200
     stats = api.get("/v1/stats").json()
     assert stats["unit"] == "ms" and stats["gl"]["renderer"]
-    for phase in ("queue_wait", "load", "animate", "shade", "readback", "encode"):
+    for phase in ("queue_wait", "load", "animate", "prepare", "shade", "readback", "encode",
+                  "capture.shadow_maps", "capture.probe_faces", "shade.opaque", "shade.resolve"):
         summary = stats["phases"][phase]
         assert summary["count"] >= 1
         assert 0 <= summary["p50"] <= summary["p95"] <= summary["p99"]

@@ -264,18 +264,25 @@ def test_probe_panel_bakes_and_shows_the_six_faces_as_a_cross(api, page):
     # rest of the total; the bar's segments span 100 %.
     timing = {entry.split(";")[0]: float(entry.split("dur=")[1].split(";")[0])
               for entry in page.traffic.last_timing.split(", ")}
-    phases = ["queue", "load", "animate", "capture", "shade", "readback", "encode"]
+    # Each phase's parts (capture.shadow_maps, shade.opaque, …) follow it and divide its segment.
+    phases = ["queue", "load", "animate", "prepare", "capture", "shade", "readback", "encode"]
     expected = {phase: timing[phase] for phase in phases}
     expected["other"] = max(0.0, timing["total"] - sum(expected.values()))
-    legend = dict(zip(page.eval_on_selector_all("#timing-legend li", "items => items.map(i => i.dataset.phase)"),
+    legend = dict(zip(page.eval_on_selector_all("#timing-legend li", "items => items.map(i => i.dataset.phase || i.dataset.part)"),
                       page.locator("#timing-legend li").all_inner_texts()))
-    assert list(legend) == [*phases, "other"]
-    for phase, value in expected.items():
+    assert [name for name in legend if "." not in name] == [*phases, "other"]
+    assert [name for name in legend if "." in name] == [name for name in timing if "." in name]
+    assert {"capture.shadow_maps", "shade.opaque", "shade.resolve"} <= set(legend)
+    for phase, value in {**expected, **{name: timing[name] for name in timing if "." in name}}.items():
         number = float(legend[phase].removesuffix(" ms").split()[-1])
         assert number == pytest.approx(value, abs=0.06), f"{legend[phase]!r} vs {value}"
-    widths = page.eval_on_selector_all("#timing-bar .segment", "parts => parts.map(s => parseFloat(s.style.width))")
+    widths = page.eval_on_selector_all("#timing-bar > .segment", "parts => parts.map(s => parseFloat(s.style.width))")
     assert sum(widths) == pytest.approx(100, abs=0.5)
     assert widths[phases.index("shade")] == pytest.approx(100 * timing["shade"] / timing["total"], abs=0.1)
+    shade_parts = page.eval_on_selector_all("#timing-bar > .phase-shade > .part", "parts => parts.map(s => parseFloat(s.style.width))")
+    shade_sum = sum(timing[name] for name in timing if name.startswith("shade."))
+    assert sum(shade_parts) == pytest.approx(100 * shade_sum / timing["shade"], abs=0.5)
+    assert sum(shade_parts) == pytest.approx(100, abs=5.0)  # the parts cover the phase
     page.wait_for_function("""[...document.querySelectorAll("#stats-table th[scope=row]")]
                               .some(header => header.textContent === "shade")""", timeout=WAIT_MS)
 

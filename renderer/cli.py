@@ -274,6 +274,7 @@ def median_stats(runs: list[dict], encode_ms: float) -> dict:
     stats["frame_ms"] = statistics.median(r["frame_ms"] for r in runs)
     stats["phases_ms"] = {k: statistics.median(r["phases_ms"][k] for r in runs) for k in RENDER_PHASES}
     stats["phases_ms"]["encode"] = encode_ms
+    stats["parts_ms"] = {k: statistics.median(r["parts_ms"].get(k, 0.0) for r in runs) for k in runs[-1]["parts_ms"]}
     stats["gpu_ms"] = {k: statistics.median(r["gpu_ms"].get(k, 0.0) for r in runs) for k in runs[-1]["gpu_ms"]}
     return stats
 

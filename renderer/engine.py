@@ -22,7 +22,7 @@ from .culling.lod import MAX_SAGITTA_TEXELS
 from .errors import NotFound
 from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
-from .gl.timing import RENDER_PHASES, PhaseTimer, QueryPool
+from .gl.timing import PhaseTimer, QueryPool
 from .gpu_scene import GpuScene
 from .options import DEFAULT_PURPOSES, MAX_IMAGE_SIDE, PROBE_MODES, BakeOptions, RenderOptions, check_image_size
 from .passes.frame import FramePass
@@ -153,9 +153,6 @@ class RenderEngine:
         probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.faces)
         loaded = LoadedScene(stage, mtime, GpuScene(self.ctx), sky, probes)
         self.scenes[path] = loaded
-        if first.probes:
-            # `auto` is measured once per scene and GL renderer, here, outside any frame's time
-            self._choose_auto_strategy(loaded, first)
         self._enforce_cache_budget()
         check_gl(self.ctx, f"load {Path(path).name}")
         return loaded
@@ -196,36 +193,48 @@ class RenderEngine:
             yield self._render_frame(loaded, time_code, options, load_ms if index == 0 else 0.0)
 
     def _render_frame(self, loaded: LoadedScene, time_code, options: RenderOptions, load_ms: float) -> FrameResult:
+        """One frame; frame_ms is its wall time from evaluation to readback, every millisecond of
+        it in a phase (RENDER_PHASES) and, where a phase is split, in that phase's parts."""
         ctx = self.ctx
         timer = PhaseTimer(ctx, self.queries)
         timer.add("load", load_ms)
-        with timer.phase("animate"):
-            frame = loaded.stage.evaluate(time_code, options.purposes)
-            loaded.gpu.sync(frame)
-        camera = self._camera(frame, options.camera)
-        width, height = frame_size(camera, options.width, options.height)
-        check_image_size(width, height, self.max_width, self.max_height)
-        view = camera_view(camera, width, height, options.conform)
-        frame = self._lit(loaded, frame, camera, options.fallback_light)
-        strategy = self._strategy(loaded, frame, options)
-        self._prepare_programs(loaded, frame, options, strategy)
-        self._prefilter_sky_if_needed(loaded, frame, options.reflections)
+        start = time.perf_counter()
+        with timer.phase("animate", split=True):
+            with timer.phase("animate.evaluate", gl_pass=False):
+                frame = loaded.stage.evaluate(time_code, options.purposes)
+            with timer.phase("animate.sync"):
+                loaded.gpu.sync(frame)
+        with timer.phase("prepare", split=True):
+            camera = self._camera(frame, options.camera)
+            width, height = frame_size(camera, options.width, options.height)
+            check_image_size(width, height, self.max_width, self.max_height)
+            view = camera_view(camera, width, height, options.conform)
+            frame = self._lit(loaded, frame, camera, options.fallback_light)
+            with timer.phase("prepare.strategy"):
+                captures = (options.reflections in PROBE_MODES and bool(frame.probes)) or bool(self._shadowed_lights(frame)[1])
+                strategy = self._strategy(loaded, frame, options, captures)
+            with timer.phase("prepare.programs"):
+                self._prepare_programs(loaded, frame, options, strategy)
+            with timer.phase("prepare.sky"):
+                self._prefilter_sky_if_needed(loaded, frame, options.reflections)
         captured: dict[str, list[str]] = {}
-        with timer.phase("capture"):
-            shadows = self._shadows(frame, loaded, strategy)
+        with timer.phase("capture", split=True):
+            with timer.phase("capture.shadow_maps"):
+                shadows = self._shadows(frame, loaded, strategy)
             if options.reflections in PROBE_MODES and frame.probes:
-                captured = self._capture_probes(loaded, frame, options, strategy, shadows)
-        with timer.phase("shade"):
+                captured = self._capture_probes(loaded, frame, options, strategy, shadows, timer=timer)
+        with timer.phase("shade", split=True):
             target = self.frame_pass.render(frame, view, width, height, options, loaded.gpu,
                                             self._environment(loaded, frame, view.eye, shadows), loaded.sky,
-                                            loaded.probes.bindings_for, self.max_sagitta_pixels)
+                                            loaded.probes.bindings_for, self.max_sagitta_pixels, timer)
         with timer.phase("readback"):
             image = target.read()
+        frame_ms = (time.perf_counter() - start) * 1e3
         gpu_ms = timer.finish()
-        phases = {name: round(timer.cpu_ms.get(name, 0.0), 3) for name in RENDER_PHASES}
         stats = {
-            "frame_ms": round(sum(v for k, v in phases.items() if k != "load"), 3),
-            "phases_ms": phases,
+            "frame_ms": round(frame_ms, 3),
+            "phases_ms": timer.phases(),
+            "parts_ms": timer.parts(),
             "gpu_ms": {k: round(v, 3) for k, v in gpu_ms.items()},
             "strategy": strategy,
             "strategy_requested": options.strategy,
@@ -284,12 +293,17 @@ class RenderEngine:
         variants = program_variants(frame.items, loaded.gpu.texture,
                                     (lambda item: len(shading_probes(item, definitions))) if use_probes else None)
         self.frame_pass.prepare_programs(options, lights, variants)
-        if use_probes:
+        if use_probes and definitions:
             for mode in {"sky", options.reflections}:
                 self.capture.prepare_programs(strategy, mode, options.lighting, lights, variants)
 
-    def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions) -> str:
+    def _strategy(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, captures: bool = True) -> str:
+        """The capture strategy: the requested one, or `auto`'s choice, measured once per scene by
+        the first frame or bake that `captures` (probes, or shadow cubes); a frame that captures
+        nothing leaves `auto` unresolved and measures nothing."""
         if options.strategy != "auto":
+            return options.strategy
+        if not captures and loaded.auto_strategy is None:
             return options.strategy
         if loaded.auto_strategy is None:
             self._choose_auto_strategy(loaded, frame)
@@ -335,7 +349,8 @@ class RenderEngine:
         return shadows
 
     def _capture_probes(self, loaded: LoadedScene, frame: SceneFrame, options: RenderOptions, strategy: str,
-                        shadows: FrameShadows | None, extra_probes=(), mips_also=(), need_sh: bool = False) -> dict:
+                        shadows: FrameShadows | None, extra_probes=(), mips_also=(), need_sh: bool = False,
+                        timer: PhaseTimer | None = None) -> dict:
         """Capture the frame's probes (and `extra_probes`); the probes named in `mips_also` get
         their GGX mip chain whether or not a surface reads it (a bake with --mips)."""
         probes = loaded.probes
@@ -345,7 +360,7 @@ class RenderEngine:
                           lambda position: self._environment(loaded, frame, position, shadows),
                           loaded.gpu.texture, options.reflections, options.lighting, options.bounces,
                           loaded.frame_index, need_sh=need_sh or options.lighting == "lights+probes",
-                          mips_for=probes_needing_mips(frame.items, definitions) | set(mips_also))
+                          mips_for=probes_needing_mips(frame.items, definitions) | set(mips_also), timer=timer)
 
     # -- bakes ----------------------------------------------------------------------------------
 

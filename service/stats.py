@@ -79,6 +79,9 @@ class ServiceStats:
         for phase in FRAME_PHASES:
             if isinstance(phases.get(phase), (int, float)):
                 self.add(phase, float(phases[phase]), stats.get("strategy", "") if phase == "capture" else "")
+        for name, ms in stats.get("parts_ms", {}).items():  # capture.shadow_maps, shade.opaque, …
+            if isinstance(ms, (int, float)):
+                self.add(name, float(ms))
         if isinstance(stats.get("frame_ms"), (int, float)):
             self.add("frame", float(stats["frame_ms"]))
 

@@ -1,15 +1,21 @@
-"""Per-phase timing: CPU wall time (perf_counter) and GPU time (GL timer queries), in ms."""
+"""Per-phase timing: CPU wall time (perf_counter) and GPU time (GL timer queries), in ms.
+
+A phase may be split into parts, named `phase.part` (capture.shadow_maps, shade.opaque, …): the
+parts of a phase are timed inside it, one after another, and cover it, so that the frame's time is
+the sum of its phases and each split phase's time the sum of its parts up to the few Python lines
+between them. GL allows one timer query at a time, so a split phase's GPU time is its parts' sum."""
 
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 
 import moderngl
 
 from .context import check_gl
 
-RENDER_PHASES = ("load", "animate", "capture", "shade", "readback")  # a frame's, timed by the engine
+RENDER_PHASES = ("load", "animate", "prepare", "capture", "shade", "readback")  # a frame's, timed by the engine
 FRAME_PHASES = RENDER_PHASES + ("encode",)  # and its encoding (encode.py encode_frame), in report order
 
 
@@ -28,23 +34,31 @@ class QueryPool:
 
 
 class PhaseTimer:
-    """Accumulates phase times for one frame. GPU queries are read after the frame, at `finish()`,
-    so that reading them does not stall the pipeline between phases."""
+    """Accumulates phase and part times for one frame. GPU queries are read after the frame, at
+    `finish()`, so that reading them does not stall the pipeline between phases."""
 
     def __init__(self, ctx: moderngl.Context | None, queries: QueryPool | None = None):
         self.ctx = ctx
         self.queries = queries
-        self.cpu_ms: dict[str, float] = {}
+        self.cpu_ms: dict[str, float] = {}  # phases and parts (dotted names)
         self._queries: list[tuple[str, moderngl.Query]] = []
+        self._query_active = False
 
     @contextmanager
-    def phase(self, name: str, gl_pass: bool = True):
-        """Time a phase; with `gl_pass`, also its GPU time, and check GL errors after it."""
-        query = self.queries.take() if (self.queries is not None and gl_pass) else None
+    def phase(self, name: str, gl_pass: bool = True, split: bool = False) -> Iterator[None]:
+        """Time a phase or a part; with `gl_pass`, also its GPU time, and check GL errors after it.
+        A `split` phase takes no query itself: its parts do."""
+        query = None
+        if self.queries is not None and gl_pass and not split and not self._query_active:
+            query = self.queries.take()
         start = time.perf_counter()
         if query is not None:
-            with query:
-                yield
+            self._query_active = True
+            try:
+                with query:
+                    yield
+            finally:
+                self._query_active = False
         else:
             yield
         if gl_pass and self.ctx is not None:
@@ -57,12 +71,29 @@ class PhaseTimer:
     def add(self, name: str, ms: float) -> None:
         self.cpu_ms[name] = self.cpu_ms.get(name, 0.0) + ms
 
+    def phases(self, names: tuple[str, ...] = RENDER_PHASES) -> dict[str, float]:
+        """ms of each of `names` (0 for one not timed), rounded to µs."""
+        return {name: round(self.cpu_ms.get(name, 0.0), 3) for name in names}
+
+    def parts(self) -> dict[str, float]:
+        """ms of each part (`phase.part`), rounded to µs."""
+        return {name: round(ms, 3) for name, ms in self.cpu_ms.items() if "." in name}
+
     def finish(self) -> dict[str, float]:
-        """GPU ms per phase (timer queries report ns)."""
+        """GPU ms per phase and part (timer queries report ns); a split phase sums its parts."""
         gpu: dict[str, float] = {}
         for name, query in self._queries:
-            gpu[name] = gpu.get(name, 0.0) + query.elapsed / 1e6
+            ms = query.elapsed / 1e6
+            gpu[name] = gpu.get(name, 0.0) + ms
+            if "." in name:
+                parent = name.split(".", 1)[0]
+                gpu[parent] = gpu.get(parent, 0.0) + ms
             assert self.queries is not None  # the queries came from this pool
             self.queries.give_back(query)
         self._queries.clear()
         return gpu
+
+
+def part(timer: PhaseTimer | None, name: str) -> AbstractContextManager[None]:
+    """timer.phase(name), or nothing without a timer (captures outside a frame's clock)."""
+    return timer.phase(name) if timer is not None else nullcontext()

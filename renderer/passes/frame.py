@@ -14,6 +14,7 @@ from ..culling.lod import FRAME_MIN_SEGMENTS
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
 from ..gl.framebuffer import leave_framebuffers
+from ..gl.timing import PhaseTimer, part
 from ..gl.uniforms import gl_matrix
 from ..gpu_scene import GpuScene
 from ..options import PROBE_MODES, RenderOptions
@@ -68,28 +69,32 @@ class FramePass:
 
     def render(self, frame: SceneFrame, view: ViewSetup, width: int, height: int, options: RenderOptions,
                gpu: GpuScene, env: Environment, sky: SkyEnvironment,
-               bindings: Callable[[DrawItem], list[ProbeBinding]], max_sagitta_pixels: float) -> FrameTarget:
+               bindings: Callable[[DrawItem], list[ProbeBinding]], max_sagitta_pixels: float,
+               timer: PhaseTimer | None = None) -> FrameTarget:
         """The frame's items in view at their level of detail (sagittas of at most
         `max_sagitta_pixels`, 0: full detail), shaded in `env`, probes from `bindings(item)` in the
-        probe reflection modes; returns the target with the resolved image."""
+        probe reflection modes; returns the target with the resolved image. With `timer`, its
+        parts shade.setup, shade.opaque, shade.sky, shade.transparent, shade.overlay and
+        shade.resolve time the pass."""
         ctx = self.ctx
-        target = self._sized_target(width, height, options.msaa)
-        target.fbo.use()
-        ctx.viewport = (0, 0, *target.size)
-        target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.front_face = "ccw"
-        shading = ForwardPass(self.programs, env, CaptureTarget.FRAME, options.reflections, options.lighting,
-                              shader_debug_view(options))
-        shading.set("u_viewProj", gl_matrix(view.view_projection))
-        use_probes = options.reflections in PROBE_MODES
-        in_view = boxes_in_view(view.view_projection, np.array([i.world_bounds_min for i in frame.items]),
-                                np.array([i.world_bounds_max for i in frame.items])) if frame.items else np.zeros(0, bool)
-        draws = draw_order([CaptureDraw(item, gpu.geometries[item.geometry_key], bindings(item) if use_probes else [])
-                            for item, seen in zip(frame.items, in_view) if seen], view.eye)
-        draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
-                          max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-        opaque = [d for d in draws if not is_transparent(d.item)]
+        with part(timer, "shade.setup"):
+            target = self._sized_target(width, height, options.msaa)
+            target.fbo.use()
+            ctx.viewport = (0, 0, *target.size)
+            target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.front_face = "ccw"
+            shading = ForwardPass(self.programs, env, CaptureTarget.FRAME, options.reflections, options.lighting,
+                                  shader_debug_view(options))
+            shading.set("u_viewProj", gl_matrix(view.view_projection))
+            use_probes = options.reflections in PROBE_MODES
+            in_view = boxes_in_view(view.view_projection, np.array([i.world_bounds_min for i in frame.items]),
+                                    np.array([i.world_bounds_max for i in frame.items])) if frame.items else np.zeros(0, bool)
+            draws = draw_order([CaptureDraw(item, gpu.geometries[item.geometry_key], bindings(item) if use_probes else [])
+                                for item, seen in zip(frame.items, in_view) if seen], view.eye)
+            draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
+                              max_sagitta_pixels, FRAME_MIN_SEGMENTS)
+            opaque = [d for d in draws if not is_transparent(d.item)]
         submission = Submission()
 
         def render(draw: CaptureDraw) -> None:
@@ -99,16 +104,21 @@ class FramePass:
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
             submission.submitted(draw.geometry.triangle_count)
 
-        for draw in opaque:
-            render(draw)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
-        for draw in draws[len(opaque):]:
-            render(draw)
+        with part(timer, "shade.opaque"):
+            for draw in opaque:
+                render(draw)
+        with part(timer, "shade.sky"):
+            ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+            sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
+        with part(timer, "shade.transparent"):
+            for draw in draws[len(opaque):]:
+                render(draw)
         if options.debug == "boxes":
-            self.boxes.draw(frame.probes, view.view_projection)
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
+            with part(timer, "shade.overlay"):
+                self.boxes.draw(frame.probes, view.view_projection)
+        with part(timer, "shade.resolve"):
+            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+            ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
         return target
 
     def _sized_target(self, width: int, height: int, samples: int) -> FrameTarget:

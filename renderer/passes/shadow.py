@@ -28,6 +28,8 @@ class DistantShadowPass:
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
         self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
+        self._drawn_key: tuple | None = None
+        self._drawn_levels: list = []
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""
@@ -44,21 +46,33 @@ class DistantShadowPass:
         return (projection @ view).astype(np.float32), 2.0 * radius / self.size
 
     def render(self, view_projection: np.ndarray, texel_world: float, draws,
-               max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> None:
+               max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> bool:
         """Depth of every draw (both sides: thin geometry must still cast); `texel_world` is one
-        texel in world units (fit), `max_sagitta_texels` 0 draws round gprims at full detail."""
+        texel in world units (fit), `max_sagitta_texels` 0 draws round gprims at full detail.
+        The map is kept while the light's view-projection, the draws' geometries (re-uploaded
+        when they change: gpu_scene.py) and their world matrices stay the same; returns whether
+        it was drawn."""
+        scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
+        levels = [pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0]
+                  for (_, geometry), scale in zip(draws, scales)]
+        worlds = [gl_matrix(item.world) for item, _ in draws]
+        key = (np.asarray(view_projection, np.float32).tobytes(), tuple(id(level) for level in levels),
+               np.asarray(worlds, np.float32).tobytes())
+        if key == self._drawn_key:
+            return False
         self.fbo.use()
         self.ctx.viewport = (0, 0, self.size, self.size)
         self.fbo.clear(depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         uniform(self.program, "u_viewProj").value = gl_matrix(view_projection)
-        scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
-        for (item, geometry), scale in zip(draws, scales):
-            level, _ = pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)
-            uniform(self.program, "u_model").value = gl_matrix(item.world)
+        for level, world in zip(levels, worlds):
+            uniform(self.program, "u_model").value = world
             level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
+        self._drawn_key, self._drawn_levels = key, levels  # the levels held, so their ids stay theirs
+        return True
 
     def release(self) -> None:
+        self._drawn_key, self._drawn_levels = None, []
         for obj in (self.fbo, self.depth, self.program):
             obj.release()

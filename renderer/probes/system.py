@@ -18,6 +18,7 @@ from ..cubemap.faces import Face, face_directions
 from ..cubemap.layouts import sample_cubemap
 from ..cubemap.sh import radiance_sh9
 from ..gl.framebuffer import CubeTarget
+from ..gl.timing import PhaseTimer, part
 from ..scene.types import DrawItem, ProbeDef
 from ..shading.draws import CaptureDraw, draw_order
 from ..shading.environment import ProbeBinding, debug_color
@@ -115,9 +116,10 @@ class ProbeSystem:
 
     def run(self, strategy: str, items: list[DrawItem], geometries: dict, environment_for, textures,
             reflections: str, lighting: str, bounces: int, frame_index: int, need_sh: bool,
-            mips_for: set[str]) -> dict[str, list[str]]:
+            mips_for: set[str], timer: PhaseTimer | None = None) -> dict[str, list[str]]:
         """Capture rounds for one frame; returns the faces captured per probe path. The probes
-        in `mips_for` get their GGX mip chain after each capture; the others drop theirs."""
+        in `mips_for` get their GGX mip chain after each capture; the others drop theirs. With
+        `timer`, its parts capture.probe_faces, capture.prefilter and capture.sh time the work."""
         captured: dict[str, list[str]] = {}
         schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
         for round_index in range(bounces):
@@ -129,19 +131,28 @@ class ProbeSystem:
                 if not faces:
                     continue
                 d = gpu.definition
-                draws = [CaptureDraw(item, geometries[item.geometry_key],
-                                     self.bindings_for(item, read) if round_index > 0 else [])
-                         for item in items if not hidden_from(d, item)]
-                self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far, draw_order(draws, d.position),
-                                     environment_for(d.position), textures, round_mode, lighting, faces)
+                with part(timer, "capture.probe_faces"):
+                    draws = [CaptureDraw(item, geometries[item.geometry_key],
+                                         self.bindings_for(item, read) if round_index > 0 else [])
+                             for item in items if not hidden_from(d, item)]
+                    self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far,
+                                         draw_order(draws, d.position), environment_for(d.position), textures,
+                                         round_mode, lighting, faces)
                 captured[path] = [Face(f).name.lower() for f in faces]
             self.current = write
             for path, gpu in self.probes.items():
                 if schedule[path]:
-                    self._finish(gpu, write, path in mips_for, need_sh)
+                    self._finish(gpu, write, path in mips_for, need_sh, timer)
         return captured
 
-    def _finish(self, gpu: ProbeGpu, index: int, mips: bool, need_sh: bool) -> None:
+    def _finish(self, gpu: ProbeGpu, index: int, mips: bool, need_sh: bool, timer: PhaseTimer | None) -> None:
+        with part(timer, "capture.prefilter"):
+            self._prefilter(gpu, index, mips)
+        if need_sh:
+            with part(timer, "capture.sh"):
+                gpu.sh[index] = self.sky_composited_sh(gpu, index)
+
+    def _prefilter(self, gpu: ProbeGpu, index: int, mips: bool) -> None:
         filtered = gpu.filtered[index]
         if mips:
             if filtered is None:
@@ -153,8 +164,6 @@ class ProbeSystem:
         elif filtered is not None:  # mips of an earlier capture would be read instead of this one
             filtered.release()
             gpu.filtered[index] = None
-        if need_sh:
-            gpu.sh[index] = self.sky_composited_sh(gpu, index)
 
     def sky_composited_sh(self, gpu: ProbeGpu, index: int) -> np.ndarray:
         return radiance_sh9(composite_sky(gpu.targets[index].read_faces(), self.sky_faces))

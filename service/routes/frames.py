@@ -23,15 +23,18 @@ MEDIA_TYPES = {"png": "image/png", "exr": "image/x-exr"}
 IMAGE_RESPONSE: dict[int | str, dict[str, Any]] = {
     200: {"content": {"image/png": {}, "image/x-exr": {}},
           "description": "the frame: PNG (tone-mapped 8-bit sRGB) or EXR (linear half RGBA); "
-                         "`Server-Timing` has queue, each render phase, encode, worker and total (ms); "
+                         "`Server-Timing` has queue, each render phase and its parts (`phase.part`), encode, worker "
+                         "and total (ms); "
                          "`X-Scene-Warnings` counts the scene's warnings (GET /v1/scenes/{scene} lists them)"},
 }
 FRAME_ERRORS = error_responses(400, 401, 404, 413, 422, 429, 503, 504)
 
 
 def server_timing(queue_wait_ms: float, stats: dict, worker_ms: float, total_ms: float) -> str:
-    """`queue;dur=0.4, load;dur=2.1, …, capture;dur=5.0;desc="gs", …, worker;dur=14, total;dur=15`."""
+    """`queue;dur=0.4, load;dur=2.1, …, capture;dur=5.0;desc="gs", capture.shadow_maps;dur=1.2, …,
+    worker;dur=14, total;dur=15`: each phase followed by its parts (`phase.part`), which it spans."""
     phases = stats.get("phases_ms", {})
+    parts = stats.get("parts_ms", {})
     entries = [f"queue;dur={queue_wait_ms:.2f}"]
     for phase in FRAME_PHASES:
         if isinstance(phases.get(phase), (int, float)):
@@ -39,6 +42,8 @@ def server_timing(queue_wait_ms: float, stats: dict, worker_ms: float, total_ms:
             if phase == "capture" and stats.get("strategy"):
                 entry += f';desc="{stats["strategy"]}"'
             entries.append(entry)
+            entries += [f"{name};dur={ms:.2f}" for name, ms in parts.items()
+                        if name.split(".", 1)[0] == phase and isinstance(ms, (int, float))]
     entries += [f"worker;dur={worker_ms:.2f}", f"total;dur={total_ms:.2f}"]
     return ", ".join(entries)
 

@@ -5,7 +5,8 @@
 "use strict";
 
 const REFLECTION_MODES = ["none", "sky", "probes", "parallax"];
-// Server-Timing lists queue and the render phases in order, then these two, which span them.
+// Server-Timing lists queue and the render phases in order (each followed by its parts, `phase.part`),
+// then these two, which span them.
 const TIMING_ENVELOPE = ["worker", "total"];
 const FACE_NAMES = ["px", "nx", "py", "ny", "pz", "nz"];
 const DEFAULT_FPS = 24;
@@ -551,7 +552,8 @@ function formatMs(value) {
 }
 
 // The bar spans the server's total; each render phase takes dur / total of it, `other` the rest
-// (hand-over to the worker, scheduling).
+// (hand-over to the worker, scheduling). A phase's parts (`capture.shadow_maps`, …, listed after it)
+// divide its segment by dur / the phase's dur and follow it in the legend.
 function showFrameTiming(header, roundTripMs) {
   const timing = parseServerTiming(header);
   const total = timing.total && timing.total.dur > 0 ? timing.total.dur : null;
@@ -564,21 +566,38 @@ function showFrameTiming(header, roundTripMs) {
     bar.setAttribute("aria-label", "no timing");
     return;
   }
-  const phases = Object.keys(timing).filter((name) => !TIMING_ENVELOPE.includes(name) && timing[name].dur !== null)
-    .map((name) => ({ name, dur: timing[name].dur, desc: timing[name].desc }));
+  const named = Object.keys(timing).filter((name) => !TIMING_ENVELOPE.includes(name) && timing[name].dur !== null);
+  const phases = named.filter((name) => !name.includes("."))
+    .map((name) => ({ name, dur: timing[name].dur, desc: timing[name].desc,
+                      parts: named.filter((part) => part.startsWith(`${name}.`)).map((part) => ({ name: part, dur: timing[part].dur })) }));
   const accounted = phases.reduce((sum, phase) => sum + phase.dur, 0);
-  phases.push({ name: "other", dur: Math.max(0, total - accounted), desc: "" });
+  phases.push({ name: "other", dur: Math.max(0, total - accounted), desc: "", parts: [] });
   for (const phase of phases) {
+    const label = `${phase.name}${phase.desc ? ` (${phase.desc})` : ""}`;
     const segment = document.createElement("span");
     segment.className = `segment phase-${phase.name}`;
     segment.style.width = `${(100 * phase.dur) / total}%`;
-    segment.title = `${phase.name}${phase.desc ? ` (${phase.desc})` : ""}: ${formatMs(phase.dur)} ms`;
+    segment.title = `${label}: ${formatMs(phase.dur)} ms`;
+    phase.parts.forEach((part, index) => {
+      const piece = document.createElement("span");
+      piece.className = `part part-${index % 4}`;
+      piece.style.width = phase.dur > 0 ? `${(100 * part.dur) / phase.dur}%` : "0%";
+      piece.title = `${part.name}: ${formatMs(part.dur)} ms`;
+      segment.append(piece);
+    });
     bar.append(segment);
     const item = document.createElement("li");
     item.className = `phase-${phase.name}`;
     item.dataset.phase = phase.name;
-    item.textContent = `${phase.name}${phase.desc ? ` (${phase.desc})` : ""} ${formatMs(phase.dur)} ms`;
+    item.textContent = `${label} ${formatMs(phase.dur)} ms`;
     legend.append(item);
+    phase.parts.forEach((part, index) => {
+      const partItem = document.createElement("li");
+      partItem.className = `part part-${index % 4} phase-${phase.name}`;
+      partItem.dataset.part = part.name;
+      partItem.textContent = `${part.name} ${formatMs(part.dur)} ms`;
+      legend.append(partItem);
+    });
   }
   bar.setAttribute("aria-label", phases.map((phase) => `${phase.name} ${formatMs(phase.dur)} ms`).join(", "));
   $("timing-summary").textContent =
