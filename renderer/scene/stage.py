@@ -7,6 +7,7 @@ import contextlib
 import os
 import re
 import threading
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import asdict
 from typing import Any
@@ -36,6 +37,7 @@ _ANONYMOUS_LAYER = re.compile(r"anon:0x[0-9a-f]+:")
 _ASSET_TYPES = (Sdf.ValueTypeNames.Asset, Sdf.ValueTypeNames.AssetArray)
 MAX_ERROR_LINES = 20
 MAX_ERROR_CHARS = 500
+FRAMES_KEPT = 4  # evaluations kept per stage: frames at a held time code evaluate once
 
 
 class ProblemList(list):
@@ -148,6 +150,7 @@ class StageScene:
         # any UsdLux light, rendered or not, turns SPEC §2's fallback lighting off
         self.has_lights = any(is_light(prim) for prim in self._stage.Traverse(Usd.TraverseInstanceProxies()))
         self._check_textures()
+        self._frames: OrderedDict[tuple, SceneFrame] = OrderedDict()  # the last FRAMES_KEPT evaluations
         self._default_frame = self.evaluate(None)
 
     def _check_textures(self) -> None:
@@ -247,6 +250,10 @@ class StageScene:
         start, end = self.time_range
         if time is None:
             time = start
+        key = (float(time), tuple(purposes))
+        if key in self._frames:  # the stage is read-only: a time code evaluates to one frame
+            self._frames.move_to_end(key)
+            return self._frames[key]
         time_held = self._stage.HasAuthoredTimeCodeRange() and not start <= time <= end
         builder = FrameBuilder(
             time,
@@ -260,7 +267,11 @@ class StageScene:
             purposes,
         )
         with self._unreadable_values():
-            return builder.build(self._top, time_held)
+            frame = builder.build(self._top, time_held)
+        self._frames[key] = frame
+        while len(self._frames) > FRAMES_KEPT:
+            self._frames.popitem(last=False)
+        return frame
 
     def uses_fallback_light(self, fallback_light: str) -> bool:
         """SPEC §2: the fallback lights are added when the option is `auto` and the stage has no light."""
