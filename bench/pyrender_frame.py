@@ -1,0 +1,209 @@
+"""A 1280x720 frame of the bundled stress scene (reflections none, 4x MSAA, its DistantLight) against
+pyrender and against a floor, side by side in one run.
+
+    .venv/bin/python bench/pyrender_frame.py [--width 1280 --height 720 --repeat 7 --time 6]
+
+- ours: RenderEngine.render wall time (evaluation to readback of the resolved colour);
+- pyrender: bench/pyrender_harness.py in bench/.pyrender-venv, a venv this script makes with
+  `pip install pyrender` (as a user installs it), PYOPENGL_PLATFORM=egl, rendering the same
+  world-space triangles exported through the project's loader (renderer.scene), the same camera
+  and DistantLight, 4x MSAA (pyrender's own), colour and depth read back;
+- floor: on the engine's context, one depth-only pass of the frame's draws into a 4x MSAA target
+  plus one full-screen pass of the frame's forward program, resolved and read back.
+Frames of the three are interleaved and each figure is the median of --repeat; the machine is
+shared, so read the ratios, not the absolute times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import venv
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import moderngl  # noqa: E402
+import numpy as np  # noqa: E402
+
+from renderer.camera import camera_view, frame_size, look_at_inverse  # noqa: E402
+from renderer.engine import RenderEngine  # noqa: E402
+from renderer.gl.constants import CaptureTarget  # noqa: E402
+from renderer.gl.uniforms import gl_matrix, uniform  # noqa: E402
+from renderer.gpu_scene import upload_geometry  # noqa: E402
+from renderer.options import RenderOptions  # noqa: E402
+from renderer.passes.frame import FrameTarget  # noqa: E402
+from renderer.scene.types import MeshGeometry  # noqa: E402
+from renderer.shading.programs import ForwardPass  # noqa: E402
+
+STRESS = REPO / "service" / "bundled_scenes" / "stress.usda"
+PYRENDER_VENV = REPO / "bench" / ".pyrender-venv"
+
+
+def pyrender_python() -> Path:
+    """bench/.pyrender-venv's python, the venv made and pyrender installed on first use."""
+    python = PYRENDER_VENV / "bin" / "python"
+    if not python.exists():
+        venv.create(PYRENDER_VENV, with_pip=True)
+        subprocess.run([str(python), "-m", "pip", "install", "-q", "pyrender"], check=True)
+    return python
+
+
+def export(engine: RenderEngine, options: RenderOptions, path: Path) -> None:
+    """The frame's meshes in world space (as renderer.scene loaded them), camera and DistantLight."""
+    frame = engine.load(str(STRESS)).stage.evaluate(options.time)
+    camera = engine._camera(frame, None)
+    width, height = frame_size(camera, options.width, options.height)
+    view = camera_view(camera, width, height, options.conform)
+    arrays: dict[str, np.ndarray] = {}
+    for k, item in enumerate(frame.items):
+        geometry = frame.geometries[item.geometry_key]
+        arrays |= {f"positions{k}": geometry.positions, f"normals{k}": geometry.normals,
+                   f"indices{k}": geometry.indices, f"world{k}": np.asarray(item.world, np.float64),
+                   f"color{k}": np.asarray(item.material.diffuse, np.float64)}
+    sun = next(light for light in frame.lights if light.type == "distant")
+    light_world = look_at_inverse(np.zeros(3), np.asarray(sun.direction, np.float64), np.array([0.0, 1.0, 0.0]))
+    np.savez(path, count=len(frame.items), size=np.array([width, height]),
+             yfov=2.0 * np.arctan(1.0 / float(view.projection[1, 1])), near=camera.near, far=camera.far,
+             camera_world=np.linalg.inv(view.view.astype(np.float64)), light_world=light_world,
+             light_intensity=float(max(sun.radiance)), **arrays)
+
+
+class Floor:
+    """One depth-only pass of the frame's draws plus one full-screen pass of its forward program."""
+
+    def __init__(self, engine: RenderEngine, options: RenderOptions):
+        self.engine, self.options = engine, options
+        self.loaded = engine.load(str(STRESS))
+        self.frame = self.loaded.stage.evaluate(options.time)
+        self.loaded.gpu.sync(self.frame)
+        camera = engine._camera(self.frame, None)
+        self.width, self.height = frame_size(camera, options.width, options.height)
+        self.view = camera_view(camera, self.width, self.height, options.conform)
+        self.target = FrameTarget(engine.ctx, self.width, self.height, options.msaa)
+        # a quad covering the screen at mid depth, in world space
+        corners = np.array([[-1, -1, 0.5, 1], [1, -1, 0.5, 1], [1, 1, 0.5, 1], [-1, 1, 0.5, 1]], np.float64)
+        world = corners @ np.linalg.inv(self.view.view_projection.astype(np.float64)).T
+        positions = (world[:, :3] / world[:, 3:]).astype(np.float32)
+        normal = -np.asarray(self.view.view[2, :3], np.float32)
+        quad = MeshGeometry("<floor-quad>", positions, np.tile(normal, (4, 1)), np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+                            bounds_min=positions.min(0), bounds_max=positions.max(0))
+        self.quad = upload_geometry(engine.ctx, quad)
+        self.quad_item = replace(self.frame.items[0], world=np.eye(4, dtype=np.float32))
+
+    def render(self) -> None:
+        ctx, engine = self.engine.ctx, self.engine
+        self.target.fbo.use()
+        ctx.viewport = (0, 0, self.width, self.height)
+        self.target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.enable(moderngl.CULL_FACE)
+        depth = engine.shadow.program
+        uniform(depth, "u_viewProj").value = gl_matrix(self.view.view_projection)
+        for item in self.frame.items:
+            uniform(depth, "u_model").value = item.gl_world
+            self.loaded.gpu.geometries[item.geometry_key].vao(ctx, depth).render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        env = engine._environment(self.loaded, self.frame, self.view.eye, None)
+        shading = ForwardPass(engine.forward, env, CaptureTarget.FRAME, "none", self.options.lighting, None)
+        shading.set("u_viewProj", gl_matrix(self.view.view_projection))
+        program = shading.bind(self.quad_item, False, self.loaded.gpu.texture, engine.dummy, [])
+        self.quad.vao(ctx, program).render(moderngl.TRIANGLES)
+        ctx.copy_framebuffer(self.target.resolve_fbo, self.target.fbo)
+        self.target.read()
+
+    def release(self) -> None:
+        self.quad.release()
+        self.target.release()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--height", type=int, default=720)
+    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--time", type=float, default=6.0)
+    args = parser.parse_args()
+    options = RenderOptions(width=args.width, height=args.height, reflections="none", msaa=4, time=args.time)
+    engine = RenderEngine()
+    python = pyrender_python()
+    with tempfile.TemporaryDirectory() as folder:
+        scene = Path(folder) / "stress_triangles.npz"
+        export(engine, options, scene)
+        harness = subprocess.Popen([str(python), str(REPO / "bench" / "pyrender_harness.py"), str(scene)],
+                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                   env={**os.environ, "PYOPENGL_PLATFORM": "egl"})
+        assert harness.stdin is not None and harness.stdout is not None
+        assert harness.stdout.readline().strip() == "ready"
+        floor = Floor(engine, options)
+
+        def pyrender_frame() -> float:
+            harness.stdin.write("frame\n")
+            harness.stdin.flush()
+            return float(harness.stdout.readline())
+
+        def ours() -> float:
+            start = time.perf_counter()
+            engine.render(str(STRESS), options)
+            return (time.perf_counter() - start) * 1e3
+
+        def floor_frame() -> float:
+            start = time.perf_counter()
+            floor.render()
+            engine.ctx.finish()
+            return (time.perf_counter() - start) * 1e3
+
+        runs: dict[str, list[float]] = {"ours": [], "pyrender": [], "floor": []}
+        for run in (ours, pyrender_frame, floor_frame):  # warm-up: compilation, first uploads
+            run()
+        for _ in range(args.repeat):
+            runs["ours"].append(ours())
+            runs["pyrender"].append(pyrender_frame())
+            runs["floor"].append(floor_frame())
+        harness.stdin.close()
+        harness.wait()
+        floor.release()
+    median = {name: statistics.median(values) for name, values in runs.items()}
+    triangles = engine.render(str(STRESS), options).stats["triangles"]
+    print(f"stress.usda {args.width}x{args.height}, reflections none, 4x MSAA, {triangles} triangles, "
+          f"medians of {args.repeat} interleaved frames ({engine.gl_renderer})")
+    for name, ms in median.items():
+        print(f"  {name:9s} {ms:8.1f} ms")
+    print(f"  pyrender / ours {median['pyrender'] / median['ours']:.2f}x (target >= 3)")
+    print(f"  ours / floor    {median['ours'] / median['floor']:.2f}x (target <= 2)")
+    probe_figures(engine, args)
+    engine.close()
+
+
+def probe_figures(engine: RenderEngine, args) -> None:
+    """The same frame with the scene's probe (256^2, probe reflections): how much of the frame its
+    named phases cover, and capture against the probe's six faces plus the shadow maps."""
+    options = RenderOptions(width=args.width, height=args.height, reflections="probes", msaa=4, time=args.time,
+                            probe_size=256, strategy="gs")
+    engine.render(str(STRESS), options)  # compilation
+    runs = [engine.render(str(STRESS), options).stats for _ in range(args.repeat)]
+
+    def median(pick) -> float:
+        return statistics.median(pick(stats) for stats in runs)
+
+    frame = median(lambda s: s["frame_ms"])
+    named = median(lambda s: sum(ms for name, ms in s["phases_ms"].items() if name != "load"))
+    capture = median(lambda s: s["phases_ms"]["capture"])
+    faces = median(lambda s: s["parts_ms"]["capture.probe_faces"] + s["parts_ms"]["capture.shadow_maps"])
+    prefilter = median(lambda s: s["parts_ms"].get("capture.prefilter", 0.0))
+    print(f"with its probe at 256^2 (gs, reflections probes), medians of {args.repeat}:")
+    print(f"  frame {frame:.1f} ms, named phases {named:.1f} ms ({100 * named / frame:.1f} % of the frame)")
+    print(f"  capture {capture:.1f} ms / (six faces + shadow maps {faces:.1f} ms) = {capture / faces:.2f}x "
+          f"(target <= 1.5; capture.prefilter {prefilter:.1f} ms of it)")
+
+
+if __name__ == "__main__":
+    main()
