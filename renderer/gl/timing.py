@@ -34,20 +34,21 @@ class QueryPool:
 
 
 class PhaseTimer:
-    """Accumulates phase and part times for one frame. GPU queries are read after the frame, at
-    `finish()`, so that reading them does not stall the pipeline between phases."""
+    """Accumulates phase and part times for one frame. A phase ends with ctx.finish() (its wall
+    time includes its GPU work), so its timer query is read then, without a further stall, and
+    goes back to the pool: a frame holds one query at a time however many parts it times."""
 
     def __init__(self, ctx: moderngl.Context | None, queries: QueryPool | None = None):
         self.ctx = ctx
         self.queries = queries
         self.cpu_ms: dict[str, float] = {}  # phases and parts (dotted names)
-        self._queries: list[tuple[str, moderngl.Query]] = []
+        self.gpu_ms: dict[str, float] = {}
         self._query_active = False
 
     @contextmanager
     def phase(self, name: str, gl_pass: bool = True, split: bool = False) -> Iterator[None]:
         """Time a phase or a part; with `gl_pass`, also its GPU time, and check GL errors after it.
-        A `split` phase takes no query itself: its parts do."""
+        A `split` phase takes no query itself: its parts do, and its GPU time is theirs."""
         query = None
         if self.queries is not None and gl_pass and not split and not self._query_active:
             query = self.queries.take()
@@ -62,11 +63,15 @@ class PhaseTimer:
         else:
             yield
         if gl_pass and self.ctx is not None:
-            self.ctx.finish()  # the phase's wall time includes its GPU work
+            self.ctx.finish()
             check_gl(self.ctx, name)
         self.add(name, (time.perf_counter() - start) * 1e3)
         if query is not None:
-            self._queries.append((name, query))
+            assert self.queries is not None  # the query came from this pool
+            ms = query.elapsed / 1e6  # timer queries report ns
+            for key in {name, name.split(".", 1)[0]}:  # a part counts towards its phase
+                self.gpu_ms[key] = self.gpu_ms.get(key, 0.0) + ms
+            self.queries.give_back(query)
 
     def add(self, name: str, ms: float) -> None:
         self.cpu_ms[name] = self.cpu_ms.get(name, 0.0) + ms
@@ -80,18 +85,8 @@ class PhaseTimer:
         return {name: round(ms, 3) for name, ms in self.cpu_ms.items() if "." in name}
 
     def finish(self) -> dict[str, float]:
-        """GPU ms per phase and part (timer queries report ns); a split phase sums its parts."""
-        gpu: dict[str, float] = {}
-        for name, query in self._queries:
-            ms = query.elapsed / 1e6
-            gpu[name] = gpu.get(name, 0.0) + ms
-            if "." in name:
-                parent = name.split(".", 1)[0]
-                gpu[parent] = gpu.get(parent, 0.0) + ms
-            assert self.queries is not None  # the queries came from this pool
-            self.queries.give_back(query)
-        self._queries.clear()
-        return gpu
+        """GPU ms per phase and part."""
+        return dict(self.gpu_ms)
 
 
 def part(timer: PhaseTimer | None, name: str) -> AbstractContextManager[None]:
