@@ -91,19 +91,23 @@ def build_clusters(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndarr
     radius = np.zeros(k)
     axis = np.tile((0.0, 1.0, 0.0), (k, 1))
     angle = np.full(k, np.pi)
-    for c, (start, n) in enumerate(zip(first, count)):
-        if n == 0:
-            continue
-        points = corners[start:start + n].reshape(-1, 3)
-        lo, hi = points.min(axis=0), points.max(axis=0)
-        centre[c] = 0.5 * (lo + hi)
-        radius[c] = float(np.max(np.linalg.norm(points - centre[c], axis=1)))
-        n_unit = unit[start:start + n][lengths[start:start + n] > 0]
-        mean = n_unit.sum(axis=0)
-        norm = np.linalg.norm(mean)
-        if n_unit.shape[0] == 0 or norm < 1e-9:
-            continue  # no cone: never back-face culled
-        axis[c] = mean / norm
-        angle[c] = float(np.arccos(np.clip(np.min(n_unit @ axis[c]), -1.0, 1.0)))
+    filled = np.flatnonzero(count > 0)
+    if filled.size:
+        # per cluster at once (reduceat over each cluster's run of triangles, corners 3 per triangle)
+        points = corners.reshape(-1, 3)
+        starts = 3 * first[filled]
+        centre[filled] = 0.5 * (np.minimum.reduceat(points, starts, axis=0) + np.maximum.reduceat(points, starts, axis=0))
+        owner = np.repeat(np.arange(k), count)  # each triangle's cluster
+        distances = np.linalg.norm(points - np.repeat(centre[owner], 3, axis=0), axis=1)
+        radius[filled] = np.maximum.reduceat(distances, starts)
+        valid = lengths > 0
+        sums = np.add.reduceat(np.where(valid[:, None], unit, 0.0), first[filled], axis=0)
+        norms = np.linalg.norm(sums, axis=1)
+        has_normals = np.add.reduceat(valid.astype(np.int64), first[filled]) > 0
+        cone = filled[has_normals & (norms >= 1e-9)]  # the others: no cone, never back-face culled
+        axis[cone] = (sums / np.maximum(norms, 1e-300)[:, None])[has_normals & (norms >= 1e-9)]
+        dots = np.where(valid, np.einsum("ij,ij->i", unit, axis[owner]), np.inf)
+        lowest = np.minimum.reduceat(dots, first[filled])
+        angle[cone] = np.arccos(np.clip(lowest[has_normals & (norms >= 1e-9)], -1.0, 1.0))
     clusters = Clusters(first.astype(np.int64), count.astype(np.int64), centre, radius, axis, angle)
     return triangles.astype(np.uint32), clusters
