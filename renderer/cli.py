@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 import statistics
 import sys
@@ -31,6 +32,7 @@ from .options import (
     RenderOptions,
     check_purposes,
 )
+from .scene.cache import CACHE_DIR_ENV
 
 EXIT_USAGE = 2
 
@@ -90,6 +92,13 @@ def add_scene_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no warning lines on stderr")
 
 
+def add_cache_option(parser: argparse.ArgumentParser) -> None:
+    """--cache-dir of the commands that load a scene to draw it (renderer/scene/cache.py)."""
+    parser.add_argument("--cache-dir", metavar="DIR", default=os.environ.get(CACHE_DIR_ENV),
+                        help=f"keep processed scenes (geometry, clusters, decoded textures) here for later runs "
+                             f"(default ${CACHE_DIR_ENV}, else none)")
+
+
 def add_verbose_option(parser: argparse.ArgumentParser) -> None:
     """-v of the commands that render many items (a sequence, a batch)."""
     parser.add_argument("-v", "--verbose", action="store_true",
@@ -131,6 +140,7 @@ def build_parser() -> OneLineParser:
     render.add_argument("--out", required=True, help="FILE.png or FILE.exr")
     add_verbose_option(render)
     add_scene_options(render)
+    add_cache_option(render)
 
     bake = commands.add_parser("bake", help="bake a probe's cubemap")
     bake.add_argument("scene", help="a .usd, .usda, .usdc or .usdz file")
@@ -154,6 +164,7 @@ def build_parser() -> OneLineParser:
     bake.add_argument("--stats", metavar="FILE.json", help="write timing stats as JSON")
     bake.add_argument("--out", required=True, help="output folder")
     add_scene_options(bake)
+    add_cache_option(bake)
 
     info = commands.add_parser("info", help="print what a scene holds, as JSON")
     info.add_argument("scene", help="a .usd, .usda, .usdc or .usdz file")
@@ -243,7 +254,7 @@ def command_render(args) -> None:
         times = [None if args.time is None else parse_number(args.time, "--time")]
     if sequence and "%" not in args.out:
         raise BadOption("a --time A:B:STEP sequence needs an --out pattern such as frames/frame_%04d.exr")
-    engine = RenderEngine()
+    engine = RenderEngine(cache_dir=args.cache_dir)
     all_stats = []
     if sequence:
         with Progress(args.verbose, len(times), "frame") as progress:
@@ -291,7 +302,7 @@ def command_bake(args) -> None:
                           layout=args.layout, format=args.format, mips=args.mips, strategy=args.strategy,
                           float32=args.float, preset=args.preset, exposure=args.exposure, tonemap=args.tonemap,
                           render=render).validate()
-    engine = RenderEngine()
+    engine = RenderEngine(cache_dir=args.cache_dir)
     manifest = engine.bake(scene, options, Path(args.out))
     print_warnings(args, engine.info(scene, purposes=render.purposes)["warnings"])
     if args.stats:

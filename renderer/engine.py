@@ -31,6 +31,7 @@ from .passes.shadow import DistantShadowPass
 from .passes.sky import SkyEnvironment, SkyPrograms
 from .probes.selection import is_rough, probes_needing_mips, shading_probes
 from .probes.system import ProbeSystem
+from .scene.cache import DEFAULT_CACHE_BYTES, SceneCache
 from .scene.lights import FALLBACK_SKY, camera_light
 from .scene.stage import StageScene, open_scene
 from .scene.types import ProbeDef, SceneFrame
@@ -109,8 +110,11 @@ def on_own_context(method):
 class RenderEngine:
     def __init__(self, device_index: int | None = None, scene_cache_bytes: int = DEFAULT_SCENE_CACHE_BYTES,
                  max_texture_size: int = 8192, max_triangles: int | None = None, max_width: int = MAX_IMAGE_SIDE,
-                 max_height: int = MAX_IMAGE_SIDE):
+                 max_height: int = MAX_IMAGE_SIDE, cache_dir: str | os.PathLike | None = None,
+                 cache_bytes: int = DEFAULT_CACHE_BYTES):
         self.ctx = create_gl_context(device_index)
+        # processed scenes on disk (scene/cache.py): a later process loads them warm
+        self.cache = SceneCache(cache_dir, cache_bytes) if cache_dir is not None else None
         self.gl_renderer = self.ctx.info["GL_RENDERER"]
         self.gl_vendor = self.ctx.info["GL_VENDOR"]
         self.scene_cache_bytes = scene_cache_bytes
@@ -146,12 +150,13 @@ class RenderEngine:
             return loaded
         if loaded is not None:
             self.evict(path)
+            del loaded  # the old stage, and with it its layers, must go before USD opens the file again
         stage = open_scene(path, asset_root=asset_root, max_texture_size=self.max_texture_size,
-                           max_triangles=self.max_triangles)
+                           max_triangles=self.max_triangles, cache=self.cache)
         first = stage.evaluate(None)
         sky = SkyEnvironment(self.ctx, first.sky, self.sky_programs)
         probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.faces)
-        loaded = LoadedScene(stage, mtime, GpuScene(self.ctx), sky, probes)
+        loaded = LoadedScene(stage, mtime, GpuScene(self.ctx, self.cache), sky, probes)
         self.scenes[path] = loaded
         self._enforce_cache_budget()
         check_gl(self.ctx, f"load {Path(path).name}")

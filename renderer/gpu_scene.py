@@ -12,12 +12,15 @@ import OpenImageIO as oiio
 
 from .culling.clusters import Clusters, build_clusters
 from .culling.shading_rate import mean_triangle_area
+from .scene.assets import outer_file
+from .scene.cache import SceneCache, content_key, file_digest
 from .scene.mesh import vertex_tangents
 from .scene.types import MeshGeometry, SceneFrame, TextureRef
 
 # Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
 VERTEX_FORMAT = "3f 3f 2f 3f"
 VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_uv", "in_color")
+CLUSTER_FIELDS = ("first", "count", "centre", "radius", "cone_axis", "cone_angle")  # Clusters, in order
 
 
 @dataclass
@@ -90,10 +93,31 @@ def interleave(geometry: MeshGeometry) -> np.ndarray:
     return np.ascontiguousarray(np.hstack([geometry.positions, geometry.normals, uvs, colors]).astype(np.float32))
 
 
-def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry) -> GpuGeometry:
-    """Buffers and culling clusters of `geometry` and of each of its coarser levels."""
-    vertices = interleave(geometry)
+def clustered(geometry: MeshGeometry, cache: SceneCache | None) -> tuple[np.ndarray, Clusters, float]:
+    """build_clusters of the geometry and its mean_triangle_area, from `cache` under the hash of
+    its positions and indices when the entry is there (and into it when not)."""
+    if cache is None:
+        return *build_clusters(geometry.positions, geometry.indices), mean_triangle_area(geometry.positions, geometry.indices)
+    key = content_key("clusters", [np.ascontiguousarray(geometry.positions, np.float32).tobytes(),
+                                   np.ascontiguousarray(geometry.indices, np.uint32).tobytes()])
+    entry = cache.get(key)
+    if entry is not None:
+        try:
+            return entry["indices"], Clusters(*(entry[name] for name in CLUSTER_FIELDS)), float(entry["triangle_area"])
+        except (KeyError, TypeError, ValueError) as error:
+            cache.discard(key, f"{type(error).__name__}: {error}")
     indices, clusters = build_clusters(geometry.positions, geometry.indices)
+    area = mean_triangle_area(geometry.positions, geometry.indices)
+    cache.put(key, {"indices": indices, "triangle_area": np.array(area),
+                    **{name: getattr(clusters, name) for name in CLUSTER_FIELDS}})
+    return indices, clusters, area
+
+
+def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneCache | None = None) -> GpuGeometry:
+    """Buffers and culling clusters of `geometry` and of each of its coarser levels (clusters
+    from `cache` when it holds them)."""
+    vertices = interleave(geometry)
+    indices, clusters, triangle_area = clustered(geometry, cache)
     indices = np.ascontiguousarray(np.asarray(indices, np.uint32))
     lo = np.asarray(geometry.bounds_min, np.float64)
     hi = np.asarray(geometry.bounds_max, np.float64)
@@ -106,11 +130,11 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry) -> GpuGeometr
         clusters=clusters,
         centre=0.5 * (lo + hi),
         radius=0.5 * float(np.linalg.norm(hi - lo)),
-        triangle_area=mean_triangle_area(geometry.positions, geometry.indices),
+        triangle_area=triangle_area,
         vaos={},
         segments=geometry.segments,
         revolution_radius=geometry.revolution_radius,
-        coarser=[upload_geometry(ctx, level) for level in geometry.coarser],
+        coarser=[upload_geometry(ctx, level, cache) for level in geometry.coarser],
         source=geometry,
     )
 
@@ -118,8 +142,9 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry) -> GpuGeometr
 class GpuScene:
     """Buffers and textures of one scene on one context."""
 
-    def __init__(self, ctx: moderngl.Context):
+    def __init__(self, ctx: moderngl.Context, cache: SceneCache | None = None):
         self.ctx = ctx
+        self.cache = cache  # clusters and decoded textures kept on disk between processes
         self.geometries: dict[str, GpuGeometry] = {}
         self.textures: dict[tuple, moderngl.Texture] = {}
         self.uploads = 0  # geometry uploads so far (static geometry counts once)
@@ -141,23 +166,44 @@ class GpuScene:
 
     def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
         self.uploads += 1
-        return upload_geometry(self.ctx, geometry)
+        return upload_geometry(self.ctx, geometry, self.cache)
 
     def texture(self, ref: TextureRef) -> moderngl.Texture | None:
         """The texture of a UsdUVTexture, linear RGBA16F with mipmaps; None if unreadable."""
         key = (ref.file, ref.color_space, ref.wrap_s, ref.wrap_t)
         if key not in self.textures:
-            pixels = load_texture_pixels(ref.file, ref.color_space)
+            pixels = self._decoded(ref)
             if pixels is None:
                 return None
             height, width = pixels.shape[:2]
-            texture = self.ctx.texture((width, height), 4, pixels.astype(np.float16).tobytes(), dtype="f2")
+            texture = self.ctx.texture((width, height), 4, pixels.tobytes(), dtype="f2")
             texture.build_mipmaps()
             texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
             texture.repeat_x = ref.wrap_s == "repeat"  # mirror folds st in the shader, within [0, 1]
             texture.repeat_y = ref.wrap_t == "repeat"
             self.textures[key] = texture
         return self.textures[key]
+
+    def _decoded(self, ref: TextureRef) -> np.ndarray | None:
+        """(H, W, 4) float16 linear pixels of the file (load_texture_pixels), from the cache under
+        the hash of the file's bytes and the colour space when the entry is there."""
+        if self.cache is None:
+            pixels = load_texture_pixels(ref.file, ref.color_space)
+            return None if pixels is None else pixels.astype(np.float16)
+        inner = ref.file if ref.file.endswith("]") else ""  # a file inside a package: its name too
+        try:
+            key = content_key("texture", [inner, file_digest(outer_file(ref.file)), ref.color_space])
+        except OSError:
+            return None  # unreadable, as load_texture_pixels would find
+        entry = self.cache.get(key)
+        if entry is not None and "pixels" in entry:
+            return entry["pixels"]
+        pixels = load_texture_pixels(ref.file, ref.color_space)
+        if pixels is None:
+            return None
+        half = pixels.astype(np.float16)
+        self.cache.put(key, {"pixels": half})
+        return half
 
     @property
     def nbytes(self) -> int:

@@ -305,7 +305,9 @@ class WorkerPool:
                               max_triangles=self.settings.max_triangles,
                               max_texture_size=self.settings.max_texture_size,
                               scene_cache_bytes=self.settings.scene_cache_bytes,
-                              max_width=self.settings.max_width, max_height=self.settings.max_height)
+                              max_width=self.settings.max_width, max_height=self.settings.max_height,
+                              disk_cache_dir=str(self.settings.data_dir / "cache") if self.settings.disk_cache_bytes else None,
+                              disk_cache_bytes=self.settings.disk_cache_bytes)
         worker = WorkerProcess(worker_main, config, name=f"render-worker-{slot.index}")
         await loop.run_in_executor(self._executor, worker.start)
         slot.worker, slot.pid, slot.resources = worker, worker.pid, None

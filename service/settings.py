@@ -58,6 +58,8 @@ class Settings(BaseSettings):
     bake_retention_count: int = Field(200, ge=0, description="newest bakes kept; 0: no count limit")
     bake_retention_age_s: float = Field(0.0, ge=0, description="older bakes are deleted; 0: no age limit")
     scene_cache_bytes: int = Field(2 << 30, ge=0, description="GPU memory each worker keeps for loaded scenes (LRU)")
+    disk_cache_bytes: int = Field(2 << 30, ge=0, description="processed scenes (geometry, clusters, decoded textures) "
+                                  "kept on disk in data_dir/cache for later workers and restarts (LRU); 0: none")
     stats_window: int = Field(2048, ge=16, description="samples per phase in /v1/stats percentiles")
     jobs_executor: Literal["local", "ray"] = Field(
         "local", description="batch jobs run on the render workers (local) or on Ray actors at $RAY_ADDRESS (ray)")

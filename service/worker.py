@@ -47,6 +47,8 @@ class WorkerConfig:
     scene_cache_bytes: int
     max_width: int
     max_height: int
+    disk_cache_dir: str | None = None  # processed scenes kept for later workers (renderer/scene/cache.py)
+    disk_cache_bytes: int = 0
 
 
 class JobRunner:
@@ -186,7 +188,8 @@ def open_runner(config: WorkerConfig) -> JobRunner:
 
     engine = RenderEngine(device_index=config.device, scene_cache_bytes=config.scene_cache_bytes,
                           max_texture_size=config.max_texture_size, max_triangles=config.max_triangles,
-                          max_width=config.max_width, max_height=config.max_height)
+                          max_width=config.max_width, max_height=config.max_height,
+                          cache_dir=config.disk_cache_dir, cache_bytes=config.disk_cache_bytes)
     engine.warm_up()
     return JobRunner(engine, config)
 

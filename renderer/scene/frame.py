@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,10 +18,11 @@ from .mesh import GeometryArrays, SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
 from .shapes import build_shape_levels
 from .traversal import GprimSource, InstancerSource, Subtree
-from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, Sky, Warnings
+from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, SceneWarning, Sky, Warnings
 from .xform import from_gf, invertible, transform_bounds
 
 F32 = np.float32
+GEOMETRY_ARRAYS = ("positions", "normals", "indices", "uvs", "colors", "bounds_min", "bounds_max")  # MeshGeometry's, cached
 
 
 @dataclass
@@ -42,15 +44,69 @@ class GeometryStore:
         self.max_triangles = max_triangles
         self._entries: dict[str, tuple[float, list[GeometryPart]]] = {}
         self._last_version = 0
+        self._static: dict[str, tuple[list[GeometryPart], list[SceneWarning]]] = {}  # built, with their warnings
+        self._preloaded: dict[str, tuple[list[GeometryPart], list[SceneWarning]]] = {}  # from a cache entry
 
     def get(self, gprim: GprimSource, time: float) -> list[GeometryPart]:
         """Its parts (none when it cannot be drawn)."""
         entry = self._entries.get(gprim.key)
         if entry is not None and (not gprim.animated or entry[0] == time):
             return entry[1]
-        parts = self._build(gprim, time)
+        preloaded = None if gprim.animated else self._preloaded.pop(gprim.key, None)
+        if preloaded is not None:  # as built, warnings included
+            parts, warnings = preloaded
+            self._last_version += 1
+            for part in parts:
+                for level in [part.geometry, *part.geometry.coarser]:
+                    level.version = self._last_version
+            for warning in warnings:
+                self.warnings.add(warning.prim, warning.feature, warning.detail)
+        else:
+            before = len(self.warnings)
+            parts = self._build(gprim, time)
+            warnings = list(self.warnings[before:])
+        if not gprim.animated:
+            self._static[gprim.key] = (parts, warnings)
         self._entries[gprim.key] = (time, parts)
         return parts
+
+    def export(self) -> dict[str, np.ndarray]:
+        """The static gprims' parts built so far, and the warnings their building gave, as arrays
+        (a SceneCache entry; `preload` reads it back)."""
+        arrays: dict[str, np.ndarray] = {}
+        meta = []
+        for g, (key, (parts, warnings)) in enumerate(self._static.items()):
+            described = []
+            for p, part in enumerate(parts):
+                levels = [part.geometry, *part.geometry.coarser]
+                for k, level in enumerate(levels):
+                    for name in GEOMETRY_ARRAYS:
+                        value = getattr(level, name)
+                        if value is not None:
+                            arrays[f"{g}.{p}.{k}.{name}"] = np.asarray(value)
+                described.append({"subset": -1 if part.subset is None else part.subset,
+                                  "levels": [{"key": level.key, "segments": level.segments,
+                                              "revolution_radius": level.revolution_radius} for level in levels]})
+            meta.append({"key": key, "parts": described, "warnings": [[w.prim, w.feature, w.detail] for w in warnings]})
+        arrays["meta"] = np.array(json.dumps(meta))
+        return arrays
+
+    def preload(self, arrays: dict[str, np.ndarray]) -> None:
+        """Take static gprims' parts from an `export`ed entry: `get` uses them instead of building."""
+        for g, entry in enumerate(json.loads(str(arrays["meta"]))):
+            parts = []
+            for p, described in enumerate(entry["parts"]):
+                levels = []
+                for k, level in enumerate(described["levels"]):
+                    prefix = f"{g}.{p}.{k}."
+                    levels.append(MeshGeometry(level["key"], arrays[prefix + "positions"], arrays[prefix + "normals"],
+                                               arrays[prefix + "indices"], arrays.get(prefix + "uvs"),
+                                               arrays.get(prefix + "colors"), bounds_min=arrays[prefix + "bounds_min"],
+                                               bounds_max=arrays[prefix + "bounds_max"], segments=int(level["segments"]),
+                                               revolution_radius=float(level["revolution_radius"])))
+                levels[0].coarser = levels[1:]
+                parts.append(GeometryPart(levels[0], None if described["subset"] < 0 else int(described["subset"])))
+            self._preloaded[entry["key"]] = (parts, [SceneWarning(*w) for w in entry["warnings"]])
 
     def _build(self, gprim: GprimSource, time: float) -> list[GeometryPart]:
         code = Usd.TimeCode(time)

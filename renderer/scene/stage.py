@@ -4,6 +4,7 @@ confined to the scene folder, and evaluate it at any time code into a SceneFrame
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import re
 import threading
@@ -18,6 +19,7 @@ from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdUtils
 from ..errors import InvalidScene, NotFound
 from ..options import DEFAULT_PURPOSES, check_time
 from .assets import TextureCatalog, anchored, authored_assets, confine, inside, outer_file
+from .cache import SceneCache, content_key, file_digest
 from .frame import FrameBuilder, GeometryStore
 from .lights import dome_texture, is_light, light_type
 from .materials import MaterialReader
@@ -90,19 +92,25 @@ def open_scene(
     asset_root: str | None = None,
     max_texture_size: int = 8192,
     max_triangles: int | None = None,
+    cache: SceneCache | None = None,
 ) -> StageScene:
     """Open a USD scene. NotFound: no such file. InvalidScene: unreadable, or an asset (layer,
     texture) outside `asset_root`, or a texture over `max_texture_size` texels a side.
-    TooLarge: over `max_triangles` triangles at the start time."""
-    return StageScene(path, asset_root=asset_root, max_texture_size=max_texture_size, max_triangles=max_triangles)
+    TooLarge: over `max_triangles` triangles at the start time. With `cache`, the static geometry
+    at the start time comes from the entry of the stage's layers when there is one (and goes
+    into it when not)."""
+    return StageScene(path, asset_root=asset_root, max_texture_size=max_texture_size, max_triangles=max_triangles,
+                      cache=cache)
 
 
 class StageScene:
     """One opened stage. evaluate() is cheap for static content: geometry, materials and the
     stage walk are kept between calls. Not thread-safe: one caller at a time."""
 
-    def __init__(self, path: str, *, asset_root: str | None, max_texture_size: int, max_triangles: int | None):
+    def __init__(self, path: str, *, asset_root: str | None, max_texture_size: int, max_triangles: int | None,
+                 cache: SceneCache | None = None):
         self.path = os.path.abspath(path)
+        self.cache = cache
         self.problems: list[str] = ProblemList()
         self.warnings = Warnings()  # SPEC §2: what the loader skipped or approximated, growing as times are evaluated
         self.asset_root = asset_root
@@ -151,7 +159,32 @@ class StageScene:
         self.has_lights = any(is_light(prim) for prim in self._stage.Traverse(Usd.TraverseInstanceProxies()))
         self._check_textures()
         self._frames: OrderedDict[tuple, SceneFrame] = OrderedDict()  # the last FRAMES_KEPT evaluations
+        key = self._geometry_key() if self.cache is not None else ""
+        cached = self.cache.get(key) if self.cache is not None else None
+        if cached is not None:
+            try:
+                self._geometries.preload(cached)
+            except (KeyError, ValueError, TypeError) as error:
+                assert self.cache is not None
+                self.cache.discard(key, f"{type(error).__name__}: {error}")
+                cached = None
         self._default_frame = self.evaluate(None)
+        if self.cache is not None and cached is None:
+            self.cache.put(key, self._geometries.export())
+
+    def _geometry_key(self) -> str:
+        """The cache key of the static geometry: the contents of every layer the stage composed
+        (a package's file for its layers; an anonymous layer's text) and the triangle limit."""
+        digests: dict[str, str] = {}
+        layers = []
+        for layer in self._stage.GetUsedLayers():
+            if layer.anonymous or not layer.realPath:  # named anew by every process: its text only
+                layers.append(f"anonymous\0{hashlib.sha256(layer.ExportToString().encode()).hexdigest()}")
+            else:
+                file = outer_file(layer.realPath)
+                digest = digests.get(file) or digests.setdefault(file, file_digest(file))
+                layers.append(f"{layer.identifier}\0{digest}")
+        return content_key("geometry", [f"max_triangles={self.max_triangles}", *sorted(layers)])
 
     def _check_textures(self) -> None:
         """Read every bound material and dome light once, hidden ones included, so that a texture
