@@ -14,8 +14,9 @@ from ..culling.lod import FRAME_MIN_SEGMENTS
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
 from ..gl.framebuffer import leave_framebuffers
+from ..gl.shaders import load_program
 from ..gl.timing import PhaseTimer, part
-from ..gl.uniforms import gl_matrix
+from ..gl.uniforms import gl_matrix, uniform
 from ..gpu_scene import GpuScene
 from ..options import PROBE_MODES, RenderOptions
 from ..scene.types import DrawItem, SceneFrame
@@ -60,6 +61,13 @@ class FramePass:
         self.dummy = dummy
         self.boxes = ProbeBoxesPass(ctx)
         self._target: FrameTarget | None = None
+        # A depth-only pass of the opaque draws before they are shaded with depth test <= and no
+        # depth writes, so each visible sample is shaded once. Off: on llvmpipe, where the
+        # front-to-back order already lets the early depth test skip hidden fragments and
+        # vertex work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
+        self.depth_prepass = False
+        self.depth_program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag",
+                                          defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
 
     def prepare_programs(self, options: RenderOptions, lights: LightLayout, variants: Iterable[tuple[int, int]]) -> None:
         """Compile the frame program of each variant (material texture set, number of shading probes)."""
@@ -104,8 +112,19 @@ class FramePass:
             draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
             submission.submitted(draw.geometry.triangle_count)
 
+        prepassed, rest = [], opaque
+        if self.depth_prepass:  # cutouts discard fragments in the forward program: drawn after, testing with <
+            prepassed = [d for d in opaque if d.item.material.opacity_threshold <= 0.0]
+            rest = [d for d in opaque if d.item.material.opacity_threshold > 0.0]
+        if prepassed:
+            with part(timer, "shade.depth"):
+                self._depth_only(prepassed, view)
         with part(timer, "shade.opaque"):
-            for draw in opaque:
+            for draw in prepassed:
+                render(draw)
+            target.fbo.depth_mask = True
+            ctx.depth_func = "<"
+            for draw in rest:
                 render(draw)
         with part(timer, "shade.sky"):
             ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
@@ -121,6 +140,21 @@ class FramePass:
             ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
         return target
 
+    def _depth_only(self, draws: list[CaptureDraw], view: ViewSetup) -> None:
+        """The draws' depth (same clip positions as the forward programs: mesh_transform.vert),
+        then the state the shading pass tests against it with: <=, depth writes off."""
+        assert self._target is not None  # the frame's target is bound
+        fbo, ctx = self._target.fbo, self.ctx
+        fbo.color_mask = (False, False, False, False)
+        uniform(self.depth_program, "u_viewProj").value = gl_matrix(view.view_projection)
+        for draw in draws:
+            set_draw_state(ctx, draw.item)
+            uniform(self.depth_program, "u_model").value = draw.item.gl_world
+            draw.geometry.vao(ctx, self.depth_program).render(moderngl.TRIANGLES)
+        fbo.color_mask = (True, True, True, True)
+        fbo.depth_mask = False
+        ctx.depth_func = "<="
+
     def _sized_target(self, width: int, height: int, samples: int) -> FrameTarget:
         target = self._target
         if target is None or target.size != (width, height) or target.samples != samples:
@@ -134,6 +168,7 @@ class FramePass:
             self._target.release()
             self._target = None
         self.boxes.release()
+        self.depth_program.release()
 
 
 def shader_debug_view(options: RenderOptions) -> str | None:

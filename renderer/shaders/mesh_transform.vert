@@ -26,6 +26,8 @@ in vec4 in_tangent;     // object space; w: the bitangent's sign, B = w cross(N,
 uniform mat4 u_model;
 uniform mat3 u_normalMatrix;
 
+invariant gl_Position;  // the same clip position in every program drawing these vertices (the frame's depth pre-pass)
+
 out Surface {
     SurfaceVaryings v;
 } vs_out;
