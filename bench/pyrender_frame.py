@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 from renderer.camera import camera_view, frame_size, look_at_inverse  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.constants import CaptureTarget  # noqa: E402
-from renderer.gl.uniforms import gl_matrix, uniform  # noqa: E402
+from renderer.gl.uniforms import gl_matrix, set_uniform  # noqa: E402
 from renderer.gpu_scene import upload_geometry  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
 from renderer.passes.frame import FrameTarget  # noqa: E402
@@ -106,10 +106,10 @@ class Floor:
         self.target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.CULL_FACE)
-        depth = engine.shadow.program
-        uniform(depth, "u_viewProj").value = gl_matrix(self.view.view_projection)
+        depth = engine.shadow.programs.get(CaptureTarget.FRAME, None)
+        set_uniform(depth, "u_viewProj", gl_matrix(self.view.view_projection))
         for item in self.frame.items:
-            uniform(depth, "u_model").value = item.gl_world
+            set_uniform(depth, "u_model", item.gl_world)
             self.loaded.gpu.geometries[item.geometry_key].vao(ctx, depth).render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         env = engine._environment(self.loaded, self.frame, self.view.eye, None)

@@ -14,16 +14,15 @@ from ..culling.lod import FRAME_MIN_SEGMENTS
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
 from ..gl.framebuffer import leave_framebuffers
-from ..gl.shaders import load_program
 from ..gl.timing import PhaseTimer, part
-from ..gl.uniforms import gl_matrix, uniform
+from ..gl.uniforms import gl_matrix, set_uniform
 from ..gpu_scene import GpuScene
 from ..options import PROBE_MODES, RenderOptions
 from ..scene.types import DrawItem, SceneFrame
 from ..shading.draws import CaptureDraw, at_detail, draw_order, is_transparent, set_draw_state
 from ..shading.environment import DummyTextures, Environment, ProbeBinding
 from ..shading.lights import LightLayout
-from ..shading.programs import ForwardPass, ForwardPrograms
+from ..shading.programs import DepthPrograms, ForwardPass, ForwardPrograms
 from .debug import ProbeBoxesPass
 from .sky import SkyEnvironment
 
@@ -66,14 +65,13 @@ class FramePass:
         # front-to-back order already lets the early depth test skip hidden fragments and
         # vertex work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
         self.depth_prepass = False
-        self.depth_program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag",
-                                          defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
+        self.depth_programs = DepthPrograms(ctx)
 
     def prepare_programs(self, options: RenderOptions, lights: LightLayout, variants: Iterable[tuple[int, int]]) -> None:
-        """Compile the frame program of each variant (material texture set, number of shading probes)."""
-        for textures, probes in variants:
+        """Compile the frame program of each variant (material variant, number of shading probes)."""
+        for material, probes in variants:
             self.programs.get(CaptureTarget.FRAME, options.reflections, options.lighting, shader_debug_view(options),
-                              textures, lights, probes)
+                              material, lights, probes)
 
     def render(self, frame: SceneFrame, view: ViewSetup, width: int, height: int, options: RenderOptions,
                gpu: GpuScene, env: Environment, sky: SkyEnvironment,
@@ -146,11 +144,12 @@ class FramePass:
         assert self._target is not None  # the frame's target is bound
         fbo, ctx = self._target.fbo, self.ctx
         fbo.color_mask = (False, False, False, False)
-        uniform(self.depth_program, "u_viewProj").value = gl_matrix(view.view_projection)
+        program = self.depth_programs.get(CaptureTarget.FRAME, None)  # the draws are no cutouts
+        set_uniform(program, "u_viewProj", gl_matrix(view.view_projection))
         for draw in draws:
             set_draw_state(ctx, draw.item)
-            uniform(self.depth_program, "u_model").value = draw.item.gl_world
-            draw.geometry.vao(ctx, self.depth_program).render(moderngl.TRIANGLES)
+            set_uniform(program, "u_model", draw.item.gl_world)
+            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
         fbo.color_mask = (True, True, True, True)
         fbo.depth_mask = False
         ctx.depth_func = "<="
@@ -168,7 +167,7 @@ class FramePass:
             self._target.release()
             self._target = None
         self.boxes.release()
-        self.depth_program.release()
+        self.depth_programs.release()
 
 
 def shader_debug_view(options: RenderOptions) -> str | None:

@@ -11,23 +11,25 @@ from ..camera import look_at_inverse
 from ..culling.bounds import largest_axis_scales
 from ..culling.lod import MAX_SAGITTA_TEXELS, pick_level
 from ..gl.constants import CaptureTarget
-from ..gl.shaders import load_program
-from ..gl.uniforms import gl_matrix, uniform
+from ..gl.uniforms import gl_matrix, set_uniform
 from ..scene.types import Light
+from ..shading.environment import DummyTextures
+from ..shading.programs import DepthPrograms
 
 SHADOW_MAP_SIZE = 2048
 
 
 class DistantShadowPass:
-    def __init__(self, ctx: moderngl.Context, size: int = SHADOW_MAP_SIZE):
+    def __init__(self, ctx: moderngl.Context, dummy: DummyTextures, size: int = SHADOW_MAP_SIZE):
         self.ctx = ctx
+        self.dummy = dummy
         self.size = size
         self.depth = ctx.depth_texture((size, size))
         self.depth.compare_func = "<="
         self.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
-        self.program = load_program(ctx, "mesh_transform.vert", "shadow_depth.frag", defines={"CAPTURE_TARGET": CaptureTarget.FRAME})
+        self.programs = DepthPrograms(ctx)
         self._drawn_key: tuple | None = None
         self._drawn_levels: list = []
 
@@ -45,19 +47,20 @@ class DistantShadowPass:
         projection[2, 3] = -(far + near) / (far - near)
         return (projection @ view).astype(np.float32), 2.0 * radius / self.size
 
-    def render(self, view_projection: np.ndarray, texel_world: float, draws,
+    def render(self, view_projection: np.ndarray, texel_world: float, draws, textures,
                max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> bool:
-        """Depth of every draw (both sides: thin geometry must still cast); `texel_world` is one
-        texel in world units (fit), `max_sagitta_texels` 0 draws round gprims at full detail.
-        The map is kept while the light's view-projection, the draws' geometries (re-uploaded
-        when they change: gpu_scene.py) and their world matrices stay the same; returns whether
-        it was drawn."""
+        """Depth of every draw (both sides: thin geometry must still cast; a cutout's holes cast
+        none); `texel_world` is one texel in world units (fit), `textures` the scene's
+        (GpuScene.texture), `max_sagitta_texels` 0 draws round gprims at full detail. The map is
+        kept while the light's view-projection, the draws' geometries (re-uploaded when they
+        change: gpu_scene.py), their world matrices and the cutouts' materials stay the same;
+        returns whether it was drawn."""
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
         levels = [pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0]
                   for (_, geometry), scale in zip(draws, scales)]
-        worlds = [gl_matrix(item.world) for item, _ in draws]
         key = (np.asarray(view_projection, np.float32).tobytes(), tuple(id(level) for level in levels),
-               np.asarray(worlds, np.float32).tobytes())
+               np.asarray([item.gl_world for item, _ in draws], np.float32).tobytes(),
+               tuple(repr(item.material) for item, _ in draws if item.material.opacity_threshold > 0.0))
         if key == self._drawn_key:
             return False
         self.fbo.use()
@@ -65,14 +68,15 @@ class DistantShadowPass:
         self.fbo.clear(depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        uniform(self.program, "u_viewProj").value = gl_matrix(view_projection)
-        for level, world in zip(levels, worlds):
-            uniform(self.program, "u_model").value = world
-            level.vao(self.ctx, self.program).render(moderngl.TRIANGLES)
+        view_proj = gl_matrix(view_projection)
+        for (item, geometry), level in zip(draws, levels):
+            program = self.programs.bind(CaptureTarget.FRAME, item, geometry.has_colors, textures, self.dummy)
+            set_uniform(program, "u_viewProj", view_proj)
+            level.vao(self.ctx, program).render(moderngl.TRIANGLES)
         self._drawn_key, self._drawn_levels = key, levels  # the levels held, so their ids stay theirs
         return True
 
     def release(self) -> None:
         self._drawn_key, self._drawn_levels = None, []
-        for obj in (self.fbo, self.depth, self.program):
+        for obj in (self.fbo, self.depth, self.programs):
             obj.release()
