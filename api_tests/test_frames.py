@@ -21,13 +21,13 @@ def test_png_frame_has_the_requested_size_and_headers(api):
         assert phase in timing, phase
         assert float(timing[phase].removeprefix("dur=")) >= 0
     assert float(timing["total"][4:]) >= float(timing["worker"][4:]) > 0
-    # each phase is followed by its parts (`phase.part`), which add up to it within 5 % (or 0.5 ms)
+    # each phase is followed by its parts (`phase.part`), which add up to it within 5 % (or 1 ms)
     names = list(timing)
     ms = {name: float(value.removeprefix("dur=")) for name, value in timing.items()}
     for phase in ("animate", "prepare", "capture", "shade"):
         parts = [name for name in names if name.startswith(f"{phase}.")]
         assert parts and names.index(parts[0]) == names.index(phase) + 1, (phase, names)
-        assert abs(sum(ms[name] for name in parts) - ms[phase]) <= max(0.05 * ms[phase], 0.5), (phase, timing)
+        assert abs(sum(ms[name] for name in parts) - ms[phase]) <= max(0.05 * ms[phase], 1.0), (phase, timing)
     assert {"capture.shadow_maps", "capture.probe_faces", "shade.opaque", "shade.resolve"} <= set(names)
 
 

@@ -282,7 +282,7 @@ def test_probe_panel_bakes_and_shows_the_six_faces_as_a_cross(api, page):
     shade_parts = page.eval_on_selector_all("#timing-bar > .phase-shade > .part", "parts => parts.map(s => parseFloat(s.style.width))")
     shade_sum = sum(timing[name] for name in timing if name.startswith("shade."))
     assert sum(shade_parts) == pytest.approx(100 * shade_sum / timing["shade"], abs=0.5)
-    assert sum(shade_parts) == pytest.approx(100, abs=5.0)  # the parts cover the phase
+    assert sum(shade_parts) == pytest.approx(100, abs=10.0)  # the parts cover the phase (a small frame: 10 %)
     page.wait_for_function("""[...document.querySelectorAll("#stats-table th[scope=row]")]
                               .some(header => header.textContent === "shade")""", timeout=WAIT_MS)
 

@@ -22,7 +22,7 @@ from .culling.lod import MAX_SAGITTA_TEXELS
 from .errors import NotFound
 from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
-from .gl.timing import PhaseTimer, QueryPool
+from .gl.timing import PhaseTimer, QueryPool, part
 from .gpu_scene import GpuScene
 from .options import DEFAULT_PURPOSES, MAX_IMAGE_SIDE, PROBE_MODES, BakeOptions, RenderOptions, check_image_size
 from .passes.frame import FramePass
@@ -210,11 +210,12 @@ class RenderEngine:
             with timer.phase("animate.sync"):
                 loaded.gpu.sync(frame)
         with timer.phase("prepare", split=True):
-            camera = self._camera(frame, options.camera)
-            width, height = frame_size(camera, options.width, options.height)
-            check_image_size(width, height, self.max_width, self.max_height)
-            view = camera_view(camera, width, height, options.conform)
-            frame = self._lit(loaded, frame, camera, options.fallback_light)
+            with timer.phase("prepare.camera", gl_pass=False):
+                camera = self._camera(frame, options.camera)
+                width, height = frame_size(camera, options.width, options.height)
+                check_image_size(width, height, self.max_width, self.max_height)
+                view = camera_view(camera, width, height, options.conform)
+                frame = self._lit(loaded, frame, camera, options.fallback_light)
             with timer.phase("prepare.strategy"):
                 captures = (options.reflections in PROBE_MODES and bool(frame.probes)) or bool(self._shadowed_lights(frame)[1])
                 strategy = self._strategy(loaded, frame, options, captures)
@@ -360,7 +361,8 @@ class RenderEngine:
         their GGX mip chain whether or not a surface reads it (a bake with --mips)."""
         probes = loaded.probes
         definitions = list(frame.probes) + list(extra_probes)
-        probes.sync(definitions, options.probe_size, sets=2 if options.bounces > 1 else 1)
+        with part(timer, "capture.probe_targets"):
+            probes.sync(definitions, options.probe_size, sets=2 if options.bounces > 1 else 1)
         return probes.run(strategy, frame.items, loaded.gpu.geometries,
                           lambda position: self._environment(loaded, frame, position, shadows),
                           loaded.gpu.texture, options.reflections, options.lighting, options.bounces,

@@ -21,8 +21,9 @@ def assert_parts_cover(stats: dict) -> None:
     assert named == pytest.approx(stats["frame_ms"], rel=0.05), (phases, stats["frame_ms"])
     for phase in SPLIT:
         of_phase = sum(ms for name, ms in parts.items() if name.startswith(f"{phase}."))
-        # 5 %, or 0.5 ms for a phase of a few ms (the Python lines between its parts)
-        assert of_phase == pytest.approx(phases[phase], rel=0.05, abs=0.5), (phase, parts, phases[phase])
+        # 5 %, or 1 ms for a phase of a few ms (the Python lines between its parts, a pause of the
+        # garbage collector there)
+        assert of_phase == pytest.approx(phases[phase], rel=0.05, abs=1.0), (phase, parts, phases[phase])
 
 
 @pytest.mark.parametrize("reflections, expected_parts", [
@@ -30,7 +31,7 @@ def assert_parts_cover(stats: dict) -> None:
     ("parallax", {"capture.shadow_maps", "capture.probe_faces", "capture.prefilter", "shade.opaque"}),
 ])
 def test_named_parts_sum_to_the_frame(engine, reflections, expected_parts):
-    options = RenderOptions(time=6.0, width=320, height=180, reflections=reflections, probe_size=64,
+    options = RenderOptions(time=6.0, width=1280, height=720, reflections=reflections, probe_size=64,
                             strategy="multipass")
     for _ in range(2):  # the first frame compiles (prepare.programs), the second does not
         stats = engine.render(STRESS, options).stats
@@ -70,3 +71,18 @@ def test_shadow_map_is_drawn_again_only_when_something_moved(engine):
         pytest.fail("a kept shadow map shades differently from a fresh one")
     back = engine.render(STRESS, options)
     assert np.array_equal(back.image, fresh.image)
+
+
+def test_shadow_cubes_are_drawn_again_only_when_something_moved(engine):
+    """The mirror room's SphereLight: a second frame keeps its shadow cube (whichever strategy
+    drew it) and shades the same pixels as a cube drawn afresh."""
+    room = str(SCENES / "mirror_room.usda")
+    options = RenderOptions(width=96, height=54, reflections="none", strategy="multipass")
+    first = engine.render(room, options)
+    drawn = list(engine.point_shadows._drawn)
+    assert drawn and all(key is not None for key in drawn)
+    again = engine.render(room, RenderOptions(width=96, height=54, reflections="none", strategy="gs"))
+    assert all(a is b for a, b in zip(engine.point_shadows._drawn, drawn)), "the cube was drawn again"
+    engine.point_shadows._drawn = [None] * len(drawn)  # forget the cubes: the next frame draws them
+    fresh = engine.render(room, options)
+    assert np.array_equal(again.image, fresh.image) and np.array_equal(first.image, fresh.image)

@@ -15,6 +15,7 @@ from ..gl.constants import MAX_POINT_SHADOWS
 from ..gl.framebuffer import CubeTarget
 from ..scene.types import Light
 from ..shading.draws import CaptureDraw
+from .shadow import depth_key
 
 POINT_SHADOW_SIZE = 512
 POINT_SHADOW_NEAR = 0.05  # scene units
@@ -35,6 +36,8 @@ class PointShadowPass:
         self.capture = capture
         self.size = size
         self.targets: list[CubeTarget] = []
+        self._drawn: list[tuple | None] = []  # per target: the depth_key of what it holds
+        self._drawn_geometries: list = []  # the geometries of those keys, held so their ids stay theirs
 
     def render(self, strategy: str, lights: list[Light], indices: list[int], draws: list[CaptureDraw], textures,
                bounds_min, bounds_max) -> list[PointShadow]:
@@ -47,15 +50,21 @@ class PointShadowPass:
             target.depth.compare_func = "<="
             target.depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
             self.targets.append(target)
+            self._drawn.append(None)
         corners = np.array([[x, y, z] for x in (bounds_min[0], bounds_max[0]) for y in (bounds_min[1], bounds_max[1])
                             for z in (bounds_min[2], bounds_max[2])], np.float64)
         shadows = []
-        for (index, light), target in zip(spheres, self.targets):
+        pairs = [(draw.item, draw.geometry) for draw in draws]
+        for k, ((index, light), target) in enumerate(zip(spheres, self.targets)):
             position = np.asarray(light.position, np.float64)
             far = max(float(np.max(np.linalg.norm(corners - position, axis=1))) * 1.01, POINT_SHADOW_NEAR * 10.0)
-            self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws, textures)
+            key = depth_key(pairs, position.tobytes(), far)  # a cube is kept while nothing it shows moved
+            if key != self._drawn[k]:  # (the strategies draw the same depth: any may keep it)
+                self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws, textures)
+                self._drawn[k] = key
             assert target.depth is not None
             shadows.append(PointShadow(index, target.depth, POINT_SHADOW_NEAR, far, 2.0 / self.size))
+        self._drawn_geometries = [draw.geometry for draw in draws]
         return shadows
 
     @property
@@ -66,3 +75,5 @@ class PointShadowPass:
         for target in self.targets:
             target.release()
         self.targets.clear()
+        self._drawn.clear()
+        self._drawn_geometries = []

@@ -19,6 +19,15 @@ from ..shading.programs import DepthPrograms
 SHADOW_MAP_SIZE = 2048
 
 
+def depth_key(draws, *view) -> tuple:
+    """What a depth render of `draws` ((item, geometry) pairs) from `view` depends on: each geometry
+    (by id: one that changes is uploaded anew, gpu_scene.py), world matrix and cutout material.
+    Whoever keeps a key keeps the geometries too, so that their ids stay theirs."""
+    return (*view, tuple(id(geometry) for _, geometry in draws),
+            np.asarray([item.gl_world for item, _ in draws], np.float32).tobytes(),
+            tuple(repr(item.material) for item, _ in draws if item.material.opacity_threshold > 0.0))
+
+
 class DistantShadowPass:
     def __init__(self, ctx: moderngl.Context, dummy: DummyTextures, size: int = SHADOW_MAP_SIZE):
         self.ctx = ctx
@@ -58,9 +67,8 @@ class DistantShadowPass:
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
         levels = [pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0]
                   for (_, geometry), scale in zip(draws, scales)]
-        key = (np.asarray(view_projection, np.float32).tobytes(), tuple(id(level) for level in levels),
-               np.asarray([item.gl_world for item, _ in draws], np.float32).tobytes(),
-               tuple(repr(item.material) for item, _ in draws if item.material.opacity_threshold > 0.0))
+        key = depth_key([(item, level) for (item, _), level in zip(draws, levels)],
+                        np.asarray(view_projection, np.float32).tobytes())
         if key == self._drawn_key:
             return False
         self.fbo.use()
