@@ -171,3 +171,20 @@ def test_the_cli_keeps_its_cache_where_told(tmp_path):
     subprocess.run(command + ["--cache-dir", str(other)], check=True, env=env,
                    cwd=Path(__file__).resolve().parents[1], timeout=120)
     assert entries(other) and not folder.exists()
+
+
+def test_a_scene_with_a_materialx_document_loads_warm(engine, tmp_path):
+    """A layer that references a .mtlx is rewritten in memory (materialx.py): its text, not the file
+    on disk, goes into the key, and the second load hits and draws the same pixels."""
+    from test_materialx_render import CASES, LIT, write_scene
+
+    path = write_scene(tmp_path, "materialx", "mtlx", sorted(CASES)[0])
+    plain = engine.render(path, LIT).image
+    with cached(engine, tmp_path / "cache") as cache:
+        first = engine.render(path, LIT).image
+        misses = cache.misses
+        engine.evict(path)
+        second = engine.render(path, LIT).image
+        assert cache.misses == misses and cache.hits > 0
+    assert_same_image(first, plain, "cache_materialx_first")
+    assert_same_image(second, plain, "cache_materialx_second")

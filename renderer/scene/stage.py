@@ -179,10 +179,12 @@ class StageScene:
         digests: dict[str, str] = {}
         layers = []
         for layer in self._stage.GetUsedLayers():
-            if layer.anonymous or not layer.realPath:  # named anew by every process: its text only
+            file = outer_file(layer.realPath) if layer.realPath else ""
+            if layer.anonymous:  # named anew by every process: its text only
                 layers.append(f"anonymous\0{hashlib.sha256(layer.ExportToString().encode()).hexdigest()}")
+            elif layer.dirty or not os.path.isfile(file):  # made or rewritten in memory (materialx.py)
+                layers.append(f"{layer.identifier}\0{hashlib.sha256(layer.ExportToString().encode()).hexdigest()}")
             else:
-                file = outer_file(layer.realPath)
                 digest = digests.get(file) or digests.setdefault(file, file_digest(file))
                 layers.append(f"{layer.identifier}\0{digest}")
         return content_key("geometry", [f"max_triangles={self.max_triangles}", *sorted(layers)])
