@@ -194,7 +194,7 @@ def probe_figures(engine: RenderEngine, args) -> None:
     def median(pick) -> float:
         return statistics.median(pick(stats) for stats in runs)
 
-    frame = median(lambda s: s["frame_ms"])
+    frame = median(lambda s: s["wall_ms"])
     named = median(lambda s: sum(ms for name, ms in s["phases_ms"].items() if name != "load"))
     capture = median(lambda s: s["phases_ms"]["capture"])
     faces = median(lambda s: s["parts_ms"]["capture.probe_faces"] + s["parts_ms"]["capture.shadow_maps"])

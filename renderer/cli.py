@@ -283,6 +283,7 @@ def median_stats(runs: list[dict], encode_ms: float) -> dict:
     stats = dict(runs[-1])
     stats["repeat"] = len(runs)
     stats["frame_ms"] = statistics.median(r["frame_ms"] for r in runs)
+    stats["wall_ms"] = statistics.median(r["wall_ms"] for r in runs)
     stats["phases_ms"] = {k: statistics.median(r["phases_ms"][k] for r in runs) for k in RENDER_PHASES}
     stats["phases_ms"]["encode"] = encode_ms
     stats["parts_ms"] = {k: statistics.median(r["parts_ms"].get(k, 0.0) for r in runs) for k in runs[-1]["parts_ms"]}

@@ -199,8 +199,9 @@ class RenderEngine:
             yield self._render_frame(loaded, time_code, options, load_ms if index == 0 else 0.0)
 
     def _render_frame(self, loaded: LoadedScene, time_code, options: RenderOptions, load_ms: float) -> FrameResult:
-        """One frame; frame_ms is its wall time from evaluation to readback, every millisecond of
-        it in a phase (RENDER_PHASES) and, where a phase is split, in that phase's parts."""
+        """One frame; wall_ms is its wall time from evaluation to readback, every millisecond of it
+        in a phase (RENDER_PHASES) and, where a phase is split, in that phase's parts; frame_ms
+        is wall_ms less `prepare`."""
         ctx = self.ctx
         timer = PhaseTimer(ctx, self.queries)
         timer.add("load", load_ms)
@@ -236,10 +237,12 @@ class RenderEngine:
                                             loaded.probes.bindings_for, self.max_sagitta_pixels, timer)
         with timer.phase("readback"):
             image = target.read()
-        frame_ms = (time.perf_counter() - start) * 1e3
+        wall_ms = (time.perf_counter() - start) * 1e3
         gpu_ms = timer.finish()
         stats = {
-            "frame_ms": round(frame_ms, 3),
+            # SPEC §5: frame_ms without loading and compilation, so without prepare (once per scene)
+            "frame_ms": round(wall_ms - timer.cpu_ms["prepare"], 3),
+            "wall_ms": round(wall_ms, 3),
             "phases_ms": timer.phases(),
             "parts_ms": timer.parts(),
             "gpu_ms": {k: round(v, 3) for k, v in gpu_ms.items()},

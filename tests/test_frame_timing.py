@@ -1,5 +1,6 @@
 """Every millisecond of a frame is in a named phase, and each split phase in its named parts: the
-phases sum to frame_ms (its wall time) and the parts to their phase, within 5 %."""
+phases sum to wall_ms (its wall time) and the parts to their phase, within 5 %; frame_ms (SPEC
+§5: without loading and compilation) is wall_ms less prepare."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ def assert_parts_cover(stats: dict) -> None:
     phases, parts = stats["phases_ms"], stats["parts_ms"]
     assert set(phases) == set(RENDER_PHASES)
     named = sum(ms for name, ms in phases.items() if name != "load")
-    assert named == pytest.approx(stats["frame_ms"], rel=0.05), (phases, stats["frame_ms"])
+    assert named == pytest.approx(stats["wall_ms"], rel=0.05), (phases, stats["wall_ms"])
+    assert stats["frame_ms"] == pytest.approx(stats["wall_ms"] - phases["prepare"], abs=0.01)
     for phase in SPLIT:
         of_phase = sum(ms for name, ms in parts.items() if name.startswith(f"{phase}."))
         # 5 %, or 1 ms for a phase of a few ms (the Python lines between its parts, a pause of the
