@@ -42,6 +42,8 @@ from renderer.gpu_scene import upload_geometry  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
 from renderer.passes.frame import FrameTarget  # noqa: E402
 from renderer.scene.types import MeshGeometry  # noqa: E402
+from renderer.shading.draws import CaptureDraw  # noqa: E402
+from renderer.shading.instances import Group, InstanceRows, StreamBuffer, depth_key, grouped, instanced_commands  # noqa: E402
 from renderer.shading.programs import ForwardPass  # noqa: E402
 
 STRESS = REPO / "service" / "bundled_scenes" / "stress.usda"
@@ -94,10 +96,13 @@ class Floor:
         world = corners @ np.linalg.inv(self.view.view_projection.astype(np.float64)).T
         positions = (world[:, :3] / world[:, 3:]).astype(np.float32)
         normal = -np.asarray(self.view.view[2, :3], np.float32)
-        quad = MeshGeometry("<floor-quad>", positions, np.tile(normal, (4, 1)), np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+        quad_mesh = MeshGeometry("<floor-quad>", positions, np.tile(normal, (4, 1)), np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
                             bounds_min=positions.min(0), bounds_max=positions.max(0))
-        self.quad = upload_geometry(engine.ctx, quad)
+        self.quad = upload_geometry(engine.ctx, quad_mesh)
         self.quad_item = replace(self.frame.items[0], world=np.eye(4, dtype=np.float32))
+        self.rows = InstanceRows(engine.ctx)
+        self.commands = StreamBuffer(engine.ctx)
+        self.quad_commands = StreamBuffer(engine.ctx)
 
     def render(self) -> None:
         ctx, engine = self.engine.ctx, self.engine
@@ -106,23 +111,30 @@ class Floor:
         self.target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.CULL_FACE)
+        textures = self.loaded.gpu.texture
+        draws = [CaptureDraw(item, self.loaded.gpu.geometries[item.geometry_key], []) for item in self.frame.items]
+        draws, groups = grouped(draws, lambda d: depth_key(d, textures), lambda d: False)  # instanced, as the frame
+        self.rows.upload([d.item for d in draws])
+        commands = self.commands.write(
+            instanced_commands(groups, [draws[g.first].geometry.triangle_count for g in groups]).tobytes())
         depth = engine.shadow.programs.get(CaptureTarget.FRAME, None)
         set_uniform(depth, "u_viewProj", gl_matrix(self.view.view_projection))
-        for item in self.frame.items:
-            set_uniform(depth, "u_model", item.gl_world)
-            self.loaded.gpu.geometries[item.geometry_key].vao(ctx, depth).render(moderngl.TRIANGLES)
+        for index, group in enumerate(groups):
+            draws[group.first].geometry.vao(ctx, depth).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         env = engine._environment(self.loaded, self.frame, self.view.eye, None)
         shading = ForwardPass(engine.forward, env, CaptureTarget.FRAME, "none", self.options.lighting, None)
         shading.set("u_viewProj", gl_matrix(self.view.view_projection))
-        program = shading.bind(self.quad_item, False, self.loaded.gpu.texture, engine.dummy, [])
-        self.quad.vao(ctx, program).render(moderngl.TRIANGLES)
+        program = shading.bind(self.quad_item, False, textures, engine.dummy, [])
+        self.rows.upload([self.quad_item])
+        quad = self.quad_commands.write(instanced_commands([Group(0, 1)], [self.quad.triangle_count]).tobytes())
+        self.quad.vao(ctx, program).render_indirect(quad, moderngl.TRIANGLES, count=1, first=0)
         ctx.copy_framebuffer(self.target.resolve_fbo, self.target.fbo)
         self.target.read()
 
     def release(self) -> None:
-        self.quad.release()
-        self.target.release()
+        for owned in (self.quad, self.target, self.rows, self.commands, self.quad_commands):
+            owned.release()
 
 
 def main() -> None:

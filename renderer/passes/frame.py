@@ -1,6 +1,6 @@
 """The frame pass: a frame's items in view shaded forward into a multisampled FrameTarget (opaque
-draws front to back, the sky behind them, transparent draws back to front, the debug boxes on top),
-resolved into a single-sample texture and read back."""
+draws front to back, the draw-mode lines, the sky behind them, transparent draws back to front,
+the debug boxes on top), resolved into a single-sample texture and read back."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import numpy as np
 
 from ..camera import ViewSetup, boxes_in_view, pixels_per_unit
 from ..culling.lod import FRAME_MIN_SEGMENTS
+from ..errors import TooLarge
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
 from ..gl.framebuffer import leave_framebuffers
@@ -21,9 +22,10 @@ from ..options import PROBE_MODES, RenderOptions
 from ..scene.types import DrawItem, SceneFrame
 from ..shading.draws import CaptureDraw, at_detail, draw_order, is_transparent, set_draw_state
 from ..shading.environment import DummyTextures, Environment, ProbeBinding
+from ..shading.instances import DrawCounts, InstanceRows, StreamBuffer, group_shaded, instanced_commands
 from ..shading.lights import LightLayout
 from ..shading.programs import DepthPrograms, ForwardPass, ForwardPrograms
-from .debug import ProbeBoxesPass
+from .debug import LinesPass, probe_box_lines
 from .sky import SkyEnvironment
 
 
@@ -52,18 +54,26 @@ class FrameTarget:
 
 
 class FramePass:
-    """Draws frames into one FrameTarget, remade when the size or the sample count changes."""
+    """Draws frames into one FrameTarget, remade when the size or the sample count changes. The
+    draws of one prototype (shading/instances.py) are one instanced draw; `max_triangles` limits
+    the triangles a frame draws, counted after culling at their levels of detail (TooLarge)."""
 
-    def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures):
+    def __init__(self, ctx: moderngl.Context, programs: ForwardPrograms, dummy: DummyTextures,
+                 max_triangles: int | None = None):
         self.ctx = ctx
         self.programs = programs
         self.dummy = dummy
-        self.boxes = ProbeBoxesPass(ctx)
+        self.max_triangles = max_triangles
+        self.instancing = True  # False: one draw call per draw (bench/instancing.py)
+        self.lines = LinesPass(ctx)
+        self.instances = InstanceRows(ctx)
+        self.commands = StreamBuffer(ctx)
+        self.counts = DrawCounts()  # the last frame's
         self._target: FrameTarget | None = None
         # A depth-only pass of the opaque draws before they are shaded with depth test <= and no
         # depth writes, so each visible sample is shaded once. Off: on llvmpipe, where the
-        # front-to-back order already lets the early depth test skip hidden fragments and
-        # vertex work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
+        # front-to-back order already lets the early depth test skip hidden fragments and vertex
+        # work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
         self.depth_prepass = False
         self.depth_programs = DepthPrograms(ctx)
 
@@ -80,8 +90,8 @@ class FramePass:
         """The frame's items in view at their level of detail (sagittas of at most
         `max_sagitta_pixels`, 0: full detail), shaded in `env`, probes from `bindings(item)` in the
         probe reflection modes; returns the target with the resolved image. With `timer`, its
-        parts shade.setup, shade.opaque, shade.sky, shade.transparent, shade.overlay and
-        shade.resolve time the pass."""
+        parts shade.setup, shade.depth (with depth_prepass), shade.opaque, shade.lines, shade.sky,
+        shade.transparent, shade.overlay and shade.resolve time the pass."""
         ctx = self.ctx
         with part(timer, "shade.setup"):
             target = self._sized_target(width, height, options.msaa)
@@ -100,56 +110,72 @@ class FramePass:
                                 for item, seen in zip(frame.items, in_view) if seen], view.eye)
             draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
                               max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-            opaque = [d for d in draws if not is_transparent(d.item)]
+            draws, groups = group_shaded(draws, self.instancing)
+            triangles = [draws[g.first].geometry.triangle_count for g in groups]
+            drawn = sum(t * g.count for t, g in zip(triangles, groups))
+            if self.max_triangles is not None and drawn > self.max_triangles:
+                raise TooLarge(f"the frame draws {drawn} triangles at their levels of detail, over the limit of {self.max_triangles}")
+            self.instances.upload([d.item for d in draws])
+            commands = self.commands.write(instanced_commands(groups, triangles).tobytes())
+            self.counts = DrawCounts()
         submission = Submission()
 
-        def render(draw: CaptureDraw) -> None:
+        def render(index: int) -> None:
+            group = groups[index]
+            draw = draws[group.first]
             set_draw_state(ctx, draw.item)
             program = shading.bind(draw.item, draw.geometry.has_colors, gpu.texture, self.dummy, draw.probes,
                                    shadow_inset=draw.shadow_inset)
-            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
-            submission.submitted(draw.geometry.triangle_count)
+            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+            submission.submitted(triangles[index] * group.count)
+            self.counts.add(group.count, triangles[index] * group.count)
 
-        prepassed, rest = [], opaque
-        if self.depth_prepass:  # cutouts discard fragments in the forward program: drawn after, testing with <
-            prepassed = [d for d in opaque if d.item.material.opacity_threshold <= 0.0]
-            rest = [d for d in opaque if d.item.material.opacity_threshold > 0.0]
+        opaque = sum(1 for g in groups if not is_transparent(draws[g.first].item))
+        # with the pre-pass: cutouts discard fragments in the forward program, drawn after, testing with <
+        prepassed = [k for k in range(opaque) if self.depth_prepass
+                     and draws[groups[k].first].item.material.opacity_threshold <= 0.0]
         if prepassed:
             with part(timer, "shade.depth"):
-                self._depth_only(prepassed, view)
+                self._depth_only(prepassed, draws, groups, commands, gpu.texture, view)
         with part(timer, "shade.opaque"):
-            for draw in prepassed:
-                render(draw)
+            for index in prepassed:
+                render(index)
             target.fbo.depth_mask = True
             ctx.depth_func = "<"
-            for draw in rest:
-                render(draw)
+            for index in sorted(set(range(opaque)) - set(prepassed)):
+                render(index)
+        with part(timer, "shade.lines"):
+            self.lines.draw(frame.lines, view.view_projection, depth_test=True)
         with part(timer, "shade.sky"):
             ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
             sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
         with part(timer, "shade.transparent"):
-            for draw in draws[len(opaque):]:
-                render(draw)
+            for index in range(opaque, len(groups)):
+                render(index)
         if options.debug == "boxes":
             with part(timer, "shade.overlay"):
-                self.boxes.draw(frame.probes, view.view_projection)
+                self.lines.draw(probe_box_lines(frame.probes), view.view_projection, depth_test=False)
         with part(timer, "shade.resolve"):
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
             ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
         return target
 
-    def _depth_only(self, draws: list[CaptureDraw], view: ViewSetup) -> None:
-        """The draws' depth (same clip positions as the forward programs: mesh_transform.vert),
-        then the state the shading pass tests against it with: <=, depth writes off."""
+    def _depth_only(self, indices: list[int], draws: list[CaptureDraw], groups, commands: moderngl.Buffer, textures,
+                    view: ViewSetup) -> None:
+        """The depth of draw groups `indices` (same clip positions as the forward programs:
+        mesh_transform.vert, invariant), then the state the shading pass tests against it with:
+        <=, depth writes off."""
         assert self._target is not None  # the frame's target is bound
         fbo, ctx = self._target.fbo, self.ctx
         fbo.color_mask = (False, False, False, False)
-        program = self.depth_programs.get(CaptureTarget.FRAME, None)  # the draws are no cutouts
-        set_uniform(program, "u_viewProj", gl_matrix(view.view_projection))
-        for draw in draws:
+        view_projection = gl_matrix(view.view_projection)
+        for index in indices:
+            draw = draws[groups[index].first]
             set_draw_state(ctx, draw.item)
-            set_uniform(program, "u_model", draw.item.gl_world)
-            draw.geometry.vao(ctx, program).render(moderngl.TRIANGLES)
+            program = self.depth_programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures,
+                                               self.dummy)
+            set_uniform(program, "u_viewProj", view_projection)
+            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         fbo.color_mask = (True, True, True, True)
         fbo.depth_mask = False
         ctx.depth_func = "<="
@@ -166,7 +192,9 @@ class FramePass:
         if self._target is not None:
             self._target.release()
             self._target = None
-        self.boxes.release()
+        self.lines.release()
+        self.instances.release()
+        self.commands.release()
         self.depth_programs.release()
 
 

@@ -15,7 +15,7 @@ from ..gl.constants import MAX_POINT_SHADOWS
 from ..gl.framebuffer import CubeTarget
 from ..scene.types import Light
 from ..shading.draws import CaptureDraw
-from .shadow import depth_key
+from .shadow import kept_key
 
 POINT_SHADOW_SIZE = 512
 POINT_SHADOW_NEAR = 0.05  # scene units
@@ -36,7 +36,7 @@ class PointShadowPass:
         self.capture = capture
         self.size = size
         self.targets: list[CubeTarget] = []
-        self._drawn: list[tuple | None] = []  # per target: the depth_key of what it holds
+        self._drawn: list[tuple | None] = []  # per target: the kept_key of what it holds
         self._drawn_geometries: list = []  # the geometries of those keys, held so their ids stay theirs
 
     def render(self, strategy: str, lights: list[Light], indices: list[int], draws: list[CaptureDraw], textures,
@@ -58,7 +58,7 @@ class PointShadowPass:
         for k, ((index, light), target) in enumerate(zip(spheres, self.targets)):
             position = np.asarray(light.position, np.float64)
             far = max(float(np.max(np.linalg.norm(corners - position, axis=1))) * 1.01, POINT_SHADOW_NEAR * 10.0)
-            key = depth_key(pairs, position.tobytes(), far)  # a cube is kept while nothing it shows moved
+            key = kept_key(pairs, position.tobytes(), far)  # a cube is kept while nothing it shows moved
             if key != self._drawn[k]:  # (the strategies draw the same depth: any may keep it)
                 self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws, textures)
                 self._drawn[k] = key

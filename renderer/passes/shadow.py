@@ -13,18 +13,20 @@ from ..culling.lod import MAX_SAGITTA_TEXELS, pick_level
 from ..gl.constants import CaptureTarget
 from ..gl.uniforms import gl_matrix, set_uniform
 from ..scene.types import Light
+from ..shading.draws import CaptureDraw
 from ..shading.environment import DummyTextures
+from ..shading.instances import InstanceRows, StreamBuffer, depth_key, grouped, instanced_commands
 from ..shading.programs import DepthPrograms
 
 SHADOW_MAP_SIZE = 2048
 
 
-def depth_key(draws, *view) -> tuple:
+def kept_key(draws, *view) -> tuple:
     """What a depth render of `draws` ((item, geometry) pairs) from `view` depends on: each geometry
     (by id: one that changes is uploaded anew, gpu_scene.py), world matrix and cutout material.
     Whoever keeps a key keeps the geometries too, so that their ids stay theirs."""
     return (*view, tuple(id(geometry) for _, geometry in draws),
-            np.asarray([item.gl_world for item, _ in draws], np.float32).tobytes(),
+            np.asarray([np.asarray(item.world, np.float32) for item, _ in draws], np.float32).tobytes(),
             tuple(repr(item.material) for item, _ in draws if item.material.opacity_threshold > 0.0))
 
 
@@ -39,6 +41,8 @@ class DistantShadowPass:
         self.depth.repeat_x = self.depth.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.depth)
         self.programs = DepthPrograms(ctx)
+        self.instances = InstanceRows(ctx)
+        self.commands = StreamBuffer(ctx)
         self._drawn_key: tuple | None = None
         self._drawn_levels: list = []
 
@@ -65,10 +69,9 @@ class DistantShadowPass:
         change: gpu_scene.py), their world matrices and the cutouts' materials stay the same;
         returns whether it was drawn."""
         scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
-        levels = [pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0]
-                  for (_, geometry), scale in zip(draws, scales)]
-        key = depth_key([(item, level) for (item, _), level in zip(draws, levels)],
-                        np.asarray(view_projection, np.float32).tobytes())
+        levels = [CaptureDraw(item, pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0], [])
+                  for (item, geometry), scale in zip(draws, scales)]
+        key = kept_key([(d.item, d.geometry) for d in levels], np.asarray(view_projection, np.float32).tobytes())
         if key == self._drawn_key:
             return False
         self.fbo.use()
@@ -77,14 +80,18 @@ class DistantShadowPass:
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         view_proj = gl_matrix(view_projection)
-        for (item, geometry), level in zip(draws, levels):
-            program = self.programs.bind(CaptureTarget.FRAME, item, geometry.has_colors, textures, self.dummy)
+        self._drawn_key, self._drawn_levels = key, [d.geometry for d in levels]  # held, so their ids stay theirs
+        levels, groups = grouped(levels, lambda d: depth_key(d, textures), lambda d: False)  # one call per group
+        self.instances.upload([d.item for d in levels])
+        commands = self.commands.write(instanced_commands(groups, [levels[g.first].geometry.triangle_count for g in groups]).tobytes())
+        for index, group in enumerate(groups):
+            draw = levels[group.first]
+            program = self.programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures, self.dummy)
             set_uniform(program, "u_viewProj", view_proj)
-            level.vao(self.ctx, program).render(moderngl.TRIANGLES)
-        self._drawn_key, self._drawn_levels = key, levels  # the levels held, so their ids stay theirs
+            draw.geometry.vao(self.ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         return True
 
     def release(self) -> None:
         self._drawn_key, self._drawn_levels = None, []
-        for obj in (self.fbo, self.depth, self.programs):
+        for obj in (self.fbo, self.depth, self.programs, self.instances, self.commands):
             obj.release()
