@@ -15,7 +15,8 @@ from ..errors import TooLarge
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
 from ..gl.framebuffer import leave_framebuffers
-from ..gl.uniforms import gl_matrix
+from ..gl.timing import PhaseTimer, part
+from ..gl.uniforms import gl_matrix, set_uniform
 from ..gpu_scene import GpuScene
 from ..options import PROBE_MODES, RenderOptions
 from ..scene.types import DrawItem, SceneFrame
@@ -23,7 +24,7 @@ from ..shading.draws import CaptureDraw, at_detail, draw_order, is_transparent, 
 from ..shading.environment import DummyTextures, Environment, ProbeBinding
 from ..shading.instances import DrawCounts, InstanceRows, StreamBuffer, group_shaded, instanced_commands
 from ..shading.lights import LightLayout
-from ..shading.programs import ForwardPass, ForwardPrograms
+from ..shading.programs import DepthPrograms, ForwardPass, ForwardPrograms
 from .debug import LinesPass, probe_box_lines
 from .sky import SkyEnvironment
 
@@ -69,6 +70,12 @@ class FramePass:
         self.commands = StreamBuffer(ctx)
         self.counts = DrawCounts()  # the last frame's
         self._target: FrameTarget | None = None
+        # A depth-only pass of the opaque draws before they are shaded with depth test <= and no
+        # depth writes, so each visible sample is shaded once. Off: on llvmpipe, where the
+        # front-to-back order already lets the early depth test skip hidden fragments and vertex
+        # work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
+        self.depth_prepass = False
+        self.depth_programs = DepthPrograms(ctx)
 
     def prepare_programs(self, options: RenderOptions, lights: LightLayout, variants: Iterable[tuple[int, int]]) -> None:
         """Compile the frame program of each variant (material variant, number of shading probes)."""
@@ -78,35 +85,39 @@ class FramePass:
 
     def render(self, frame: SceneFrame, view: ViewSetup, width: int, height: int, options: RenderOptions,
                gpu: GpuScene, env: Environment, sky: SkyEnvironment,
-               bindings: Callable[[DrawItem], list[ProbeBinding]], max_sagitta_pixels: float) -> FrameTarget:
+               bindings: Callable[[DrawItem], list[ProbeBinding]], max_sagitta_pixels: float,
+               timer: PhaseTimer | None = None) -> FrameTarget:
         """The frame's items in view at their level of detail (sagittas of at most
         `max_sagitta_pixels`, 0: full detail), shaded in `env`, probes from `bindings(item)` in the
-        probe reflection modes; returns the target with the resolved image."""
+        probe reflection modes; returns the target with the resolved image. With `timer`, its
+        parts shade.setup, shade.depth (with depth_prepass), shade.opaque, shade.lines, shade.sky,
+        shade.transparent, shade.overlay and shade.resolve time the pass."""
         ctx = self.ctx
-        target = self._sized_target(width, height, options.msaa)
-        target.fbo.use()
-        ctx.viewport = (0, 0, *target.size)
-        target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST)
-        ctx.front_face = "ccw"
-        shading = ForwardPass(self.programs, env, CaptureTarget.FRAME, options.reflections, options.lighting,
-                              shader_debug_view(options))
-        shading.set("u_viewProj", gl_matrix(view.view_projection))
-        use_probes = options.reflections in PROBE_MODES
-        in_view = boxes_in_view(view.view_projection, np.array([i.world_bounds_min for i in frame.items]),
-                                np.array([i.world_bounds_max for i in frame.items])) if frame.items else np.zeros(0, bool)
-        draws = draw_order([CaptureDraw(item, gpu.geometries[item.geometry_key], bindings(item) if use_probes else [])
-                            for item, seen in zip(frame.items, in_view) if seen], view.eye)
-        draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
-                          max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-        draws, groups = group_shaded(draws, self.instancing)
-        triangles = [draws[g.first].geometry.triangle_count for g in groups]
-        drawn = sum(t * g.count for t, g in zip(triangles, groups))
-        if self.max_triangles is not None and drawn > self.max_triangles:
-            raise TooLarge(f"the frame draws {drawn} triangles at their levels of detail, over the limit of {self.max_triangles}")
-        self.instances.upload([d.item for d in draws])
-        commands = self.commands.write(instanced_commands(groups, triangles).tobytes())
-        self.counts = DrawCounts()
+        with part(timer, "shade.setup"):
+            target = self._sized_target(width, height, options.msaa)
+            target.fbo.use()
+            ctx.viewport = (0, 0, *target.size)
+            target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.front_face = "ccw"
+            shading = ForwardPass(self.programs, env, CaptureTarget.FRAME, options.reflections, options.lighting,
+                                  shader_debug_view(options))
+            shading.set("u_viewProj", gl_matrix(view.view_projection))
+            use_probes = options.reflections in PROBE_MODES
+            in_view = boxes_in_view(view.view_projection, np.array([i.world_bounds_min for i in frame.items]),
+                                    np.array([i.world_bounds_max for i in frame.items])) if frame.items else np.zeros(0, bool)
+            draws = draw_order([CaptureDraw(item, gpu.geometries[item.geometry_key], bindings(item) if use_probes else [])
+                                for item, seen in zip(frame.items, in_view) if seen], view.eye)
+            draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
+                              max_sagitta_pixels, FRAME_MIN_SEGMENTS)
+            draws, groups = group_shaded(draws, self.instancing)
+            triangles = [draws[g.first].geometry.triangle_count for g in groups]
+            drawn = sum(t * g.count for t, g in zip(triangles, groups))
+            if self.max_triangles is not None and drawn > self.max_triangles:
+                raise TooLarge(f"the frame draws {drawn} triangles at their levels of detail, over the limit of {self.max_triangles}")
+            self.instances.upload([d.item for d in draws])
+            commands = self.commands.write(instanced_commands(groups, triangles).tobytes())
+            self.counts = DrawCounts()
         submission = Submission()
 
         def render(index: int) -> None:
@@ -120,18 +131,54 @@ class FramePass:
             self.counts.add(group.count, triangles[index] * group.count)
 
         opaque = sum(1 for g in groups if not is_transparent(draws[g.first].item))
-        for index in range(opaque):
-            render(index)
-        self.lines.draw(frame.lines, view.view_projection, depth_test=True)
-        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
-        sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
-        for index in range(opaque, len(groups)):
-            render(index)
+        # with the pre-pass: cutouts discard fragments in the forward program, drawn after, testing with <
+        prepassed = [k for k in range(opaque) if self.depth_prepass
+                     and draws[groups[k].first].item.material.opacity_threshold <= 0.0]
+        if prepassed:
+            with part(timer, "shade.depth"):
+                self._depth_only(prepassed, draws, groups, commands, gpu.texture, view)
+        with part(timer, "shade.opaque"):
+            for index in prepassed:
+                render(index)
+            target.fbo.depth_mask = True
+            ctx.depth_func = "<"
+            for index in sorted(set(range(opaque)) - set(prepassed)):
+                render(index)
+        with part(timer, "shade.lines"):
+            self.lines.draw(frame.lines, view.view_projection, depth_test=True)
+        with part(timer, "shade.sky"):
+            ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+            sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
+        with part(timer, "shade.transparent"):
+            for index in range(opaque, len(groups)):
+                render(index)
         if options.debug == "boxes":
-            self.lines.draw(probe_box_lines(frame.probes), view.view_projection, depth_test=False)
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
+            with part(timer, "shade.overlay"):
+                self.lines.draw(probe_box_lines(frame.probes), view.view_projection, depth_test=False)
+        with part(timer, "shade.resolve"):
+            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+            ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
         return target
+
+    def _depth_only(self, indices: list[int], draws: list[CaptureDraw], groups, commands: moderngl.Buffer, textures,
+                    view: ViewSetup) -> None:
+        """The depth of draw groups `indices` (same clip positions as the forward programs:
+        mesh_transform.vert, invariant), then the state the shading pass tests against it with:
+        <=, depth writes off."""
+        assert self._target is not None  # the frame's target is bound
+        fbo, ctx = self._target.fbo, self.ctx
+        fbo.color_mask = (False, False, False, False)
+        view_projection = gl_matrix(view.view_projection)
+        for index in indices:
+            draw = draws[groups[index].first]
+            set_draw_state(ctx, draw.item)
+            program = self.depth_programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures,
+                                               self.dummy)
+            set_uniform(program, "u_viewProj", view_projection)
+            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+        fbo.color_mask = (True, True, True, True)
+        fbo.depth_mask = False
+        ctx.depth_func = "<="
 
     def _sized_target(self, width: int, height: int, samples: int) -> FrameTarget:
         target = self._target
@@ -148,6 +195,7 @@ class FramePass:
         self.lines.release()
         self.instances.release()
         self.commands.release()
+        self.depth_programs.release()
 
 
 def shader_debug_view(options: RenderOptions) -> str | None:

@@ -21,6 +21,15 @@ from ..shading.programs import DepthPrograms
 SHADOW_MAP_SIZE = 2048
 
 
+def kept_key(draws, *view) -> tuple:
+    """What a depth render of `draws` ((item, geometry) pairs) from `view` depends on: each geometry
+    (by id: one that changes is uploaded anew, gpu_scene.py), world matrix and cutout material.
+    Whoever keeps a key keeps the geometries too, so that their ids stay theirs."""
+    return (*view, tuple(id(geometry) for _, geometry in draws),
+            np.asarray([np.asarray(item.world, np.float32) for item, _ in draws], np.float32).tobytes(),
+            tuple(repr(item.material) for item, _ in draws if item.material.opacity_threshold > 0.0))
+
+
 class DistantShadowPass:
     def __init__(self, ctx: moderngl.Context, dummy: DummyTextures, size: int = SHADOW_MAP_SIZE):
         self.ctx = ctx
@@ -34,6 +43,8 @@ class DistantShadowPass:
         self.programs = DepthPrograms(ctx)
         self.instances = InstanceRows(ctx)
         self.commands = StreamBuffer(ctx)
+        self._drawn_key: tuple | None = None
+        self._drawn_levels: list = []
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""
@@ -50,19 +61,26 @@ class DistantShadowPass:
         return (projection @ view).astype(np.float32), 2.0 * radius / self.size
 
     def render(self, view_projection: np.ndarray, texel_world: float, draws, textures,
-               max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> None:
+               max_sagitta_texels: float = MAX_SAGITTA_TEXELS) -> bool:
         """Depth of every draw (both sides: thin geometry must still cast; a cutout's holes cast
         none); `texel_world` is one texel in world units (fit), `textures` the scene's
-        (GpuScene.texture), `max_sagitta_texels` 0 draws round gprims at full detail."""
+        (GpuScene.texture), `max_sagitta_texels` 0 draws round gprims at full detail. The map is
+        kept while the light's view-projection, the draws' geometries (re-uploaded when they
+        change: gpu_scene.py), their world matrices and the cutouts' materials stay the same;
+        returns whether it was drawn."""
+        scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
+        levels = [CaptureDraw(item, pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0], [])
+                  for (item, geometry), scale in zip(draws, scales)]
+        key = kept_key([(d.item, d.geometry) for d in levels], np.asarray(view_projection, np.float32).tobytes())
+        if key == self._drawn_key:
+            return False
         self.fbo.use()
         self.ctx.viewport = (0, 0, self.size, self.size)
         self.fbo.clear(depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         view_proj = gl_matrix(view_projection)
-        scales = largest_axis_scales(np.array([np.asarray(item.world, np.float64) for item, _ in draws]).reshape(-1, 4, 4))
-        levels = [CaptureDraw(item, pick_level(geometry, float(scale), 1.0 / texel_world, max_sagitta_texels)[0], [])
-                  for (item, geometry), scale in zip(draws, scales)]
+        self._drawn_key, self._drawn_levels = key, [d.geometry for d in levels]  # held, so their ids stay theirs
         levels, groups = grouped(levels, lambda d: depth_key(d, textures), lambda d: False)  # one call per group
         self.instances.upload([d.item for d in levels])
         commands = self.commands.write(instanced_commands(groups, [levels[g.first].geometry.triangle_count for g in groups]).tobytes())
@@ -71,7 +89,9 @@ class DistantShadowPass:
             program = self.programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures, self.dummy)
             set_uniform(program, "u_viewProj", view_proj)
             draw.geometry.vao(self.ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+        return True
 
     def release(self) -> None:
+        self._drawn_key, self._drawn_levels = None, []
         for obj in (self.fbo, self.depth, self.programs, self.instances, self.commands):
             obj.release()

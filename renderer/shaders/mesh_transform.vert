@@ -35,6 +35,8 @@ layout(std430, binding = INSTANCE_BINDING) readonly buffer Instances {
     Instance instances[];
 };
 
+invariant gl_Position;  // the same clip position in every program drawing these vertices (the frame's depth pre-pass)
+
 out Surface {
     SurfaceVaryings v;
 } vs_out;
