@@ -4,7 +4,11 @@
 // createSkyFromKtx1(filament_skybox.ktx) and one of the IBL's reflections cube (the skybox reads level
 // 0), read back from the canvas: post-processing off, so 8-bit radiance x IBL intensity, no tone map.
 const SIDE = 9;
-const FRAMES = 8; // frames per look: Filament skips a frame while the GPU is behind, one frame per animation frame
+// Frames per look, one per animation frame. Filament skips a frame while the GPU is behind, and a canvas
+// is cleared once composited, so the pixel is read in the task of each render (0 where it drew
+// nothing) and a look ends when two readings after the first FRAMES agree and are not black.
+const FRAMES = 8;
+const MAX_FRAMES = 240;
 
 function upFor(d) {
   return Math.abs(d[1]) > 0.9 ? [0, 0, 1] : [0, 1, 0];
@@ -44,14 +48,20 @@ export async function measure(directions, intensity) {
     result[name] = [];
     for (const d of directions) {
       camera.lookAt([0, 0, 0], d, upFor(d));
-      for (let i = 0; i < FRAMES; i++) {
+      let last = null;
+      for (let i = 0; ; i++) {
+        if (i === MAX_FRAMES) throw new Error(`Filament drew no steady frame in ${MAX_FRAMES} animation frames`);
         await new Promise(requestAnimationFrame);
         renderer.render(swapChain, view);
+        const pixel = new Uint8Array(4);
+        gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+        gl.readPixels((SIDE - 1) / 2, (SIDE - 1) / 2, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+        const rgb = Array.from(pixel.slice(0, 3));
+        const steady = last !== null && rgb.some((v) => v > 0) && rgb.every((v, k) => v === last[k]);
+        if (i >= FRAMES && steady) break;
+        last = rgb;
       }
-      const pixel = new Uint8Array(4);
-      gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-      gl.readPixels((SIDE - 1) / 2, (SIDE - 1) / 2, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
-      result[name].push(Array.from(pixel.slice(0, 3)).map((v) => v / 255));
+      result[name].push(last.map((v) => v / 255));
     }
   }
   return result;
