@@ -178,6 +178,8 @@ class RenderEngine:
             collect_garbage(self.ctx)
 
     def _enforce_cache_budget(self) -> None:
+        """Least recently used scenes out while the loaded ones hold more than scene_cache_bytes; the
+        most recent (the one in use) always stays."""
         while len(self.scenes) > 1 and sum(s.nbytes for s in self.scenes.values()) > self.scene_cache_bytes:
             self.evict(next(iter(self.scenes)))
 
@@ -197,7 +199,9 @@ class RenderEngine:
         for index, time_code in enumerate(times):
             loaded.frame_index = index
             self.ctx.__enter__()  # the consumer may have used another engine between frames
-            yield self._render_frame(loaded, time_code, options, load_ms if index == 0 else 0.0)
+            result = self._render_frame(loaded, time_code, options, load_ms if index == 0 else 0.0)
+            self._enforce_cache_budget()  # the scene grew as it drew (geometry, probes): older scenes make room
+            yield result
 
     def _render_frame(self, loaded: LoadedScene, time_code, options: RenderOptions, load_ms: float) -> FrameResult:
         """One frame; wall_ms is its wall time from evaluation to readback, every millisecond of it
@@ -420,6 +424,7 @@ class RenderEngine:
         if options.probe is None:
             loaded.probes.forget(probe.path)
         self.forward.trim()
+        self._enforce_cache_budget()
         return manifest
 
     def _bake_probe(self, frame: SceneFrame, options: BakeOptions) -> ProbeDef:
