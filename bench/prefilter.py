@@ -1,11 +1,12 @@
 """GGX prefilter accuracy and cost, side by side in one process on the running GL driver.
 
     .venv/bin/python bench/prefilter.py [--sizes 32,64,128] [--checker-sizes 64] [--timing-sizes 128,256,512] [--repeat 5]
-                                        [--variants 32:1,64:0,64:0:1]
+                                        [--variants 32:1,64:0,64:0:1,64/32:0]
 
-Per variant SAMPLES:LOD_BIAS[:SOURCE_LEVELS] (renderer/capture/prefilter.py's SAMPLE_COUNT, LOD_BIAS and
-Prefilter's source_levels, default all; the first is the original prefilter, the second today's, the
-third today's reading only the source's level 0): accuracy, per face size, of the engine's Prefilter of
+Per variant SAMPLES[/NARROW]:LOD_BIAS[:SOURCE_LEVELS] (renderer/capture/prefilter.py's SAMPLE_COUNT,
+NARROW_SAMPLE_COUNT (default SAMPLES: every level alike), LOD_BIAS and Prefilter's source_levels,
+default all; the first is the original prefilter, the second 64 samples on every level, the third that
+reading only the source's level 0, the fourth today's): accuracy, per face size, of the engine's Prefilter of
 tests/ggx_reference.py's synthetic cube map, every level of at least 8 texels a side against that
 file's dense numpy quadrature (PSNR in dB after a sigma = 1 texel blur on both; the fitted roughness
 as a ratio to the level's nominal m / (M - 1)); the same PSNR for that file's fine checker (no
@@ -38,9 +39,10 @@ from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 
 
 def prefilter_variant(ctx, variant: str) -> Prefilter:
-    """SAMPLES:LOD_BIAS[:SOURCE_LEVELS] as a Prefilter."""
-    samples, bias, *levels = variant.split(":")
-    return Prefilter(ctx, int(samples), float(bias), int(levels[0]) if levels else None)
+    """SAMPLES[/NARROW]:LOD_BIAS[:SOURCE_LEVELS] as a Prefilter."""
+    counts, bias, *levels = variant.split(":")
+    samples, narrow = (counts + "/" + counts).split("/")[:2]
+    return Prefilter(ctx, int(samples), float(bias), int(levels[0]) if levels else None, int(narrow))
 
 
 def main() -> None:
@@ -49,7 +51,7 @@ def main() -> None:
     parser.add_argument("--checker-sizes", default="64")
     parser.add_argument("--timing-sizes", default="128,256,512")
     parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--variants", default="32:1,64:0,64:0:1")
+    parser.add_argument("--variants", default="32:1,64:0,64:0:1,64/32:0")
     args = parser.parse_args()
     print("$ .venv/bin/python bench/prefilter.py " + shlex.join(sys.argv[1:]))
     ctx = create_gl_context()

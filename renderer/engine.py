@@ -373,7 +373,8 @@ class RenderEngine:
                           lambda position: self._environment(loaded, frame, position, shadows),
                           loaded.gpu.texture, options.reflections, options.lighting, options.bounces,
                           loaded.frame_index, need_sh=need_sh or options.lighting == "lights+probes",
-                          mips_for=probes_needing_mips(frame.items, definitions) | set(mips_also), timer=timer)
+                          mips_for=probes_needing_mips(frame.items, definitions) | dict.fromkeys(mips_also, 1.0),
+                          timer=timer)
 
     # -- bakes ----------------------------------------------------------------------------------
 

@@ -1,6 +1,7 @@
 """GGX prefiltering of a cube map into a mip chain: level m holds the radiance a surface of
 perceptual roughness m / (M - 1) reflects (M levels down to 1 x 1), by filtered importance
-sampling with SAMPLE_COUNT samples per texel (renderer/shaders/cubemap_prefilter.frag)."""
+sampling with SAMPLE_COUNT samples per texel, NARROW_SAMPLE_COUNT for the levels of roughness up to
+NARROW_ROUGHNESS (renderer/shaders/cubemap_prefilter.frag)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,11 @@ from ..shading.targets import LAYER_EXTENSION
 # within 1.1 % at >= 46 dB on 32^2-128^2
 SAMPLE_COUNT = 64
 LOD_BIAS = 0.0  # added to the source lod of each sample's footprint, 0.5 log2(omega_s / omega_p)
+# a lobe of roughness <= 1/3 spans a few texels of its level, so half the samples (each reading a
+# footprint twice as large, one source mip up) fit within 2 % at >= 43 dB on 32^2-128^2 (bench/prefilter.py
+# "64/32:0"); level 1 of a 256^2 probe is 60 % of its chain's cost (86 -> 38 ms)
+NARROW_SAMPLE_COUNT = 32
+NARROW_ROUGHNESS = 1.0 / 3.0
 
 
 def level_roughness(level: int, levels: int) -> float:
@@ -26,24 +32,44 @@ def level_roughness(level: int, levels: int) -> float:
     return level / (levels - 1) if levels > 1 else 0.0
 
 
+def levels_read(roughness: float, levels: int) -> int:
+    """How many levels of a chain of `levels` a surface of perceptual roughness up to `roughness`
+    reads: lod = r (M - 1), trilinear, so levels 0 .. floor(lod) + 1 (the last at weight 0 when lod
+    is whole)."""
+    return min(levels, int(np.floor(roughness * (levels - 1))) + 2)
+
+
 class Prefilter:
-    """sample_count and lod_bias as above; source_levels: how many mips of the source the samples
-    may read (None: all, down to 1 x 1; 1: level 0 only, as plain importance sampling does)."""
+    """sample_count, narrow_sample_count and lod_bias as above; source_levels: how many mips of the
+    source the samples may read (None: all, down to 1 x 1; 1: level 0 only, as plain importance
+    sampling does)."""
 
     def __init__(self, ctx: moderngl.Context, sample_count: int = SAMPLE_COUNT, lod_bias: float = LOD_BIAS,
-                 source_levels: int | None = None):
+                 source_levels: int | None = None, narrow_sample_count: int = NARROW_SAMPLE_COUNT):
         self.ctx = ctx
         self.lod_bias = lod_bias
         self.source_levels = source_levels
-        self.program = load_program(ctx, "cubemap_fill.vert", "cubemap_prefilter.frag",
-                                    defines={"SAMPLE_COUNT": sample_count}, extensions=LAYER_EXTENSION)
-        self.vao = ctx.vertex_array(self.program, [])
+        self.sample_count = sample_count
+        self.narrow_sample_count = narrow_sample_count
+        self.programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
+
+    def samples(self, roughness: float) -> int:
+        """Samples per texel of a level filtered for perceptual `roughness`."""
+        return self.narrow_sample_count if roughness <= NARROW_ROUGHNESS else self.sample_count
+
+    def _program(self, samples: int) -> tuple[moderngl.Program, moderngl.VertexArray]:
+        if samples not in self.programs:
+            program = load_program(self.ctx, "cubemap_fill.vert", "cubemap_prefilter.frag",
+                                   defines={"SAMPLE_COUNT": samples}, extensions=LAYER_EXTENSION)
+            self.programs[samples] = (program, self.ctx.vertex_array(program, []))
+        return self.programs[samples]
 
     def run(self, source: moderngl.TextureCube, source_size: int, destination: CubeTarget,
-            roughness: Callable[[int, int], float] | None = None) -> None:
-        """Fill every mip level of `destination` from `source` (whose own mips are rebuilt here
+            roughness: Callable[[int, int], float] | None = None, computed: int | None = None) -> None:
+        """Fill the mip levels of `destination` from `source` (whose own mips are rebuilt here
         as the lower-resolution reads of filtered importance sampling); level m of M is filtered for
-        perceptual roughness `roughness(m, M)` (None: level_roughness)."""
+        perceptual roughness `roughness(m, M)` (None: level_roughness). `computed`: only levels
+        0 .. computed - 1 are filled (None: all), the others keep what they held."""
         levels = destination.levels
         roughness = roughness or level_roughness
         source_levels = int(source_size).bit_length()
@@ -55,15 +81,17 @@ class Prefilter:
         # leaves no seam between texels and measured 25 % faster (64 -> 48 ms for a 256^2 probe)
         source.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         source.use(0)
-        uniform(self.program, "u_source").value = 0
-        uniform(self.program, "u_sourceSize").value = float(source_size)
-        uniform(self.program, "u_sourceLevels").value = float(source_levels)
-        uniform(self.program, "u_lodBias").value = self.lod_bias
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
-        for level in range(levels):
+        for level in range(levels if computed is None else min(levels, computed)):
+            level_r = roughness(level, levels)
+            program, vao = self._program(self.samples(level_r))
+            uniform(program, "u_source").value = 0
+            uniform(program, "u_sourceSize").value = float(source_size)
+            uniform(program, "u_sourceLevels").value = float(source_levels)
+            uniform(program, "u_lodBias").value = self.lod_bias
+            uniform(program, "u_roughness").value = level_r
             destination.use(destination.color_level(level), level)
-            uniform(self.program, "u_roughness").value = roughness(level, levels)
-            self.vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
+            vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
 
     def prefilter_faces(self, faces, levels: int, roughness: Callable[[int, int], float]) -> list[np.ndarray]:
         """The first `levels` mips of the cube `faces` ((6, n, n, 4), linear) prefiltered for
@@ -81,5 +109,7 @@ class Prefilter:
             source.release()
 
     def release(self) -> None:
-        self.vao.release()
-        self.program.release()
+        for program, vao in self.programs.values():
+            vao.release()
+            program.release()
+        self.programs.clear()

@@ -42,13 +42,28 @@ def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef
     return [d for *_, d in candidates[:MAX_DRAW_PROBES]]
 
 
-def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> set[str]:
-    """Paths of the probes whose GGX mip chain some surface reads: those shading a rough
-    reflective item. A probe that shades only mirrors is read at level 0."""
-    return {d.path for item in items if item.reflective and is_rough(item.material)
-            for d in shading_probes(item, definitions)}
+def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> dict[str, float]:
+    """The probes whose GGX mip chain some surface reads (those shading a rough reflective item),
+    each with the highest perceptual roughness its receivers read it at (read_roughness). A probe
+    that shades only mirrors is read at level 0 and is not listed."""
+    roughest: dict[str, float] = {}
+    for item in items:
+        if item.reflective and is_rough(item.material):
+            for d in shading_probes(item, definitions):
+                roughest[d.path] = max(roughest.get(d.path, 0.0), read_roughness(item.material))
+    return roughest
 
 
 def is_rough(material) -> bool:
     """Roughness above 0 anywhere on the surface (a constant, or a roughness texture)."""
     return material.roughness > 0.0 or "roughness" in material.textures
+
+
+def read_roughness(material) -> float:
+    """The highest perceptual roughness the surface reads reflections at: its base roughness and,
+    with a clear coat, the coat's; 1 where a texture or a primvar feeds either (any value)."""
+    varying = set(material.textures) | {material.vertex_input}
+    if "roughness" in varying or "clearcoatRoughness" in varying:
+        return 1.0
+    coated = material.clearcoat > 0.0 or "clearcoat" in varying
+    return min(1.0, max(material.roughness, material.clearcoat_roughness if coated else 0.0))

@@ -13,7 +13,7 @@ import moderngl
 import numpy as np
 
 from ..capture.cube import ALL_FACES, CubeCapture
-from ..capture.prefilter import Prefilter
+from ..capture.prefilter import Prefilter, levels_read
 from ..cubemap.faces import Face, face_directions
 from ..cubemap.layouts import sample_cubemap
 from ..cubemap.sh import radiance_sh9
@@ -116,9 +116,10 @@ class ProbeSystem:
 
     def run(self, strategy: str, items: list[DrawItem], geometries: dict, environment_for, textures,
             reflections: str, lighting: str, bounces: int, frame_index: int, need_sh: bool,
-            mips_for: set[str], timer: PhaseTimer | None = None) -> dict[str, list[str]]:
+            mips_for: dict[str, float], timer: PhaseTimer | None = None) -> dict[str, list[str]]:
         """Capture rounds for one frame; returns the faces captured per probe path. The probes
-        in `mips_for` get their GGX mip chain after each capture; the others drop theirs. With
+        in `mips_for` (path -> the highest roughness read) get the levels of their GGX mip chain
+        that roughness reads (levels_read) after each capture; the others drop theirs. With
         `timer`, its parts capture.probe_faces, capture.prefilter and capture.sh time the work."""
         captured: dict[str, list[str]] = {}
         schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
@@ -142,25 +143,31 @@ class ProbeSystem:
             self.current = write
             for path, gpu in self.probes.items():
                 if schedule[path]:
-                    self._finish(gpu, write, path in mips_for, need_sh, timer)
+                    self._finish(gpu, write, mips_for.get(path), need_sh, timer)
         return captured
 
-    def _finish(self, gpu: ProbeGpu, index: int, mips: bool, need_sh: bool, timer: PhaseTimer | None) -> None:
+    def _finish(self, gpu: ProbeGpu, index: int, roughest: float | None, need_sh: bool, timer: PhaseTimer | None) -> None:
         with part(timer, "capture.prefilter"):
-            self._prefilter(gpu, index, mips)
+            self._prefilter(gpu, index, roughest)
         if need_sh:
             with part(timer, "capture.sh"):
                 gpu.sh[index] = self.sky_composited_sh(gpu, index)
 
-    def _prefilter(self, gpu: ProbeGpu, index: int, mips: bool) -> None:
+    def _prefilter(self, gpu: ProbeGpu, index: int, roughest: float | None) -> None:
+        """The GGX levels read at roughness up to `roughest` (None: no mips: an earlier chain is
+        dropped); the levels above them keep an earlier capture's, which no surface reads. A probe
+        not captured every frame gets every level: later frames, with rougher receivers maybe,
+        read its chain without capturing it again."""
         filtered = gpu.filtered[index]
-        if mips:
+        if roughest is not None:
             if filtered is None:
                 filtered = gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
                                                             color_mips=True, with_depth=False)
             color = gpu.targets[index].color
             assert color is not None  # probe targets have a colour cube
-            self.prefilter.run(color, gpu.size, filtered)
+            every_frame = gpu.definition.update == "everyFrame"
+            self.prefilter.run(color, gpu.size, filtered,
+                               computed=levels_read(roughest, filtered.levels) if every_frame else None)
         elif filtered is not None:  # mips of an earlier capture would be read instead of this one
             filtered.release()
             gpu.filtered[index] = None

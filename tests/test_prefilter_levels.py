@@ -1,0 +1,58 @@
+"""A probe's GGX chain is computed only as far as its receivers read it: levels_read covers every
+level a trilinear read at lod r (M - 1) weighs, read_roughness is the roughest read of a material,
+and a frame whose probe chains have every unread level poisoned with NaN renders the same pixels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.capture.prefilter import levels_read
+from renderer.options import RenderOptions
+from renderer.probes.selection import probes_needing_mips, read_roughness
+from renderer.scene.types import Material, TextureRef
+from tests.conftest import SCENES, save_failure_images
+
+
+@pytest.mark.parametrize("levels", range(1, 11))
+def test_levels_read_cover_every_weighted_level(levels):
+    for r in np.linspace(0.0, 1.0, 97):
+        lod = r * (levels - 1)
+        low, weight = int(np.floor(lod)), lod - np.floor(lod)
+        weighted = [low] + ([low + 1] if weight > 0.0 and low + 1 < levels else [])
+        assert max(weighted) < levels_read(r, levels) <= levels, (r, levels)
+    assert levels_read(0.25, 9) == 4  # lod 2: levels 0-2, and 3 at weight 0
+
+
+def test_read_roughness_is_the_roughest_reflection_read():
+    texture = TextureRef(file="rough.png")
+    assert read_roughness(Material(roughness=0.25)) == 0.25
+    assert read_roughness(Material(roughness=0.25, clearcoat=0.5, clearcoat_roughness=0.6)) == 0.6
+    assert read_roughness(Material(roughness=0.25, clearcoat_roughness=0.6)) == 0.25  # no coat
+    assert read_roughness(Material(roughness=0.25, textures={"roughness": texture})) == 1.0
+    assert read_roughness(Material(roughness=0.25, vertex_input="clearcoatRoughness")) == 1.0
+
+
+@pytest.mark.gl
+def test_unread_levels_leave_the_frame_unchanged(engine):
+    path = str(SCENES / "stress.usda")
+    options = RenderOptions(time=6.0, width=96, height=54, reflections="probes", probe_size=32)
+    first = engine.render(path, options).image
+    loaded = engine.load(path)
+    frame = loaded.stage.evaluate(6.0)
+    roughest = probes_needing_mips(frame.items, list(frame.probes))
+    poisoned = []
+    for probe_path, r in roughest.items():
+        chain = loaded.probes.probes[probe_path].filtered[loaded.probes.current]
+        assert chain is not None, probe_path
+        for level in range(levels_read(r, chain.levels), chain.levels):
+            fbo = chain.color_level(level)
+            fbo.use()
+            fbo.clear(float("nan"), float("nan"), float("nan"), float("nan"))
+            poisoned.append((chain, level))
+    assert poisoned, f"every level is read ({roughest}): nothing to check"
+    second = engine.render(path, options).image  # captures again: the read levels only
+    assert all(np.isnan(chain.read_level(level)).all() for chain, level in poisoned), "poison overwritten"
+    if not np.array_equal(first, second, equal_nan=True):
+        folder = save_failure_images("unread_levels", second, first)
+        pytest.fail(f"the frame changed with unread levels poisoned; images in {folder}")
