@@ -1,6 +1,7 @@
 """A probe's GGX chain is computed only as far as its receivers read it: levels_read covers every
 level a trilinear read at lod r (M - 1) weighs, read_roughness is the roughest read of a material,
-and a frame whose probe chains have every unread level poisoned with NaN renders the same pixels."""
+and a frame whose probe chains have every unweighed level poisoned with the largest half float
+renders the same pixels (a whole lod fetches the next level at weight 0, so finite, not NaN)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from renderer.probes.selection import probes_needing_mips, read_roughness
 from renderer.scene.types import Material, TextureRef
 from tests.conftest import SCENES, save_failure_images
 
+HALF_MAX = float(np.finfo(np.float16).max)  # 65504
+
 
 @pytest.mark.parametrize("levels", range(1, 11))
 def test_levels_read_cover_every_weighted_level(levels):
@@ -21,7 +24,8 @@ def test_levels_read_cover_every_weighted_level(levels):
         low, weight = int(np.floor(lod)), lod - np.floor(lod)
         weighted = [low] + ([low + 1] if weight > 0.0 and low + 1 < levels else [])
         assert max(weighted) < levels_read(r, levels) <= levels, (r, levels)
-    assert levels_read(0.25, 9) == 4  # lod 2: levels 0-2, and 3 at weight 0
+    assert levels_read(0.25, 9) == 3  # lod 2: levels 0-2 (3 at weight 0)
+    assert levels_read(0.3, 9) == 4  # lod 2.4: levels 2 and 3
 
 
 def test_read_roughness_is_the_roughest_reflection_read():
@@ -36,7 +40,8 @@ def test_read_roughness_is_the_roughest_reflection_read():
 @pytest.mark.gl
 def test_unread_levels_leave_the_frame_unchanged(engine):
     path = str(SCENES / "stress.usda")
-    options = RenderOptions(time=6.0, width=96, height=54, reflections="probes", probe_size=32)
+    # the chrome torus (roughness 0.25) reads its 16^2 probe at lod 0.25 (5 - 1) = 1: level 2 at weight 0
+    options = RenderOptions(time=6.0, width=96, height=54, reflections="probes", probe_size=16)
     first = engine.render(path, options).image
     loaded = engine.load(path)
     frame = loaded.stage.evaluate(6.0)
@@ -48,11 +53,11 @@ def test_unread_levels_leave_the_frame_unchanged(engine):
         for level in range(levels_read(r, chain.levels), chain.levels):
             fbo = chain.color_level(level)
             fbo.use()
-            fbo.clear(float("nan"), float("nan"), float("nan"), float("nan"))
+            fbo.clear(HALF_MAX, HALF_MAX, HALF_MAX, HALF_MAX)
             poisoned.append((chain, level))
     assert poisoned, f"every level is read ({roughest}): nothing to check"
     second = engine.render(path, options).image  # captures again: the read levels only
-    assert all(np.isnan(chain.read_level(level)).all() for chain, level in poisoned), "poison overwritten"
-    if not np.array_equal(first, second, equal_nan=True):
+    assert all((chain.read_level(level) == HALF_MAX).all() for chain, level in poisoned), "poison overwritten"
+    if not np.array_equal(first, second):
         folder = save_failure_images("unread_levels", second, first)
         pytest.fail(f"the frame changed with unread levels poisoned; images in {folder}")

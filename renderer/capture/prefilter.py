@@ -34,9 +34,9 @@ def level_roughness(level: int, levels: int) -> float:
 
 def levels_read(roughness: float, levels: int) -> int:
     """How many levels of a chain of `levels` a surface of perceptual roughness up to `roughness`
-    reads: lod = r (M - 1), trilinear, so levels 0 .. floor(lod) + 1 (the last at weight 0 when lod
-    is whole)."""
-    return min(levels, int(np.floor(roughness * (levels - 1))) + 2)
+    weighs: lod = r (M - 1), trilinear, so levels 0 .. ceil(lod) (a whole lod L also fetches level
+    L + 1, at weight 0: its texels must be finite, not filtered)."""
+    return min(levels, int(np.ceil(roughness * (levels - 1))) + 1)
 
 
 class Prefilter:

@@ -155,7 +155,8 @@ class ProbeSystem:
 
     def _prefilter(self, gpu: ProbeGpu, index: int, roughest: float | None) -> None:
         """The GGX levels read at roughness up to `roughest` (None: no mips: an earlier chain is
-        dropped); the levels above them keep an earlier capture's, which no surface reads. A probe
+        dropped); the levels above them keep an earlier capture's (or the zeros of a new chain),
+        which no surface weighs. A probe
         not captured every frame gets every level: later frames, with rougher receivers maybe,
         read its chain without capturing it again."""
         filtered = gpu.filtered[index]
@@ -163,6 +164,8 @@ class ProbeSystem:
             if filtered is None:
                 filtered = gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
                                                             color_mips=True, with_depth=False)
+                for level in range(filtered.levels):  # finite where a whole lod fetches at weight 0
+                    filtered.color_level(level).clear()
             color = gpu.targets[index].color
             assert color is not None  # probe targets have a colour cube
             every_frame = gpu.definition.update == "everyFrame"
