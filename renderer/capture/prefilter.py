@@ -1,7 +1,7 @@
 """GGX prefiltering of a cube map into a mip chain: level m holds the radiance a surface of
 perceptual roughness m / (M - 1) reflects (M levels down to 1 x 1), by filtered importance
-sampling with SAMPLE_COUNT samples per texel, NARROW_SAMPLE_COUNT for the levels of roughness up to
-NARROW_ROUGHNESS (renderer/shaders/cubemap_prefilter.frag)."""
+sampling with SAMPLE_COUNT samples per texel, NARROW_SAMPLE_COUNT for the levels whose lobe spans
+few of their texels (NARROW_LOBE, NARROW_ROUGHNESS; renderer/shaders/cubemap_prefilter.frag)."""
 
 from __future__ import annotations
 
@@ -20,10 +20,15 @@ from ..shading.targets import LAYER_EXTENSION
 # within 1.1 % at >= 46 dB on 32^2-128^2
 SAMPLE_COUNT = 64
 LOD_BIAS = 0.0  # added to the source lod of each sample's footprint, 0.5 log2(omega_s / omega_p)
-# a lobe of roughness <= 1/3 spans a few texels of its level, so half the samples (each reading a
-# footprint twice as large, one source mip up) fit within 2 % at >= 43 dB on 32^2-128^2 (bench/prefilter.py
-# "64/32:0"); level 1 of a 256^2 probe is 60 % of its chain's cost (86 -> 38 ms)
+# a level whose lobe spans few of its texels, alpha * side <= NARROW_LOBE (alpha = r^2, side: the
+# level's face size; the reflected lobe, about 2 alpha rad, covers 4 alpha side / pi texels), at
+# roughness <= NARROW_ROUGHNESS (the range measured), takes half the samples, each reading a
+# footprint twice as large: within 2 % at >= 43.6 dB on 32^2-128^2 (bench/prefilter.py "64/32:0",
+# alpha * side 0.6-1.8, roughness 0.14-0.33); at 2.7 a filament bake's level 1 of sharp markers
+# fell from 33.7 to 28.6 dB. Level 1 of a 256^2 probe (1/64 * 128 = 2) is 60 % of its chain's
+# cost (86 -> 38 ms).
 NARROW_SAMPLE_COUNT = 32
+NARROW_LOBE = 2.0
 NARROW_ROUGHNESS = 1.0 / 3.0
 
 
@@ -53,9 +58,10 @@ class Prefilter:
         self.narrow_sample_count = narrow_sample_count
         self.programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
 
-    def samples(self, roughness: float) -> int:
-        """Samples per texel of a level filtered for perceptual `roughness`."""
-        return self.narrow_sample_count if roughness <= NARROW_ROUGHNESS else self.sample_count
+    def samples(self, roughness: float, side: int) -> int:
+        """Samples per texel of a level of face size `side` filtered for perceptual `roughness`."""
+        narrow = roughness <= NARROW_ROUGHNESS and roughness * roughness * side <= NARROW_LOBE
+        return self.narrow_sample_count if narrow else self.sample_count
 
     def _program(self, samples: int) -> tuple[moderngl.Program, moderngl.VertexArray]:
         if samples not in self.programs:
@@ -84,7 +90,7 @@ class Prefilter:
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         for level in range(levels if computed is None else min(levels, computed)):
             level_r = roughness(level, levels)
-            program, vao = self._program(self.samples(level_r))
+            program, vao = self._program(self.samples(level_r, destination.level_size(level)))
             uniform(program, "u_source").value = 0
             uniform(program, "u_sourceSize").value = float(source_size)
             uniform(program, "u_sourceLevels").value = float(source_levels)
