@@ -10,7 +10,7 @@ import pytest
 
 from renderer.capture.prefilter import levels_read
 from renderer.options import RenderOptions
-from renderer.probes.selection import probes_needing_mips, read_roughness
+from renderer.probes.selection import is_rough, probes_needing_mips, read_roughness
 from renderer.scene.types import Material, TextureRef
 from tests.conftest import SCENES, save_failure_images
 
@@ -35,6 +35,15 @@ def test_read_roughness_is_the_roughest_reflection_read():
     assert read_roughness(Material(roughness=0.25, clearcoat_roughness=0.6)) == 0.25  # no coat
     assert read_roughness(Material(roughness=0.25, textures={"roughness": texture})) == 1.0
     assert read_roughness(Material(roughness=0.25, vertex_input="clearcoatRoughness")) == 1.0
+
+
+def test_a_mirror_whose_coat_or_primvar_is_rough_reads_a_chain():
+    """A mirror base (roughness 0) still reads blurred reflections through a rough clear coat or a
+    roughness primvar: its probes get a chain; a plain mirror's do not."""
+    assert not is_rough(Material(roughness=0.0))
+    assert not is_rough(Material(roughness=0.0, clearcoat_roughness=0.6))  # no coat: the roughness is unread
+    assert is_rough(Material(roughness=0.0, clearcoat=1.0, clearcoat_roughness=0.6))
+    assert is_rough(Material(roughness=0.0, vertex_input="roughness"))
 
 
 @pytest.mark.gl

@@ -55,8 +55,9 @@ def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> dict[str, f
 
 
 def is_rough(material) -> bool:
-    """Roughness above 0 anywhere on the surface (a constant, or a roughness texture)."""
-    return material.roughness > 0.0 or "roughness" in material.textures
+    """Reflections read above roughness 0 anywhere on the surface (read_roughness: the base's or a
+    clear coat's, a constant, a texture or a primvar)."""
+    return read_roughness(material) > 0.0
 
 
 def read_roughness(material) -> float:
