@@ -65,7 +65,7 @@ def write_probe_bake(out_dir: Path, levels: list[np.ndarray], options: BakeOptio
         sh9=sh9, files=files + ["manifest.json"], proxy_box=boxes, influence_box=influence,
         box_transform=(stage_from_world @ np.asarray(probe.world, np.float64)).T.ravel(),
         stage_up_axis=stage_up_axis, mip_count=len(levels),
-        phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items()},
+        phases_ms={k: round(v, 3) for k, v in timer.cpu_ms.items() if "." not in k}, parts_ms=timer.parts(),
         options={**options.as_dict(), **used}, provenance_info=prov, preset=options.preset)
     write_manifest(out_dir, manifest)
     return manifest

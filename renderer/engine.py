@@ -407,11 +407,12 @@ class RenderEngine:
         render.probe_size = options.size or render.probe_size
         loaded.frame_index = 0
         self._prefilter_sky_if_needed(loaded, frame, render.reflections, force=options.mips)
-        with timer.phase("capture"):
-            shadows = self._shadows(frame, loaded, strategy)
+        with timer.phase("capture", split=True):
+            with timer.phase("capture.shadow_maps"):
+                shadows = self._shadows(frame, loaded, strategy)
             frame_for_capture = replace(frame, probes=others)
             self._capture_probes(loaded, frame_for_capture, render, strategy, shadows, extra_probes=extra,
-                                 mips_also={probe.path} if options.mips else ())
+                                 mips_also={probe.path} if options.mips else (), timer=timer)
         with timer.phase("readback"):
             levels = read_probe_levels(loaded.probes, probe.path, loaded.sky.filtered, options.mips)
             # Filament's chain: level 0 prefiltered again at cmgen's roughness per level (presets.py)

@@ -88,6 +88,7 @@ def build_manifest(
     stage_up_axis: str = "Y",
     mip_count: int = 1,
     phases_ms: dict | None = None,
+    parts_ms: dict | None = None,
     options: dict | None = None,
     provenance_info: dict | None = None,
     bake_id: str | None = None,
@@ -137,6 +138,7 @@ def build_manifest(
         "mips": mip_levels(int(face_size), mip_count),
         "sh9": {"order": SH9_ORDER, "rgb": coefficients.tolist()},
         "phases_ms": dict(phases_ms or {}),
+        "parts_ms": dict(parts_ms or {}),  # the parts of a split phase (`capture.probe_faces`, …), as frames' stats
         "options": dict(options or {}),
         "provenance": dict(provenance_info or {}),
         "files": list(files),

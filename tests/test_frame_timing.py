@@ -9,7 +9,7 @@ import pytest
 
 from conftest import SCENES, save_failure_images
 from renderer.gl.timing import RENDER_PHASES
-from renderer.options import RenderOptions
+from renderer.options import BakeOptions, RenderOptions
 
 STRESS = str(SCENES / "stress.usda")
 SPLIT = ("animate", "prepare", "capture", "shade")  # the phases timed in parts
@@ -88,3 +88,14 @@ def test_shadow_cubes_are_drawn_again_only_when_something_moved(engine):
     engine.point_shadows._drawn = [None] * len(drawn)  # forget the cubes: the next frame draws them
     fresh = engine.render(room, options)
     assert np.array_equal(again.image, fresh.image) and np.array_equal(first.image, fresh.image)
+
+
+def test_a_bakes_capture_is_named_in_parts(engine, tmp_path):
+    """A bake's manifest gives its capture in the parts frames use (shadow maps, probe targets and
+    faces, the prefilter of a --mips chain), summing to the phase within 5 % (or 1 ms)."""
+    manifest = engine.bake(STRESS, BakeOptions(position=(0.0, 1.0, 0.0), size=32, mips=True, layout="faces", time=6.0),
+                           tmp_path)
+    phases, parts = manifest["phases_ms"], manifest["parts_ms"]
+    assert all("." not in name for name in phases) and all(name.startswith("capture.") for name in parts), parts
+    assert {"capture.shadow_maps", "capture.probe_faces", "capture.prefilter"} <= set(parts), parts
+    assert sum(parts.values()) == pytest.approx(phases["capture"], rel=0.05, abs=1.0), (parts, phases)
