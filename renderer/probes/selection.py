@@ -48,9 +48,10 @@ def probes_needing_mips(items: list, definitions: list[ProbeDef]) -> dict[str, f
     that shades only mirrors is read at level 0 and is not listed."""
     roughest: dict[str, float] = {}
     for item in items:
-        if item.reflective and is_rough(item.material):
+        roughness = read_roughness(item.material) if item.reflective else 0.0
+        if roughness > 0.0:
             for d in shading_probes(item, definitions):
-                roughest[d.path] = max(roughest.get(d.path, 0.0), read_roughness(item.material))
+                roughest[d.path] = max(roughest.get(d.path, 0.0), roughness)
     return roughest
 
 
