@@ -56,8 +56,8 @@ def check(ctx, prefilter: Prefilter) -> list[str]:
 @pytest.mark.parametrize("size", SIZES)
 def test_every_level_matches_the_ggx_convolution(engine, size):
     chain = prefiltered_levels(engine.ctx, engine.prefilter, synthetic_source(size))
-    # level 0 is the capture itself (read at texel centres; half-float rounding of the bilinear read)
-    np.testing.assert_allclose(chain[0], synthetic_source(size), rtol=2e-3, atol=1e-4)
+    # level 0 is the capture itself, copied texel for texel (the source as uploaded: half floats)
+    np.testing.assert_array_equal(chain[0], synthetic_source(size).astype(np.float16).astype(np.float64))
     assert not (problems := failures(chain, references("synthetic", size))), problems
 
 

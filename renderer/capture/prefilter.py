@@ -1,7 +1,9 @@
 """GGX prefiltering of a cube map into a mip chain: level m holds the radiance a surface of
 perceptual roughness m / (M - 1) reflects (M levels down to 1 x 1), by filtered importance
 sampling with SAMPLE_COUNT samples per texel, NARROW_SAMPLE_COUNT for the levels whose lobe spans
-few of their texels (NARROW_LOBE, NARROW_ROUGHNESS; renderer/shaders/cubemap_prefilter.frag)."""
+few of their texels (NARROW_LOBE, NARROW_ROUGHNESS; renderer/shaders/cubemap_prefilter.frag reads
+the samples `sample_table` lays out once per level). A level of roughness 0 is the source's level
+0, copied."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from collections.abc import Callable
 import moderngl
 import numpy as np
 
+from ..gl.context import RawGL
 from ..gl.framebuffer import CubeTarget
 from ..gl.shaders import load_program
 from ..gl.uniforms import uniform
@@ -44,6 +47,40 @@ def levels_read(roughness: float, levels: int) -> int:
     return min(levels, int(np.ceil(roughness * (levels - 1))) + 1)
 
 
+def hammersley(count: int) -> np.ndarray:
+    """(count, 2) float64: the Hammersley points (i / count, radical inverse of i in base 2)."""
+    i = np.arange(count, dtype=np.uint64)
+    bits = np.zeros(count, np.uint64)
+    for b in range(32):  # reverse the 32 bits of i
+        bits |= ((i >> np.uint64(b)) & np.uint64(1)) << np.uint64(31 - b)
+    return np.column_stack([i / count, bits / 2.0**32])
+
+
+def sample_table(roughness: float, count: int, source_size: int, source_levels: int,
+                 lod_bias: float) -> tuple[np.ndarray, float]:
+    """The samples of a level filtered for perceptual `roughness` (> 0), as the shader reads them:
+    (K, 4) float32 rows (L in the tangent frame of N = V, z = n.l; source lod), those of `count`
+    GGX samples of h with n.l > 0, and 1 / the sum of their n.l. Sample (u, v) (hammersley):
+    cos theta_h = sqrt((1 - v) / (1 + (a^2 - 1) v)), phi = 2 pi u, a = roughness^2; L = 2 (n.h) h - n.
+    Its lod reads the source mip whose texel solid angle matches its own:
+    0.5 log2(omega_s / omega_p) + lod_bias in [0, source_levels - 1], omega_s = 1 / (count pdf),
+    pdf = D(h) / 4 (for N = V), omega_p = 4 pi / (6 source_size^2)."""
+    alpha = roughness * roughness
+    u, v = hammersley(count).T
+    cos_theta = np.sqrt((1.0 - v) / (1.0 + (alpha * alpha - 1.0) * v))
+    sin_theta = np.sqrt(1.0 - cos_theta * cos_theta)
+    phi = 2.0 * np.pi * u
+    h = np.column_stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta])
+    light = 2.0 * cos_theta[:, None] * h - np.array([0.0, 0.0, 1.0])
+    d = cos_theta * cos_theta * (alpha * alpha - 1.0) + 1.0
+    pdf = alpha * alpha / (np.pi * d * d) * 0.25  # D_GGX(n.h) / 4
+    omega_s = 1.0 / (count * pdf + 1e-6)
+    omega_p = 4.0 * np.pi / (6.0 * source_size * source_size)
+    lod = np.clip(0.5 * np.log2(omega_s / omega_p) + lod_bias, 0.0, source_levels - 1.0)
+    kept = light[:, 2] > 0.0
+    return np.column_stack([light, lod])[kept].astype(np.float32), float(1.0 / light[kept, 2].sum())
+
+
 class Prefilter:
     """sample_count, narrow_sample_count and lod_bias as above; source_levels: how many mips of the
     source the samples may read (None: all, down to 1 x 1; 1: level 0 only, as plain importance
@@ -57,6 +94,7 @@ class Prefilter:
         self.sample_count = sample_count
         self.narrow_sample_count = narrow_sample_count
         self.programs: dict[int, tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._raw = RawGL.get()
 
     def samples(self, roughness: float, side: int) -> int:
         """Samples per texel of a level of face size `side` filtered for perceptual `roughness`."""
@@ -90,12 +128,20 @@ class Prefilter:
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
         for level in range(levels if computed is None else min(levels, computed)):
             level_r = roughness(level, levels)
-            program, vao = self._program(self.samples(level_r, destination.level_size(level)))
+            side = destination.level_size(level)
+            if level_r <= 0.0:  # a mirror's level: the source itself, texel for texel
+                if side != source_size:
+                    raise ValueError(f"level {level} ({side}^2) of roughness 0 is not the source's size ({source_size}^2)")
+                assert destination.color is not None  # a prefilter destination has a colour cube
+                self._raw.copy_cube_level(source.glo, 0, destination.color.glo, level, side)
+                continue
+            count = self.samples(level_r, side)
+            program, vao = self._program(count)
+            table, weight = sample_table(level_r, count, source_size, source_levels, self.lod_bias)
             uniform(program, "u_source").value = 0
-            uniform(program, "u_sourceSize").value = float(source_size)
-            uniform(program, "u_sourceLevels").value = float(source_levels)
-            uniform(program, "u_lodBias").value = self.lod_bias
-            uniform(program, "u_roughness").value = level_r
+            uniform(program, "u_samples").write(np.pad(table, ((0, count - len(table)), (0, 0))).tobytes())
+            uniform(program, "u_sampleCount").value = len(table)
+            uniform(program, "u_weight").value = weight
             destination.use(destination.color_level(level), level)
             vao.render(moderngl.TRIANGLES, vertices=3, instances=6)
 

@@ -22,6 +22,7 @@ GL_COLOR_ATTACHMENT0 = 0x8CE0
 GL_DEPTH_ATTACHMENT = 0x8D00
 GL_FRAMEBUFFER_COMPLETE = 0x8CD5
 GL_TEXTURE_CUBE_MAP_SEAMLESS = 0x884F
+GL_TEXTURE_CUBE_MAP = 0x8513
 GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x8515
 
 REQUIRED_GL_VERSION = 430
@@ -94,7 +95,8 @@ class Submission:
 
 
 class RawGL:
-    """ctypes bindings, resolved through eglGetProcAddress, for layered framebuffer attachment."""
+    """ctypes bindings, resolved through eglGetProcAddress, for layered framebuffer attachment and
+    texture-to-texture copies."""
 
     _instance: RawGL | None = None
 
@@ -128,12 +130,22 @@ class RawGL:
         self.glGetIntegerv = bind("glGetIntegerv", None, u, ctypes.POINTER(ctypes.c_int))
         self.glProgramUniform1iv = bind("glProgramUniform1iv", None, u, ctypes.c_int, ctypes.c_int,
                                         ctypes.POINTER(ctypes.c_int))
+        self.glCopyImageSubData = bind("glCopyImageSubData", None, u, u, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                       ctypes.c_int, u, u, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                       ctypes.c_int, ctypes.c_int, ctypes.c_int)
         self.object_queries = {kind: bind(f"glIs{kind}", ctypes.c_ubyte, u) for kind in GL_OBJECT_KINDS}
 
     def gen_framebuffer(self) -> int:
         fbo = ctypes.c_uint(0)
         self.glGenFramebuffers(1, ctypes.byref(fbo))
         return fbo.value
+
+    def copy_cube_level(self, source: int, source_level: int, destination: int, destination_level: int,
+                        side: int) -> None:
+        """Copy mip `source_level` of the cube texture `source` (all six faces, `side` texels a
+        side) into mip `destination_level` of `destination`, texel for texel (same format)."""
+        self.glCopyImageSubData(source, GL_TEXTURE_CUBE_MAP, source_level, 0, 0, 0,
+                                destination, GL_TEXTURE_CUBE_MAP, destination_level, 0, 0, 0, side, side, 6)
 
     def delete_framebuffer(self, fbo: int) -> None:
         handle = ctypes.c_uint(fbo)
