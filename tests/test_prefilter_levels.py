@@ -1,9 +1,12 @@
 """A probe's GGX chain is computed only as far as its receivers read it: levels_read covers every
 level a trilinear read at lod r (M - 1) weighs, read_roughness is the roughest read of a material,
 and a frame whose probe chains have every unweighed level poisoned with the largest half float
-renders the same pixels (a whole lod fetches the next level at weight 0, so finite, not NaN)."""
+renders the same pixels (a whole lod fetches the next level at weight 0, so finite, not NaN); a
+chain is filtered again when its probe's faces change and only then."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -70,3 +73,36 @@ def test_unread_levels_leave_the_frame_unchanged(engine):
     if not np.array_equal(first, second):
         folder = save_failure_images("unread_levels", second, first)
         pytest.fail(f"the frame changed with unread levels poisoned; images in {folder}")
+
+
+def poison_read_levels(engine, path: str, time: float) -> list:
+    """Every level the receivers read of the path's probe chains, cleared to HALF_MAX."""
+    loaded = engine.load(path)
+    frame = loaded.stage.evaluate(time)
+    poisoned = []
+    for probe_path, r in probes_needing_mips(frame.items, list(frame.probes)).items():
+        chain = loaded.probes.probes[probe_path].filtered[loaded.probes.current]
+        assert chain is not None, probe_path
+        for level in range(1, levels_read(r, chain.levels)):
+            chain.color_level(level).clear(HALF_MAX, HALF_MAX, HALF_MAX, HALF_MAX)
+            poisoned.append((chain, level))
+    assert poisoned, "no filtered level is read: nothing to check"
+    return poisoned
+
+
+@pytest.mark.gl
+def test_a_chain_is_filtered_again_when_its_faces_change_and_only_then(engine):
+    path = str(SCENES / "stress.usda")
+    # the stress scene's spheres move: its probe's faces at time 7 differ from those at 6
+    options = RenderOptions(time=7.0, width=96, height=54, reflections="probes", probe_size=16)
+    first = engine.render(path, options).image
+    engine.render(path, replace(options, time=6.0))
+    poisoned = poison_read_levels(engine, path, 6.0)
+    again = engine.render(path, options).image  # new faces: every read level filtered anew
+    assert not any((chain.read_level(level) == HALF_MAX).any() for chain, level in poisoned), "a level kept its poison"
+    if not np.array_equal(first, again):
+        folder = save_failure_images("faces_changed", again, first)
+        pytest.fail(f"the frame at time 7 changed after one at time 6; images in {folder}")
+    poisoned = poison_read_levels(engine, path, 7.0)
+    engine.render(path, options)  # the same faces: their chain is kept
+    assert all((chain.read_level(level) == HALF_MAX).all() for chain, level in poisoned), "filtered again"

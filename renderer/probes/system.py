@@ -42,12 +42,15 @@ def schedule_faces(probe: ProbeDef, frame_index: int) -> tuple[int, ...]:
 
 @dataclass
 class ProbeGpu:
-    """One probe's GPU state: capture targets (one per bounce set), optional prefiltered mips, SH9."""
+    """One probe's GPU state: capture targets (one per bounce set), optional prefiltered mips, SH9;
+    filtered_by[k]: the Prefilter that filled filtered[k] from the faces its level 0 holds and how
+    many levels it filled (None: none yet)."""
 
     definition: ProbeDef
     size: int
     targets: list[CubeTarget]
     filtered: list[CubeTarget | None] = field(default_factory=list)
+    filtered_by: list[tuple[Prefilter, int] | None] = field(default_factory=list)
     sh: list[np.ndarray] = field(default_factory=list)
     world_to_local: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
 
@@ -99,7 +102,7 @@ class ProbeSystem:
             size = size_override or definition.resolution
             if path not in self.probes:
                 targets = [CubeTarget(self.ctx, size, f"probe:{path}#{k}") for k in range(sets)]
-                self.probes[path] = ProbeGpu(definition, size, targets, [None] * sets,
+                self.probes[path] = ProbeGpu(definition, size, targets, [None] * sets, [None] * sets,
                                              [np.zeros((9, 3), np.float32) for _ in range(sets)])
             gpu = self.probes[path]
             gpu.definition = definition
@@ -158,22 +161,31 @@ class ProbeSystem:
         dropped); the levels above them keep an earlier capture's (or the zeros of a new chain),
         which no surface weighs. A probe
         not captured every frame gets every level: later frames, with rougher receivers maybe,
-        read its chain without capturing it again."""
+        read its chain without capturing it again. Faces bit-equal to those the chain was filtered
+        from (its level 0 is their copy) are not filtered again: its levels are what the filter
+        would write."""
         filtered = gpu.filtered[index]
         if roughest is not None:
             if filtered is None:
                 filtered = gpu.filtered[index] = CubeTarget(self.ctx, gpu.size, f"probe:{gpu.definition.path}#{index}.mips",
                                                             color_mips=True, with_depth=False)
+                gpu.filtered_by[index] = None
                 for level in range(filtered.levels):  # finite where a whole lod fetches at weight 0
                     filtered.color_level(level).clear()
+            every_frame = gpu.definition.update == "everyFrame"
+            computed = levels_read(roughest, filtered.levels) if every_frame else filtered.levels
+            done = gpu.filtered_by[index]
+            if done is not None and done[0] is self.prefilter and done[1] >= computed \
+                    and gpu.targets[index].same_faces(filtered):
+                return
             color = gpu.targets[index].color
             assert color is not None  # probe targets have a colour cube
-            every_frame = gpu.definition.update == "everyFrame"
-            self.prefilter.run(color, gpu.size, filtered,
-                               computed=levels_read(roughest, filtered.levels) if every_frame else None)
+            self.prefilter.run(color, gpu.size, filtered, computed=computed)
+            gpu.filtered_by[index] = (self.prefilter, computed)
         elif filtered is not None:  # mips of an earlier capture would be read instead of this one
             filtered.release()
             gpu.filtered[index] = None
+            gpu.filtered_by[index] = None
 
     def sky_composited_sh(self, gpu: ProbeGpu, index: int) -> np.ndarray:
         return radiance_sh9(composite_sky(gpu.targets[index].read_faces(), self.sky_faces))
