@@ -5,7 +5,8 @@
 Part 1, per scene and face size: the median capture time (ms, ctx.finish() included) of one probe
 with each strategy (`gs`, `instanced`, `multipass`, all with per-face CPU culling), of multipass
 with every draw shaded per fragment (no per-vertex shading of small triangles, shading_rate.py),
-of multipass with round gprims at full detail (no coarser levels, culling/lod.py), of six
+of multipass with round gprims at full detail (no coarser levels, culling/lod.py), of multipass
+with the rasteriser off (GL_RASTERIZER_DISCARD: the clears, vertex work and submission alone), of six
 plain passes without culling and of the original single-pass scheme (a geometry shader sending
 every triangle to all six faces, no culling), both at full detail as a plain implementation
 draws them, and of the floor (one pass of the whole scene, at the capture's levels of detail,
@@ -38,6 +39,7 @@ import moderngl  # noqa: E402
 from pxr import Gf, Sdf, Usd, UsdGeom  # noqa: E402
 
 from renderer.engine import RenderEngine  # noqa: E402
+from renderer.gl.context import RawGL  # noqa: E402
 from renderer.gl.framebuffer import CubeTarget  # noqa: E402
 from renderer.gl.shaders import load_program  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
@@ -46,15 +48,17 @@ from renderer.shading.draws import CaptureDraw, draw_order  # noqa: E402
 from renderer.shading.environment import Environment  # noqa: E402
 from renderer.shading.targets import LAYER_EXTENSION  # noqa: E402
 
+GL_RASTERIZER_DISCARD = 0x8C89
 SHOWCASE = REPO / "service" / "bundled_scenes" / "reflections_showcase.usda"
 # scene -> (time code, probe whose capture is measured: the showcase's mirror sphere's automatic probe)
 CAPTURE_SCENES = {
     "reflections_showcase": (12.0, "/World/Spheres/MirrorOrbit/MirrorSphere"),
     "stress": (12.0, "/World/StressProbe"),
 }
-VARIANTS = ("gs", "instanced", "multipass", "per_fragment", "full_detail", "plain", "original", "floor")
+VARIANTS = ("gs", "instanced", "multipass", "per_fragment", "full_detail", "no_raster", "plain", "original", "floor")
 VARIANT_TITLES = {"gs": "gs", "instanced": "instanced", "multipass": "multipass",
                   "per_fragment": "multipass, per fragment", "full_detail": "multipass, full detail",
+                  "no_raster": "multipass, rasteriser off",
                   "plain": "six plain passes (no culling)",
                   "original": "original GS (no culling)", "floor": "floor"}
 STRATEGY_VARIANTS = ("gs", "instanced", "multipass")
@@ -65,6 +69,7 @@ TARGET_RATIOS = {
     "fastest / floor (<= 2)": lambda ms, fastest: ms[fastest] / ms["floor"],
     "multipass per fragment / multipass": lambda ms, fastest: ms["per_fragment"] / ms["multipass"],
     "multipass full detail / multipass": lambda ms, fastest: ms["full_detail"] / ms["multipass"],
+    "multipass rasteriser off / multipass": lambda ms, fastest: ms["no_raster"] / ms["multipass"],
 }
 
 
@@ -111,6 +116,14 @@ class CaptureBench:
                     self.capture(target, "multipass")
                 else:
                     self.capture(target, "gs" if variant == "original" else "multipass", culling=False)
+        elif variant == "no_raster":
+            raw = RawGL.get()
+            raw.glEnable(GL_RASTERIZER_DISCARD)
+            try:
+                self.capture(target, "multipass")
+                self.engine.ctx.finish()
+            finally:
+                raw.glDisable(GL_RASTERIZER_DISCARD)
         elif variant == "per_fragment":
             with self.capture_setting("vertex_shading_max_texels", 0.0):
                 self.capture(target, "multipass")

@@ -125,6 +125,7 @@ class RawGL:
         self.glFramebufferTextureLayer = bind("glFramebufferTextureLayer", None, u, u, u, ctypes.c_int, ctypes.c_int)
         self.glCheckFramebufferStatus = bind("glCheckFramebufferStatus", u, u)
         self.glEnable = bind("glEnable", None, u)
+        self.glDisable = bind("glDisable", None, u)
         self.glGetError = bind("glGetError", u)
         self.glFlush = bind("glFlush", None)
         self.glGetIntegerv = bind("glGetIntegerv", None, u, ctypes.POINTER(ctypes.c_int))
