@@ -105,7 +105,7 @@ def test_each_material_slot_is_tested_and_sampled_by_its_name_with_its_sampler()
 
 @pytest.mark.gl
 def test_every_program_is_given_the_shared_defines(engine, tmp_path, monkeypatch):
-    (tmp_path / "use.vert").write_text("void main() { gl_Position = vec4(float(MAX_LIGHTS + CAPTURE_TARGET_GS_ONE_FACE"
+    (tmp_path / "use.vert").write_text("void main() { gl_Position = vec4(float(MAX_LIGHTS + CAPTURE_TARGET_INSTANCED"
                                        " + REFLECTION_PARALLAX + DEBUG_VIEW_COVERAGE + UNIT_SKY + CHANNEL_A"
                                        " + SLOT_OPACITY)); }\n")
     monkeypatch.setattr(shaders, "SHADER_DIR", tmp_path)

@@ -4,7 +4,10 @@ Three strategies that produce the same pixels (same clip coordinates, same fragm
 same per-face triangle order):
   gs         one draw per object into the layered target; a geometry shader projects each
              triangle with the six view-projections and emits it, gl_Layer = face, only to the
-             faces of its run's mask whose frustum the triangle touches;
+             faces of its run's mask whose frustum the triangle touches; the runs that reach one
+             face take the instanced program (one instance, gl_Layer from the vertex shader):
+             llvmpipe pays for a geometry shader per primitive, 10-25 % of a stress-scene capture
+             whose triangles nearly all reach one face;
   instanced  one instanced draw per object, instance k writing the k-th face of its run's mask
              (gl_Layer from the vertex shader);
   multipass  six passes, one per face.
@@ -43,7 +46,7 @@ from ..culling.shading_rate import (
 from ..gl.constants import CaptureTarget
 from ..gl.context import Submission
 from ..gl.framebuffer import CubeTarget
-from ..gl.uniforms import gl_matrix, uniform
+from ..gl.uniforms import gl_matrix, set_uniform as set_program_uniform
 from ..gpu_scene import GpuScene
 from ..options import CAPTURE_STRATEGIES
 from ..scene.types import DrawItem, SceneFrame
@@ -52,7 +55,6 @@ from ..shading.environment import DummyTextures, Environment
 from ..shading.instances import DrawCounts, Group, InstanceRows, StreamBuffer, bind_key, depth_key, group_index, grouped
 from ..shading.lights import LightLayout
 from ..shading.programs import DepthPrograms, ForwardPass, ForwardPrograms, material_variant
-from ..shading.targets import GS_TARGETS
 
 STRATEGY_TARGET = {"gs": CaptureTarget.GS, "instanced": CaptureTarget.INSTANCED, "multipass": CaptureTarget.FRAME}
 ALL_FACES = tuple(Face)
@@ -61,8 +63,9 @@ AUTO_MEASURE_FACE_SIZE = 64  # texels per face of the captures that time the str
 
 
 def strategy_targets(strategy: str) -> tuple[CaptureTarget, ...]:
-    """The mesh program targets a strategy draws with (gs: the general and the one-face GS)."""
-    return GS_TARGETS if strategy == "gs" else (STRATEGY_TARGET[strategy],)
+    """The mesh program targets a strategy draws with (gs: its geometry shader and, for the runs
+    that reach one face, the instanced program)."""
+    return (CaptureTarget.GS, CaptureTarget.INSTANCED) if strategy == "gs" else (STRATEGY_TARGET[strategy],)
 
 
 def raster_fit(size: int) -> tuple[int, np.ndarray]:
@@ -124,9 +127,9 @@ class CubeCapture:
         variants = {DepthPrograms.variant(d.item.material, textures) for d in draws}
         programs = [self.depth_programs.get(t, v) for t in strategy_targets(strategy) for v in variants]
 
-        def set_uniform(name: str, value) -> None:
+        def set_uniform(name: str, value) -> None:  # on the programs that have it (gs: u_keepAllTriangles)
             for program in programs:
-                uniform(program, name).value = value
+                set_program_uniform(program, name, value)
 
         def bind(index: int, program_target: CaptureTarget) -> moderngl.Program:
             self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
@@ -211,7 +214,7 @@ class CubeCapture:
                 target.use(target.faces[face])
                 ctx.viewport = (0, 0, raster_side, raster_side)
                 set_uniform("u_viewProj", gl_matrix(view_projections[face]))
-            program = bind(call.draw, CaptureTarget.GS_ONE_FACE if call.one_face else STRATEGY_TARGET[strategy])
+            program = bind(call.draw, CaptureTarget.INSTANCED if call.one_face else STRATEGY_TARGET[strategy])
             draws[call.draw].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
             submission.submitted(call.triangles)
             self.counts.add(0, call.triangles)

@@ -14,7 +14,7 @@ and their surviving runs are submitted as one indirect multi-draw per object (cu
 finer split costs no extra draw calls. Meshes of MIN_CLUSTERED_TRIANGLES or more are clustered;
 for the stress scene's probe a third of its 316k triangles is culled before the vertex shader
 (back-facing cones and clusters outside every face), and nearly every surviving run reaches a
-single face, which the `gs` strategy draws with its lighter one-face geometry shader. Cluster sizes
+single face, which the `gs` strategy draws without its geometry shader. Cluster sizes
 of 128, 256 and 512 triangles measured within noise of each other.
 """
 

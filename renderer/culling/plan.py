@@ -14,7 +14,7 @@ so a draw costs one GL call however finely it is culled:
                           shaders as gl_BaseInstanceARB) in its low MASK_BITS bits, instanceCount
                           = 1 (gs) or the number of faces in the mask (instanced), one call per
                           draw; for gs, one call per stretch of runs that reach one face or
-                          several, since one-face runs have a lighter geometry shader.
+                          several, since one-face runs skip the geometry shader.
 Every command names its draw's instance row (shading/instances.py: the draw's index) in
 baseInstance, above the mask in layered captures; draws of one group (instances of one prototype
 that bind alike) share their calls. Commands keep the triangles' order, so every face sees its
@@ -46,7 +46,7 @@ class Call:
     first: int
     count: int
     face: int | None = None  # the face of a per-face pass, None for layered calls
-    one_face: bool = False  # every command's mask holds a single face (split out for gs only)
+    one_face: bool = False  # every command's mask holds a single face (split out for gs only: no GS)
     triangles: int = 0  # triangles submitted, instances counted
 
 

@@ -22,13 +22,13 @@ TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opac
 
 class CaptureTarget(IntEnum):
     """What a mesh program draws into (CAPTURE_TARGET): a frame or one face of a six-pass capture
-    (u_viewProj), a geometry-shader capture (the GS picks gl_Layer; GS_ONE_FACE for runs that reach
-    a single face), or an instanced capture (instance k writes the k-th face of the run's mask)."""
+    (u_viewProj), a geometry-shader capture (the GS picks gl_Layer), or an instanced capture
+    (instance k writes the k-th face of the run's mask; the `gs` strategy's runs that reach a
+    single face too)."""
 
     FRAME = 0
     GS = 1
     INSTANCED = 2
-    GS_ONE_FACE = 3
 
 
 class ReflectionMode(IntEnum):

@@ -2,10 +2,10 @@
 // view-projection is applied, always as clip = faceViewProj[face] * world, so all three produce
 // the same clip coordinates and therefore the same pixels.
 //   CAPTURE_TARGET_FRAME: frame or six-pass capture (u_viewProj of the frame or the current face)
-//   CAPTURE_TARGET_GS: geometry-shader capture (the GS projects and picks gl_Layer);
-//                      CAPTURE_TARGET_GS_ONE_FACE likewise, for runs that reach one face
+//   CAPTURE_TARGET_GS: geometry-shader capture (the GS projects and picks gl_Layer)
 //   CAPTURE_TARGET_INSTANCED: instanced capture (instance k draws into the k-th face of the run's
-//                      mask, gl_Layer from here)
+//                      mask, gl_Layer from here), and the geometry-shader capture's runs that
+//                      reach one face
 // Every draw reads its object -> world matrix and normal matrix from the instance buffer
 // (renderer/shading/instances.py), one row per drawn instance: a frame or six-pass capture draws
 // rows baseInstance + gl_InstanceID (an instanced draw of one prototype); in layered captures each
@@ -43,7 +43,7 @@ out Surface {
 
 #if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
 uniform mat4 u_viewProj;
-#elif CAPTURE_TARGET == CAPTURE_TARGET_GS || CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
+#elif CAPTURE_TARGET == CAPTURE_TARGET_GS
 flat out int faceMask;
 #else
 uniform mat4 u_faceViewProj[CUBE_FACES];
@@ -85,7 +85,7 @@ void main() {
 #endif
 #if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
     gl_Position = u_viewProj * world;
-#elif CAPTURE_TARGET == CAPTURE_TARGET_GS || CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
+#elif CAPTURE_TARGET == CAPTURE_TARGET_GS
     gl_Position = world;
     faceMask = mask;
 #else

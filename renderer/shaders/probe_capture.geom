@@ -2,15 +2,10 @@
 // emitted, with gl_Layer = face, only to the faces of its run's mask (CPU culling per object and
 // cluster, passed on by the vertex shader) whose frustum it touches (all three vertices outside
 // one clip plane => skipped), or to every face of the mask with u_keepAllTriangles (the original
-// scheme, for benchmarks).
-// CAPTURE_TARGET_GS_ONE_FACE serves the runs whose mask holds a single face: that face only, with room
-// for 3 output vertices instead of 18 (llvmpipe pays per primitive for the declared output).
+// scheme, for benchmarks). The `gs` strategy draws the runs whose mask holds a single face with the
+// instanced program instead (renderer/capture/cube.py).
 layout(triangles) in;
-#if CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
-layout(triangle_strip, max_vertices = 3) out;
-#else
 layout(triangle_strip, max_vertices = 18) out;
-#endif
 
 uniform mat4 u_faceViewProj[CUBE_FACES];
 uniform bool u_keepAllTriangles;
@@ -46,11 +41,7 @@ void emitToFace(int face) {
 }
 
 void main() {
-#if CAPTURE_TARGET == CAPTURE_TARGET_GS_ONE_FACE
-    emitToFace(findLSB(faceMask[0]));
-#else
     for (int face = 0; face < CUBE_FACES; ++face) {
         if ((faceMask[0] & (1 << face)) != 0) emitToFace(face);
     }
-#endif
 }

@@ -34,7 +34,7 @@ from ..options import PROBE_MODES
 from ..scene.types import IDENTITY_ST, DrawItem, Material
 from .environment import DummyTextures, Environment, ProbeBinding
 from .lights import LightLayout, PackedLights
-from .targets import GS_TARGETS, capture_extensions
+from .targets import capture_extensions
 
 MAX_PROGRAMS = 128  # forward program variants kept per engine (ForwardPrograms.trim)
 CLEARCOAT_VARIANT = 1 << len(TEXTURE_SLOTS)  # material_variant's bit above the texture slots
@@ -77,7 +77,7 @@ class ForwardPrograms:
             }
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "mesh_forward.frag",
-                geometry="probe_capture.geom" if target in GS_TARGETS else None,
+                geometry="probe_capture.geom" if target == CaptureTarget.GS else None,
                 defines=defines, extensions=capture_extensions(target))
             self._init_samplers(self._programs[key])
         self._programs.move_to_end(key)
@@ -133,7 +133,7 @@ class DepthPrograms:
             defines = {"CAPTURE_TARGET": target, "CUTOUT": variant is not None, "MATERIAL_TEXTURES": variant or 0}
             self._programs[key] = load_program(
                 self.ctx, "mesh_transform.vert", "shadow_depth.frag",
-                geometry="probe_capture.geom" if target in GS_TARGETS else None,
+                geometry="probe_capture.geom" if target == CaptureTarget.GS else None,
                 defines=defines, extensions=capture_extensions(target))
             set_uniform(self._programs[key], SAMPLER_NAMES[TEXTURE_SLOTS.index("opacity")],
                         TextureUnit.MATERIAL + TEXTURE_SLOTS.index("opacity"))
