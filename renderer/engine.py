@@ -262,6 +262,7 @@ class RenderEngine:
             "fallback_light": loaded.fallback,
             "triangles": frame.triangle_count,
             "triangles_drawn": self.frame_pass.counts.triangles,
+            "draws_occluded": self.frame_pass.occluded,
             "warnings": len(loaded.stage.warnings),
             "probes": len(loaded.probes.probes) if options.reflections in PROBE_MODES else 0,
             # GPU memory the textures and buffers need, bytes: probes (colour + depth cubes, mips)

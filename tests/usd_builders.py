@@ -80,3 +80,51 @@ def dome_light(stage: Usd.Stage, path: str, color, intensity: float = 1.0) -> Us
     light.CreateColorAttr(Gf.Vec3f(*color))
     light.CreateIntensityAttr(intensity)
     return light
+
+
+def sphere_mesh(stage: Usd.Stage, path: str, centre, radius: float, rings: int = 12, segments: int = 24) -> UsdGeom.Mesh:
+    """A UV sphere as a Mesh of rings x segments quads (poles as thin quads), outward faces
+    counter-clockwise: 2 rings segments triangles."""
+    import numpy as np
+
+    theta = np.linspace(0.0, np.pi, rings + 1)[:, None]  # from +y down
+    phi = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)[None, :]
+    points = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta) * np.ones_like(phi), np.sin(theta) * np.cos(phi)], axis=-1)
+    points = (radius * points + np.asarray(centre, np.float64)).reshape(-1, 3)
+    ring, seg = np.meshgrid(np.arange(rings), np.arange(segments), indexing="ij")
+    after = (seg + 1) % segments
+    quads = np.stack([ring * segments + seg, (ring + 1) * segments + seg, (ring + 1) * segments + after, ring * segments + after], axis=-1)
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr([Gf.Vec3f(*p) for p in points.tolist()])
+    mesh.CreateFaceVertexCountsAttr([4] * (rings * segments))
+    mesh.CreateFaceVertexIndicesAttr(quads.ravel().tolist())
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    return mesh
+
+
+def wall_scene(path: Path, columns: int = 8, rows: int = 5, end: float = 10.0, sphere_rings: int = 12,
+               sphere_segments: int = 24) -> None:
+    """Occlusion: a wall (a 16 x 10 x 0.5 cube at z = 0) between camera /Front (z = 20, looking
+    down -z) and a grid of columns x rows spheres of radius 0.6, 1.5 apart, at z = -5, all hidden
+    from /Front; a red sphere /World/Mover that slides from behind the wall (x = 0 at time 0) into
+    view (x = 11.5 at `end`); camera /Back (z = -30, looking down +z) sees the grid."""
+    stage = new_stage(path, 0.0, end)
+    camera(stage, "/Front", (0.0, 0.0, 20.0))
+    camera(stage, "/Back", (0.0, 0.0, -30.0), rotate_xyz=(0.0, 180.0, 0.0))
+    distant_light(stage, "/World/Sun", (-40.0, 30.0, 0.0), intensity=3.0)
+    dome_light(stage, "/World/Sky", (0.5, 0.5, 0.5))
+    wall = UsdGeom.Cube.Define(stage, "/World/Wall")
+    wall.CreateSizeAttr(1.0)
+    UsdGeom.XformCommonAPI(wall).SetScale(Gf.Vec3f(16.0, 10.0, 0.5))
+    bind(wall, preview_material(stage, "/World/Looks/Wall", diffuseColor=(0.6, 0.6, 0.6)))
+    grey = preview_material(stage, "/World/Looks/Grid", diffuseColor=(0.2, 0.4, 0.8))
+    for row in range(rows):
+        for column in range(columns):
+            centre = (1.5 * (column - (columns - 1) / 2), 1.5 * (row - (rows - 1) / 2), -5.0)
+            bind(sphere_mesh(stage, f"/World/Grid/S{row}_{column}", centre, 0.6, sphere_rings, sphere_segments), grey)
+    mover = sphere_mesh(stage, "/World/Mover", (0.0, 0.0, 0.0), 0.6)
+    bind(mover, preview_material(stage, "/World/Looks/Mover", diffuseColor=(0.9, 0.05, 0.05)))
+    translate = mover.AddTranslateOp()
+    translate.Set(Gf.Vec3d(0.0, 0.0, -5.0), 0.0)
+    translate.Set(Gf.Vec3d(11.5, 0.0, -5.0), end)
+    stage.GetRootLayer().Save()

@@ -149,6 +149,16 @@ def leave_framebuffers(ctx: moderngl.Context, framebuffers) -> None:
     idle.use()
 
 
+def write_masks(fbo: moderngl.Framebuffer, color: bool, depth: bool) -> None:
+    """Whether draws into `fbo` write colour and depth. moderngl applies a framebuffer's masks when
+    it binds it, so `fbo` is bound again, the viewport kept."""
+    viewport = fbo.ctx.viewport
+    fbo.color_mask = (color,) * 4
+    fbo.depth_mask = depth
+    fbo.use()
+    fbo.ctx.viewport = viewport
+
+
 def _label(obj, text: str) -> None:
     try:
         obj.label = text

@@ -5,6 +5,7 @@ the debug boxes on top), resolved into a single-sample texture and read back."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import moderngl
 import numpy as np
@@ -14,7 +15,7 @@ from ..culling.lod import FRAME_MIN_SEGMENTS
 from ..errors import TooLarge
 from ..gl.constants import CaptureTarget, DebugView
 from ..gl.context import Submission
-from ..gl.framebuffer import leave_framebuffers
+from ..gl.framebuffer import leave_framebuffers, write_masks
 from ..gl.timing import PhaseTimer, part
 from ..gl.uniforms import gl_matrix, set_uniform
 from ..gpu_scene import GpuScene
@@ -22,8 +23,9 @@ from ..options import PROBE_MODES, RenderOptions
 from ..scene.types import DrawItem, SceneFrame
 from ..shading.draws import CaptureDraw, at_detail, draw_order, is_transparent, set_draw_state
 from ..shading.environment import DummyTextures, Environment, ProbeBinding
-from ..shading.instances import DrawCounts, InstanceRows, StreamBuffer, group_shaded, instanced_commands
+from ..shading.instances import DrawCounts, Group, InstanceRows, StreamBuffer, group_shaded, instanced_commands
 from ..shading.lights import LightLayout
+from ..shading.occlusion import OcclusionCuller
 from ..shading.programs import DepthPrograms, ForwardPass, ForwardPrograms
 from .debug import LinesPass, probe_box_lines
 from .sky import SkyEnvironment
@@ -53,6 +55,16 @@ class FrameTarget:
             obj.release()
 
 
+@dataclass(frozen=True)
+class _Batch:
+    """Draws grouped for one instanced call per group: opaque groups [0, opaque), then transparent."""
+
+    draws: list[CaptureDraw]
+    groups: list[Group]
+    commands: moderngl.Buffer
+    opaque: int
+
+
 class FramePass:
     """Draws frames into one FrameTarget, remade when the size or the sample count changes. The
     draws of one prototype (shading/instances.py) are one instanced draw; `max_triangles` limits
@@ -76,6 +88,13 @@ class FramePass:
         # work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
         self.depth_prepass = False
         self.depth_programs = DepthPrograms(ctx)
+        # Opaque draws the last frame found hidden are held back and drawn only if their boxes show
+        # (shading/occlusion.py); False draws every draw in view (benchmarks, tests)
+        self.occlusion_culling = True
+        self.occlusion = OcclusionCuller(ctx)
+        self.occluded = 0  # draws the last frame found hidden
+        self.late_instances = InstanceRows(ctx)
+        self.late_commands = StreamBuffer(ctx)
 
     def prepare_programs(self, options: RenderOptions, lights: LightLayout, variants: Iterable[tuple[int, int]]) -> None:
         """Compile the frame program of each variant (material variant, number of shading probes)."""
@@ -90,8 +109,9 @@ class FramePass:
         """The frame's items in view at their level of detail (sagittas of at most
         `max_sagitta_pixels`, 0: full detail), shaded in `env`, probes from `bindings(item)` in the
         probe reflection modes; returns the target with the resolved image. With `timer`, its
-        parts shade.setup, shade.depth (with depth_prepass), shade.opaque, shade.lines, shade.sky,
-        shade.transparent, shade.overlay and shade.resolve time the pass."""
+        parts shade.setup, shade.depth (with depth_prepass), shade.opaque, shade.occlusion (with
+        occlusion_culling), shade.lines, shade.sky, shade.transparent, shade.overlay and
+        shade.resolve time the pass."""
         ctx = self.ctx
         with part(timer, "shade.setup"):
             target = self._sized_target(width, height, options.msaa)
@@ -110,48 +130,66 @@ class FramePass:
                                 for item, seen in zip(frame.items, in_view) if seen], view.eye)
             draws = at_detail(draws, lambda centres, radii: pixels_per_unit(view, height, centres, radii),
                               max_sagitta_pixels, FRAME_MIN_SEGMENTS)
-            draws, groups = group_shaded(draws, self.instancing)
-            triangles = [draws[g.first].geometry.triangle_count for g in groups]
-            drawn = sum(t * g.count for t, g in zip(triangles, groups))
+            drawn = sum(d.geometry.triangle_count for d in draws)
             if self.max_triangles is not None and drawn > self.max_triangles:
                 raise TooLarge(f"the frame draws {drawn} triangles at their levels of detail, over the limit of {self.max_triangles}")
-            self.instances.upload([d.item for d in draws])
-            commands = self.commands.write(instanced_commands(groups, triangles).tobytes())
+            first, held = self.occlusion.split(draws) if self.occlusion_culling else (draws, [])
+            batch = self._batch(first, self.instances, self.commands)
             self.counts = DrawCounts()
         submission = Submission()
 
-        def render(index: int) -> None:
-            group = groups[index]
-            draw = draws[group.first]
+        def render(batch: _Batch, index: int) -> None:
+            group = batch.groups[index]
+            draw = batch.draws[group.first]
             set_draw_state(ctx, draw.item)
             program = shading.bind(draw.item, draw.geometry.has_colors, gpu.texture, self.dummy, draw.probes,
                                    shadow_inset=draw.shadow_inset)
-            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
-            submission.submitted(triangles[index] * group.count)
-            self.counts.add(group.count, triangles[index] * group.count)
+            vao = draw.geometry.vao(ctx, program)
+            if self.occlusion_culling and index < batch.opaque:
+                with self.occlusion.observe(batch.draws[group.first:group.first + group.count]):
+                    vao.render_indirect(batch.commands, moderngl.TRIANGLES, count=1, first=index)
+            else:
+                vao.render_indirect(batch.commands, moderngl.TRIANGLES, count=1, first=index)
+            triangles = draw.geometry.triangle_count * group.count
+            submission.submitted(triangles)
+            self.counts.add(group.count, triangles)
 
-        opaque = sum(1 for g in groups if not is_transparent(draws[g.first].item))
+        opaque = batch.opaque
         # with the pre-pass: cutouts discard fragments in the forward program, drawn after, testing with <
         prepassed = [k for k in range(opaque) if self.depth_prepass
-                     and draws[groups[k].first].item.material.opacity_threshold <= 0.0]
+                     and batch.draws[batch.groups[k].first].item.material.opacity_threshold <= 0.0]
         if prepassed:
             with part(timer, "shade.depth"):
-                self._depth_only(prepassed, draws, groups, commands, gpu.texture, view)
+                self._depth_only(prepassed, batch, gpu.texture, view)
         with part(timer, "shade.opaque"):
             for index in prepassed:
-                render(index)
-            target.fbo.depth_mask = True
+                render(batch, index)
+            if prepassed:
+                write_masks(target.fbo, color=True, depth=True)
             ctx.depth_func = "<"
             for index in sorted(set(range(opaque)) - set(prepassed)):
-                render(index)
+                render(batch, index)
+        if self.occlusion_culling:
+            with part(timer, "shade.occlusion"):
+                shown = self.occlusion.test(held, target.fbo, view.view_projection)
+            if shown:
+                with part(timer, "shade.opaque"):
+                    late = self._batch(shown, self.late_instances, self.late_commands)
+                    for index in range(late.opaque):
+                        render(late, index)
+                    self.instances.bind()
+            with part(timer, "shade.occlusion"):
+                self.occluded = self.occlusion.conclude()
+        else:
+            self.occluded = 0
         with part(timer, "shade.lines"):
             self.lines.draw(frame.lines, view.view_projection, depth_test=True)
         with part(timer, "shade.sky"):
             ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
             sky.draw_background(np.linalg.inv(view.view_projection.astype(np.float64)))
         with part(timer, "shade.transparent"):
-            for index in range(opaque, len(groups)):
-                render(index)
+            for index in range(opaque, len(batch.groups)):
+                render(batch, index)
         if options.debug == "boxes":
             with part(timer, "shade.overlay"):
                 self.lines.draw(probe_box_lines(frame.probes), view.view_projection, depth_test=False)
@@ -160,24 +198,30 @@ class FramePass:
             ctx.copy_framebuffer(target.resolve_fbo, target.fbo)
         return target
 
-    def _depth_only(self, indices: list[int], draws: list[CaptureDraw], groups, commands: moderngl.Buffer, textures,
-                    view: ViewSetup) -> None:
+    def _batch(self, draws: list[CaptureDraw], rows: InstanceRows, commands: StreamBuffer) -> _Batch:
+        """`draws` grouped (opaque groups first), their rows uploaded to `rows` (and bound), one
+        indirect command per group written to `commands`."""
+        draws, groups = group_shaded(draws, self.instancing)
+        rows.upload([d.item for d in draws])
+        buffer = commands.write(instanced_commands(groups, [draws[g.first].geometry.triangle_count for g in groups]).tobytes())
+        return _Batch(draws, groups, buffer, sum(1 for g in groups if not is_transparent(draws[g.first].item)))
+
+    def _depth_only(self, indices: list[int], batch: _Batch, textures, view: ViewSetup) -> None:
         """The depth of draw groups `indices` (same clip positions as the forward programs:
         mesh_transform.vert, invariant), then the state the shading pass tests against it with:
         <=, depth writes off."""
         assert self._target is not None  # the frame's target is bound
         fbo, ctx = self._target.fbo, self.ctx
-        fbo.color_mask = (False, False, False, False)
+        write_masks(fbo, color=False, depth=True)
         view_projection = gl_matrix(view.view_projection)
         for index in indices:
-            draw = draws[groups[index].first]
+            draw = batch.draws[batch.groups[index].first]
             set_draw_state(ctx, draw.item)
             program = self.depth_programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures,
                                                self.dummy)
             set_uniform(program, "u_viewProj", view_projection)
-            draw.geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
-        fbo.color_mask = (True, True, True, True)
-        fbo.depth_mask = False
+            draw.geometry.vao(ctx, program).render_indirect(batch.commands, moderngl.TRIANGLES, count=1, first=index)
+        write_masks(fbo, color=True, depth=False)
         ctx.depth_func = "<="
 
     def _sized_target(self, width: int, height: int, samples: int) -> FrameTarget:
@@ -193,9 +237,9 @@ class FramePass:
             self._target.release()
             self._target = None
         self.lines.release()
-        self.instances.release()
-        self.commands.release()
-        self.depth_programs.release()
+        for owned in (self.instances, self.commands, self.late_instances, self.late_commands, self.depth_programs,
+                      self.occlusion):
+            owned.release()
 
 
 def shader_debug_view(options: RenderOptions) -> str | None:

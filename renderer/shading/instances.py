@@ -57,6 +57,11 @@ class InstanceRows(StreamBuffer):
         rows = np.stack([item.instance_row for item in items]) if items else np.zeros((1, 32), np.float32)
         self.write(rows.tobytes()).bind_to_storage_buffer(INSTANCE_BINDING)
 
+    def bind(self) -> None:
+        """Bind the rows last uploaded again (after another pass's rows were bound)."""
+        assert self.buffer is not None, "upload rows before binding them"
+        self.buffer.bind_to_storage_buffer(INSTANCE_BINDING)
+
 
 @dataclass(frozen=True)
 class Group:
