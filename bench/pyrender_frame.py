@@ -9,7 +9,9 @@ pyrender and against a floor, side by side in one run.
   world-space triangles exported through the project's loader (renderer.scene), the same camera
   and DistantLight, 4x MSAA (pyrender's own), colour and depth read back;
 - floor: on the engine's context, one depth-only pass of the frame's draws into a 4x MSAA target
-  plus one full-screen pass of the frame's forward program, resolved and read back.
+  plus one full-screen pass of the frame's forward program, resolved and read back;
+- visibility: the same with the draws in view writing depth and (draw, triangle) ids: the least a
+  visibility buffer could cost (its attribute fetch and reconstruction left out).
 Frames of the three are interleaved and each figure is the median of --repeat; the machine is
 shared, so read the ratios, not the absolute times.
 """
@@ -34,9 +36,9 @@ sys.path.insert(0, str(REPO))
 import moderngl  # noqa: E402
 import numpy as np  # noqa: E402
 
-from renderer.camera import camera_view, frame_size, look_at_inverse  # noqa: E402
+from renderer.camera import boxes_in_view, camera_view, frame_size, look_at_inverse  # noqa: E402
 from renderer.engine import RenderEngine  # noqa: E402
-from renderer.gl.constants import CaptureTarget  # noqa: E402
+from renderer.gl.constants import INSTANCE_BINDING, CaptureTarget  # noqa: E402
 from renderer.gl.uniforms import gl_matrix, set_uniform  # noqa: E402
 from renderer.gpu_scene import upload_geometry  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
@@ -79,11 +81,34 @@ def export(engine: RenderEngine, options: RenderOptions, path: Path) -> None:
              light_intensity=float(max(sun.radiance)), **arrays)
 
 
-class Floor:
-    """One depth-only pass of the frame's draws plus one full-screen pass of its forward program."""
+ID_VERTEX = f"""#version 430
+#extension GL_ARB_shader_draw_parameters : require
+in vec3 in_position;
+struct Instance {{ mat4 model; mat4 normalMatrix; }};
+layout(std430, binding = {INSTANCE_BINDING}) readonly buffer Instances {{ Instance instances[]; }};
+uniform mat4 u_viewProj;
+flat out uint row;
+void main() {{
+    row = uint(gl_BaseInstanceARB + gl_InstanceID);
+    gl_Position = u_viewProj * (instances[row].model * vec4(in_position, 1.0));
+}}
+"""
+ID_FRAGMENT = """#version 430
+flat in uint row;
+out uvec2 id;
+void main() { id = uvec2(row, uint(gl_PrimitiveID)); }
+"""
 
-    def __init__(self, engine: RenderEngine, options: RenderOptions):
-        self.engine, self.options = engine, options
+
+class Floor:
+    """One depth-only pass of the frame's draws plus one full-screen pass of its forward program.
+    With `visibility`, the bound of a visibility buffer instead: the draws in view (the frame's
+    frustum culling) write depth and a (draw, triangle) id per sample into a 4x MSAA RG32UI
+    target, then the same full-screen pass shades each pixel once (the attribute fetch and
+    reconstruction a real resolve needs are not counted)."""
+
+    def __init__(self, engine: RenderEngine, options: RenderOptions, visibility: bool = False):
+        self.engine, self.options, self.visibility = engine, options, visibility
         self.loaded = engine.load(str(STRESS))
         self.frame = self.loaded.stage.evaluate(options.time)
         self.loaded.gpu.sync(self.frame)
@@ -103,25 +128,36 @@ class Floor:
         self.rows = InstanceRows(engine.ctx)
         self.commands = StreamBuffer(engine.ctx)
         self.quad_commands = StreamBuffer(engine.ctx)
+        items = self.frame.items
+        if visibility:
+            in_view = boxes_in_view(self.view.view_projection, np.array([i.world_bounds_min for i in items]),
+                                    np.array([i.world_bounds_max for i in items]))
+            items = [item for item, seen in zip(items, in_view) if seen]
+            self.ids = engine.ctx.renderbuffer((self.width, self.height), 2, samples=options.msaa, dtype="u4")
+            self.id_fbo = engine.ctx.framebuffer([self.ids], self.target.depth)
+            self.id_program = engine.ctx.program(vertex_shader=ID_VERTEX, fragment_shader=ID_FRAGMENT)
+        self.items = items
 
     def render(self) -> None:
         ctx, engine = self.engine.ctx, self.engine
-        self.target.fbo.use()
+        fbo = self.id_fbo if self.visibility else self.target.fbo
+        fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
-        self.target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.CULL_FACE)
         textures = self.loaded.gpu.texture
-        draws = [CaptureDraw(item, self.loaded.gpu.geometries[item.geometry_key], []) for item in self.frame.items]
+        draws = [CaptureDraw(item, self.loaded.gpu.geometries[item.geometry_key], []) for item in self.items]
         draws, groups = grouped(draws, lambda d: depth_key(d, textures), lambda d: False)  # instanced, as the frame
         self.rows.upload([d.item for d in draws])
         commands = self.commands.write(
             instanced_commands(groups, [draws[g.first].geometry.triangle_count for g in groups]).tobytes())
-        depth = engine.shadow.programs.get(CaptureTarget.FRAME, None)
-        set_uniform(depth, "u_viewProj", gl_matrix(self.view.view_projection))
+        program = self.id_program if self.visibility else engine.shadow.programs.get(CaptureTarget.FRAME, None)
+        set_uniform(program, "u_viewProj", gl_matrix(self.view.view_projection))
         for index, group in enumerate(groups):
-            draws[group.first].geometry.vao(ctx, depth).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+            draws[group.first].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.target.fbo.use()
         env = engine._environment(self.loaded, self.frame, self.view.eye, None)
         shading = ForwardPass(engine.forward, env, CaptureTarget.FRAME, "none", self.options.lighting, None)
         shading.set("u_viewProj", gl_matrix(self.view.view_projection))
@@ -133,6 +169,9 @@ class Floor:
         self.target.read()
 
     def release(self) -> None:
+        if self.visibility:
+            for owned in (self.id_fbo, self.ids, self.id_program):
+                owned.release()
         for owned in (self.quad, self.target, self.rows, self.commands, self.quad_commands):
             owned.release()
 
@@ -156,6 +195,7 @@ def main() -> None:
         assert harness.stdin is not None and harness.stdout is not None
         assert harness.stdout.readline().strip() == "ready"
         floor = Floor(engine, options)
+        visibility = Floor(engine, options, visibility=True)
 
         def pyrender_frame() -> float:
             harness.stdin.write("frame\n")
@@ -167,22 +207,24 @@ def main() -> None:
             engine.render(str(STRESS), options)
             return (time.perf_counter() - start) * 1e3
 
-        def floor_frame() -> float:
+        def timed(bound: Floor) -> float:
             start = time.perf_counter()
-            floor.render()
+            bound.render()
             engine.ctx.finish()
             return (time.perf_counter() - start) * 1e3
 
-        runs: dict[str, list[float]] = {"ours": [], "pyrender": [], "floor": []}
-        for run in (ours, pyrender_frame, floor_frame):  # warm-up: compilation, first uploads
+        runs: dict[str, list[float]] = {"ours": [], "pyrender": [], "floor": [], "visibility": []}
+        frames = {"ours": ours, "pyrender": pyrender_frame, "floor": lambda: timed(floor),
+                  "visibility": lambda: timed(visibility)}
+        for run in frames.values():  # warm-up: compilation, first uploads
             run()
         for _ in range(args.repeat):
-            runs["ours"].append(ours())
-            runs["pyrender"].append(pyrender_frame())
-            runs["floor"].append(floor_frame())
+            for name, run in frames.items():
+                runs[name].append(run())
         harness.stdin.close()
         harness.wait()
         floor.release()
+        visibility.release()
     median = {name: statistics.median(values) for name, values in runs.items()}
     triangles = engine.render(str(STRESS), options).stats["triangles"]
     print(f"stress.usda {args.width}x{args.height}, reflections none, 4x MSAA, {triangles} triangles, "
@@ -191,6 +233,8 @@ def main() -> None:
         print(f"  {name:9s} {ms:8.1f} ms")
     print(f"  pyrender / ours {median['pyrender'] / median['ours']:.2f}x (target >= 3)")
     print(f"  ours / floor    {median['ours'] / median['floor']:.2f}x (target <= 2)")
+    print(f"  pyrender / visibility-buffer bound {median['pyrender'] / median['visibility']:.2f}x "
+          f"(what shading each pixel once could reach at most)")
     probe_figures(engine, args)
     engine.close()
 
