@@ -10,8 +10,9 @@ pyrender and against a floor, side by side in one run.
   and DistantLight, 4x MSAA (pyrender's own), colour and depth read back;
 - floor: on the engine's context, one depth-only pass of the frame's draws into a 4x MSAA target
   plus one full-screen pass of the frame's forward program, resolved and read back;
-- visibility: the same with the draws in view writing depth and (draw, triangle) ids: the least a
-  visibility buffer could cost (its attribute fetch and reconstruction left out).
+- visibility, gbuffer: the least a visibility buffer or a deferred G-buffer could cost (Floor's
+  docstring): the draws in view write depth and ids or normals, one full-screen pass fetches each
+  pixel's triangle or reads its normal, one shades it.
 Frames of the three are interleaved and each figure is the median of --repeat; the machine is
 shared, so read the ratios, not the absolute times.
 """
@@ -40,7 +41,7 @@ from renderer.camera import boxes_in_view, camera_view, frame_size, look_at_inve
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.constants import INSTANCE_BINDING, CaptureTarget  # noqa: E402
 from renderer.gl.uniforms import gl_matrix, set_uniform  # noqa: E402
-from renderer.gpu_scene import upload_geometry  # noqa: E402
+from renderer.gpu_scene import VERTEX_FORMAT, upload_geometry  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
 from renderer.passes.frame import FrameTarget  # noqa: E402
 from renderer.scene.types import MeshGeometry  # noqa: E402
@@ -49,6 +50,7 @@ from renderer.shading.instances import Group, InstanceRows, StreamBuffer, depth_
 from renderer.shading.programs import ForwardPass  # noqa: E402
 
 STRESS = REPO / "service" / "bundled_scenes" / "stress.usda"
+FLOATS_PER_VERTEX = sum(int(f[:-1]) for f in VERTEX_FORMAT.split())
 PYRENDER_VENV = REPO / "bench" / ".pyrender-venv"
 
 
@@ -96,19 +98,85 @@ void main() {{
 ID_FRAGMENT = """#version 430
 flat in uint row;
 out uvec2 id;
-void main() { id = uvec2(row, uint(gl_PrimitiveID)); }
+void main() { id = uvec2(row + 1u, uint(gl_PrimitiveID)); }  // 0: nothing drawn
+"""
+GBUFFER_VERTEX = f"""#version 430
+#extension GL_ARB_shader_draw_parameters : require
+in vec3 in_position;
+in vec3 in_normal;
+struct Instance {{ mat4 model; mat4 normalMatrix; }};
+layout(std430, binding = {INSTANCE_BINDING}) readonly buffer Instances {{ Instance instances[]; }};
+uniform mat4 u_viewProj;
+out vec3 normal;
+void main() {{
+    Instance instance = instances[gl_BaseInstanceARB + gl_InstanceID];
+    normal = mat3(instance.normalMatrix) * in_normal;
+    gl_Position = u_viewProj * (instance.model * vec4(in_position, 1.0));
+}}
+"""
+GBUFFER_FRAGMENT = """#version 430
+in vec3 normal;
+out vec4 gbuffer;
+void main() { gbuffer = vec4(normalize(normal), 1.0); }
+"""
+GBUFFER_READ_FRAGMENT = """#version 430
+uniform sampler2DMS u_gbuffer;
+out vec4 color;
+void main() { color = texelFetch(u_gbuffer, ivec2(gl_FragCoord.xy), 0); }
+"""
+# The resolve's attribute fetch: sample 0's triangle from the scene's vertices and indices, its
+# world corners, the eye ray's barycentrics at the pixel centre, the interpolated normal.
+RECONSTRUCT_VERTEX = """#version 430
+void main() { gl_Position = vec4(vec2((gl_VertexID << 1) & 2, gl_VertexID & 2) * 2.0 - 1.0, 0.0, 1.0); }
+"""
+RECONSTRUCT_FRAGMENT = f"""#version 430
+struct Instance {{ mat4 model; mat4 normalMatrix; }};
+layout(std430, binding = {INSTANCE_BINDING}) readonly buffer Instances {{ Instance instances[]; }};
+layout(std430, binding = {INSTANCE_BINDING + 1}) readonly buffer Vertices {{ float vertices[]; }};
+layout(std430, binding = {INSTANCE_BINDING + 2}) readonly buffer Indices {{ uint indices[]; }};
+layout(std430, binding = {INSTANCE_BINDING + 3}) readonly buffer Rows {{ uint indexBase[]; }};
+uniform usampler2DMS u_ids;
+uniform mat4 u_inverseViewProj;
+uniform vec2 u_size;
+out vec4 color;
+vec3 fetch(uint v, uint offset) {{
+    uint k = v * {FLOATS_PER_VERTEX}u + offset;
+    return vec3(vertices[k], vertices[k + 1u], vertices[k + 2u]);
+}}
+void main() {{
+    uvec2 id = texelFetch(u_ids, ivec2(gl_FragCoord.xy), 0).xy;
+    if (id.x == 0u) {{ color = vec4(0.0); return; }}
+    Instance instance = instances[id.x - 1u];
+    uint base = indexBase[id.x - 1u] + 3u * id.y;
+    uint i0 = indices[base], i1 = indices[base + 1u], i2 = indices[base + 2u];
+    vec3 p0 = (instance.model * vec4(fetch(i0, 0u), 1.0)).xyz;
+    vec3 e1 = (instance.model * vec4(fetch(i1, 0u), 1.0)).xyz - p0;
+    vec3 e2 = (instance.model * vec4(fetch(i2, 0u), 1.0)).xyz - p0;
+    vec2 ndc = gl_FragCoord.xy / u_size * 2.0 - 1.0;
+    vec4 near = u_inverseViewProj * vec4(ndc, -1.0, 1.0), far = u_inverseViewProj * vec4(ndc, 1.0, 1.0);
+    vec3 origin = near.xyz / near.w, dir = far.xyz / far.w - origin;
+    vec3 q = cross(dir, e2), s = origin - p0, r = cross(s, e1);
+    float inv = 1.0 / dot(e1, q), u = dot(s, q) * inv, v = dot(dir, r) * inv;
+    vec3 n = (1.0 - u - v) * fetch(i0, 3u) + u * fetch(i1, 3u) + v * fetch(i2, 3u);
+    color = vec4(normalize(mat3(instance.normalMatrix) * n) * 0.5 + 0.5, 1.0);
+}}
 """
 
 
 class Floor:
     """One depth-only pass of the frame's draws plus one full-screen pass of its forward program.
-    With `visibility`, the bound of a visibility buffer instead: the draws in view (the frame's
-    frustum culling) write depth and a (draw, triangle) id per sample into a 4x MSAA RG32UI
-    target, then the same full-screen pass shades each pixel once (the attribute fetch and
-    reconstruction a real resolve needs are not counted)."""
+    The two ways of shading each pixel once, at their least cost (edge pixels' other samples,
+    materials from a table and the resolve's compositing are not counted), on the draws in view
+    (the frame's frustum culling), into 4x MSAA targets:
+    - `visibility`: the draws write depth and a (draw, triangle) id per sample (RG32UI), a
+      full-screen pass fetches each pixel's triangle (sample 0's) from one buffer of the scene's
+      vertices and indices and interpolates its normal at the pixel centre;
+    - `gbuffer` (deferred): the draws write depth and their interpolated normal (RGBA16F), a
+      full-screen pass reads it back (sample 0);
+    then the same full-screen pass of the forward program shades each pixel once."""
 
-    def __init__(self, engine: RenderEngine, options: RenderOptions, visibility: bool = False):
-        self.engine, self.options, self.visibility = engine, options, visibility
+    def __init__(self, engine: RenderEngine, options: RenderOptions, scheme: str = "floor"):
+        self.engine, self.options, self.scheme = engine, options, scheme
         self.loaded = engine.load(str(STRESS))
         self.frame = self.loaded.stage.evaluate(options.time)
         self.loaded.gpu.sync(self.frame)
@@ -129,34 +197,74 @@ class Floor:
         self.commands = StreamBuffer(engine.ctx)
         self.quad_commands = StreamBuffer(engine.ctx)
         items = self.frame.items
-        if visibility:
+        if scheme != "floor":
             in_view = boxes_in_view(self.view.view_projection, np.array([i.world_bounds_min for i in items]),
                                     np.array([i.world_bounds_max for i in items]))
             items = [item for item, seen in zip(items, in_view) if seen]
-            self.ids = engine.ctx.renderbuffer((self.width, self.height), 2, samples=options.msaa, dtype="u4")
-            self.id_fbo = engine.ctx.framebuffer([self.ids], self.target.depth)
-            self.id_program = engine.ctx.program(vertex_shader=ID_VERTEX, fragment_shader=ID_FRAGMENT)
-        self.items = items
+        textures = self.loaded.gpu.texture
+        draws = [CaptureDraw(item, self.loaded.gpu.geometries[item.geometry_key], []) for item in items]
+        self.draws, self.groups = grouped(draws, lambda d: depth_key(d, textures), lambda d: False)  # instanced, as the frame
+        ctx = engine.ctx
+        self.owned: list = []
+        self.scene_buffers: list[moderngl.Buffer] = []
+        if scheme != "floor":
+            visibility = scheme == "visibility"
+            self.ids = ctx.texture((self.width, self.height), 2 if visibility else 4, samples=options.msaa,
+                                   dtype="u4" if visibility else "f2")
+            self.id_fbo = ctx.framebuffer([self.ids], self.target.depth)
+            self.id_program = ctx.program(vertex_shader=ID_VERTEX if visibility else GBUFFER_VERTEX,
+                                          fragment_shader=ID_FRAGMENT if visibility else GBUFFER_FRAGMENT)
+            self.reconstruct = ctx.program(vertex_shader=RECONSTRUCT_VERTEX,
+                                           fragment_shader=RECONSTRUCT_FRAGMENT if visibility else GBUFFER_READ_FRAGMENT)
+            self.reconstruct_vao = ctx.vertex_array(self.reconstruct, [])
+            self.scene_buffers = self._scene_buffers() if visibility else []
+            self.owned = [self.id_fbo, self.ids, self.id_program, self.reconstruct_vao, self.reconstruct, *self.scene_buffers]
+
+    def _scene_buffers(self) -> list[moderngl.Buffer]:
+        """Every drawn geometry's vertices and indices in one buffer each (indices offset by their
+        geometry's first vertex) and each row's first index."""
+        vertices, indices, first_index, row_base, seen = [], [], 0, [], {}
+        for draw in self.draws:
+            geometry = draw.geometry
+            if id(geometry) not in seen:
+                seen[id(geometry)] = first_index
+                base = sum(len(v) for v in vertices) // FLOATS_PER_VERTEX
+                vertices.append(np.frombuffer(geometry.vbo.read(), np.float32))
+                indices.append(np.frombuffer(geometry.ibo.read(), np.uint32) + np.uint32(base))
+                first_index += len(indices[-1])
+            row_base.append(seen[id(geometry)])
+        ctx = self.engine.ctx
+        return [ctx.buffer(np.concatenate(vertices).tobytes()), ctx.buffer(np.concatenate(indices).tobytes()),
+                ctx.buffer(np.array(row_base, np.uint32).tobytes())]
 
     def render(self) -> None:
         ctx, engine = self.engine.ctx, self.engine
-        fbo = self.id_fbo if self.visibility else self.target.fbo
+        fbo = self.target.fbo if self.scheme == "floor" else self.id_fbo
         fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.CULL_FACE)
         textures = self.loaded.gpu.texture
-        draws = [CaptureDraw(item, self.loaded.gpu.geometries[item.geometry_key], []) for item in self.items]
-        draws, groups = grouped(draws, lambda d: depth_key(d, textures), lambda d: False)  # instanced, as the frame
+        draws, groups = self.draws, self.groups
         self.rows.upload([d.item for d in draws])
         commands = self.commands.write(
             instanced_commands(groups, [draws[g.first].geometry.triangle_count for g in groups]).tobytes())
-        program = self.id_program if self.visibility else engine.shadow.programs.get(CaptureTarget.FRAME, None)
+        program = engine.shadow.programs.get(CaptureTarget.FRAME, None) if self.scheme == "floor" else self.id_program
         set_uniform(program, "u_viewProj", gl_matrix(self.view.view_projection))
         for index, group in enumerate(groups):
             draws[group.first].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        if self.scheme != "floor":
+            self.target.resolve_fbo.use()
+            for binding, buffer in enumerate(self.scene_buffers, INSTANCE_BINDING + 1):
+                buffer.bind_to_storage_buffer(binding)
+            self.ids.use(0)
+            set_uniform(self.reconstruct, "u_ids", 0)
+            set_uniform(self.reconstruct, "u_gbuffer", 0)
+            set_uniform(self.reconstruct, "u_size", (float(self.width), float(self.height)))
+            set_uniform(self.reconstruct, "u_inverseViewProj", gl_matrix(np.linalg.inv(self.view.view_projection.astype(np.float64))))
+            self.reconstruct_vao.render(moderngl.TRIANGLES, vertices=3)
         self.target.fbo.use()
         env = engine._environment(self.loaded, self.frame, self.view.eye, None)
         shading = ForwardPass(engine.forward, env, CaptureTarget.FRAME, "none", self.options.lighting, None)
@@ -169,10 +277,7 @@ class Floor:
         self.target.read()
 
     def release(self) -> None:
-        if self.visibility:
-            for owned in (self.id_fbo, self.ids, self.id_program):
-                owned.release()
-        for owned in (self.quad, self.target, self.rows, self.commands, self.quad_commands):
+        for owned in (*self.owned, self.quad, self.target, self.rows, self.commands, self.quad_commands):
             owned.release()
 
 
@@ -194,8 +299,7 @@ def main() -> None:
                                    env={**os.environ, "PYOPENGL_PLATFORM": "egl"})
         assert harness.stdin is not None and harness.stdout is not None
         assert harness.stdout.readline().strip() == "ready"
-        floor = Floor(engine, options)
-        visibility = Floor(engine, options, visibility=True)
+        bounds = {scheme: Floor(engine, options, scheme) for scheme in ("floor", "visibility", "gbuffer")}
 
         def pyrender_frame() -> float:
             harness.stdin.write("frame\n")
@@ -213,9 +317,9 @@ def main() -> None:
             engine.ctx.finish()
             return (time.perf_counter() - start) * 1e3
 
-        runs: dict[str, list[float]] = {"ours": [], "pyrender": [], "floor": [], "visibility": []}
-        frames = {"ours": ours, "pyrender": pyrender_frame, "floor": lambda: timed(floor),
-                  "visibility": lambda: timed(visibility)}
+        frames = {"ours": ours, "pyrender": pyrender_frame,
+                  **{scheme: (lambda bound=bound: timed(bound)) for scheme, bound in bounds.items()}}
+        runs: dict[str, list[float]] = {name: [] for name in frames}
         for run in frames.values():  # warm-up: compilation, first uploads
             run()
         for _ in range(args.repeat):
@@ -223,8 +327,8 @@ def main() -> None:
                 runs[name].append(run())
         harness.stdin.close()
         harness.wait()
-        floor.release()
-        visibility.release()
+        for bound in bounds.values():
+            bound.release()
     median = {name: statistics.median(values) for name, values in runs.items()}
     triangles = engine.render(str(STRESS), options).stats["triangles"]
     print(f"stress.usda {args.width}x{args.height}, reflections none, 4x MSAA, {triangles} triangles, "
@@ -233,8 +337,9 @@ def main() -> None:
         print(f"  {name:9s} {ms:8.1f} ms")
     print(f"  pyrender / ours {median['pyrender'] / median['ours']:.2f}x (target >= 3)")
     print(f"  ours / floor    {median['ours'] / median['floor']:.2f}x (target <= 2)")
-    print(f"  pyrender / visibility-buffer bound {median['pyrender'] / median['visibility']:.2f}x "
-          f"(what shading each pixel once could reach at most)")
+    for scheme in ("visibility", "gbuffer"):
+        print(f"  pyrender / {scheme} bound {median['pyrender'] / median[scheme]:.2f}x, ours / it "
+              f"{median['ours'] / median[scheme]:.2f}x (shading each pixel once, at its least cost)")
     probe_figures(engine, args)
     engine.close()
 
