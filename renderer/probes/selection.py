@@ -15,12 +15,6 @@ def hidden_from(probe: ProbeDef, item: DrawItem) -> bool:
     return owner is not None and (item.path == owner or item.path.startswith(owner + "/") or item.path.startswith(owner + "["))
 
 
-def oriented_box_world_bounds(world: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    points = (np.asarray(world, np.float64) @ corners.T).T[:, :3]
-    return points.min(axis=0), points.max(axis=0)
-
-
 def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef]:
     """The probes that may shade `item`: its automatic probe alone, or the authored probes whose
     influence reaches its bounds, highest priority first (then nearest), at most MAX_DRAW_PROBES."""
@@ -32,8 +26,7 @@ def shading_probes(item: DrawItem, definitions: list[ProbeDef]) -> list[ProbeDef
         if d.automatic:
             continue
         if d.bounded:
-            assert d.influence_min is not None and d.influence_max is not None  # what `bounded` means
-            lo, hi = oriented_box_world_bounds(d.world, d.influence_min, d.influence_max)
+            lo, hi = d.influence_world_bounds
             if np.any(item.world_bounds_max < lo) or np.any(item.world_bounds_min > hi):
                 continue
         distance = float(np.linalg.norm(item.world_center - d.position))
