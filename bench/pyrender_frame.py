@@ -369,5 +369,6 @@ def probe_figures(engine: RenderEngine, args) -> None:
         print(f"  {title}: capture {capture:.1f} ms / (six faces + shadow maps {faces:.1f} ms) = {capture / faces:.2f}x "
               f"(target <= 1.5; capture.prefilter {prefilter:.1f} ms of it)")
 
+
 if __name__ == "__main__":
     main()
