@@ -15,7 +15,7 @@ from .gl.framebuffer import CubeTarget
 from .gl.timing import PhaseTimer
 from .manifest import build_manifest, provenance, provenance_attributes, write_manifest
 from .options import BakeOptions
-from .probes.system import ProbeSystem, composite_sky
+from .probes.system import ProbeSystem, composite_sky, sky_at_texels
 from .scene.types import ProbeDef, SceneFrame
 
 
@@ -25,13 +25,14 @@ def read_probe_levels(probes: ProbeSystem, path: str, sky_filtered: CubeTarget |
     gpu = probes.probes[path]
     index = probes.current
     if not mips:
-        return [composite_sky(gpu.targets[index].read_faces(), probes.sky_faces)]
+        return [composite_sky(gpu.targets[index].read_faces(), probes.sky_at(gpu.size))]
     filtered = gpu.filtered[index]
     assert filtered is not None and sky_filtered is not None  # with mips, the probe and the sky are prefiltered
     levels = []
     for level in range(filtered.levels):
         sky_level = min(level * (sky_filtered.levels - 1) // max(1, filtered.levels - 1), sky_filtered.levels - 1)
-        levels.append(composite_sky(filtered.read_level(level), sky_filtered.read_level(sky_level)))
+        side = filtered.level_size(level)
+        levels.append(composite_sky(filtered.read_level(level), sky_at_texels(sky_filtered.read_level(sky_level), side)))
     return levels
 
 

@@ -12,6 +12,7 @@ import pytest
 import probe_scenes as ps
 from conftest import save_failure_images
 from renderer.options import BakeOptions, RenderOptions
+from renderer.probes.system import ProbeSystem, sky_at_texels
 
 SKY = (0.6, 0.45, 0.3)  # radiance; no lights
 SIZE = 96
@@ -64,3 +65,14 @@ def test_probe_sh9_of_a_uniform_sky_is_a_constant(engine, furnace, tmp_path):
     assert np.abs(faces[..., :3] / np.asarray(SKY) - 1.0).max() <= 0.01
     assert set(np.unique(faces[..., 3])) == {0.0, 1.0}
     assert faces[FACES.index("nx"), ..., 3].mean() > 0.05, "the mirror covers part of the probe's view along -X"
+
+
+def test_the_sampled_sky_follows_the_sky(engine):
+    """ProbeSystem keeps the sky sampled at each texel per face size, and samples again when its sky changes."""
+    first, second = np.full((6, 4, 4, 4), 0.25, np.float32), np.full((6, 4, 4, 4), 2.0, np.float32)
+    probes = ProbeSystem(engine.ctx, engine.capture, engine.prefilter, first)
+    np.testing.assert_array_equal(probes.sky_at(8), sky_at_texels(first, 8))
+    assert probes.sky_at(8) is probes.sky_at(8)
+    probes.sky_faces = second
+    np.testing.assert_array_equal(probes.sky_at(8), sky_at_texels(second, 8))
+    assert np.all(probes.sky_at(8) == 2.0)

@@ -83,6 +83,8 @@ class ProbeSystem:
     def __init__(self, ctx: moderngl.Context, capture: CubeCapture, prefilter: Prefilter, sky_faces: np.ndarray):
         self.ctx = ctx
         self.sky_faces = sky_faces  # (6, n, n, 4) sky radiance, for sky-composited SH9
+        self._sky_samples: dict[int, np.ndarray] = {}  # face size -> sky_at_texels of _sampled_sky
+        self._sampled_sky: np.ndarray | None = None
         self.capture = capture
         self.prefilter = prefilter
         self.probes: dict[str, ProbeGpu] = {}
@@ -187,8 +189,18 @@ class ProbeSystem:
             gpu.filtered[index] = None
             gpu.filtered_by[index] = None
 
+    def sky_at(self, n: int) -> np.ndarray:
+        """sky_at_texels of sky_faces for n x n faces, kept while sky_faces is the same array (the
+        sky is static: sampling it at each of 6 n^2 texels took 140 ms of a 256^2 probe's SH)."""
+        if self._sampled_sky is not self.sky_faces:
+            self._sky_samples.clear()
+            self._sampled_sky = self.sky_faces
+        if n not in self._sky_samples:
+            self._sky_samples[n] = sky_at_texels(self.sky_faces, n)
+        return self._sky_samples[n]
+
     def sky_composited_sh(self, gpu: ProbeGpu, index: int) -> np.ndarray:
-        return radiance_sh9(composite_sky(gpu.targets[index].read_faces(), self.sky_faces))
+        return radiance_sh9(composite_sky(gpu.targets[index].read_faces(), self.sky_at(gpu.size)))
 
     def forget(self, path: str) -> None:
         """Release one probe's targets (an ad-hoc bake probe)."""
@@ -202,10 +214,14 @@ class ProbeSystem:
         self.probes.clear()
 
 
-def composite_sky(faces: np.ndarray, sky_faces: np.ndarray) -> np.ndarray:
-    """Sky-composited radiance rgb + sky (1 - a), coverage kept in alpha."""
-    n = faces.shape[1]
-    sky = sample_cubemap(sky_faces, face_directions(n))[..., :3]
+def sky_at_texels(sky_faces: np.ndarray, n: int) -> np.ndarray:
+    """(6, n, n, 3) float32: the sky cube `sky_faces` sampled along every texel centre of n x n faces."""
+    return sample_cubemap(sky_faces, face_directions(n))[..., :3]
+
+
+def composite_sky(faces: np.ndarray, sky: np.ndarray) -> np.ndarray:
+    """Sky-composited radiance rgb + sky (1 - a), coverage kept in alpha; `sky`: sky_at_texels
+    for the faces' size."""
     out = faces.copy()
     out[..., :3] = faces[..., :3] + sky * (1.0 - faces[..., 3:4])
     return out
