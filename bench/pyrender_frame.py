@@ -348,12 +348,16 @@ def probe_figures(engine: RenderEngine, args) -> None:
     """The same frame with the scene's probe (256^2, probe reflections): how much of the frame its
     named phases cover, and capture against the probe's six faces plus the shadow maps; then the
     same at a new time code each frame (--time, + 1, + 2 ...: the spheres move, so the faces, the
-    shadow map and the probe's chain are made anew every frame)."""
+    shadow map and the probe's chain are made anew every frame), and the same frame with lighting
+    lights+probes (the probe's SH9 made every frame too)."""
     options = RenderOptions(width=args.width, height=args.height, reflections="probes", msaa=4, time=args.time,
                             probe_size=256, strategy="gs")
     engine.render(str(STRESS), options)  # compilation
     still = [engine.render(str(STRESS), options).stats for _ in range(args.repeat)]
     moving = [engine.render(str(STRESS), replace(options, time=args.time + 1.0 + k)).stats for k in range(args.repeat)]
+    sh_options = replace(options, lighting="lights+probes")
+    engine.render(str(STRESS), sh_options)  # compilation
+    with_sh = [engine.render(str(STRESS), sh_options).stats for _ in range(args.repeat)]
 
     def median(runs, pick) -> float:
         return statistics.median(pick(stats) for stats in runs)
@@ -362,12 +366,14 @@ def probe_figures(engine: RenderEngine, args) -> None:
     named = median(still, lambda s: sum(ms for name, ms in s["phases_ms"].items() if name != "load"))
     print(f"with its probe at 256^2 (gs, reflections probes), medians of {args.repeat}:")
     print(f"  frame {frame:.1f} ms, named phases {named:.1f} ms ({100 * named / frame:.1f} % of the frame)")
-    for title, runs in (("the same frame", still), ("a new time code each frame", moving)):
+    for title, runs in (("the same frame", still), ("a new time code each frame", moving),
+                        ("the same frame, lighting lights+probes", with_sh)):
         capture = median(runs, lambda s: s["phases_ms"]["capture"])
         faces = median(runs, lambda s: s["parts_ms"]["capture.probe_faces"] + s["parts_ms"]["capture.shadow_maps"])
         prefilter = median(runs, lambda s: s["parts_ms"].get("capture.prefilter", 0.0))
+        sh = median(runs, lambda s: s["parts_ms"].get("capture.sh", 0.0))
         print(f"  {title}: capture {capture:.1f} ms / (six faces + shadow maps {faces:.1f} ms) = {capture / faces:.2f}x "
-              f"(target <= 1.5; capture.prefilter {prefilter:.1f} ms of it)")
+              f"(target <= 1.5; capture.prefilter {prefilter:.1f} ms, capture.sh {sh:.1f} ms of it)")
 
 
 if __name__ == "__main__":
