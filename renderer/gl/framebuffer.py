@@ -97,7 +97,7 @@ class CubeTarget:
 
     def same_faces(self, other: CubeTarget) -> bool:
         """Whether level 0 of the colour cubes of this target and `other` (same size and format)
-        holds the same bits on every face (read back: a 256^2 RGBA16F cube reads in about 0.2 ms)."""
+        holds the same bits on every face (both read back and compared: about 0.4 ms at 256^2, 3 ms at 512^2)."""
         assert self.color is not None and other.color is not None, "a depth-only target has no colour to compare"
         return all(self.color.read(face=f, alignment=1) == other.color.read(face=f, alignment=1) for f in range(6))
 
