@@ -12,12 +12,14 @@ import OpenImageIO as oiio
 
 from .culling.clusters import Clusters, build_clusters
 from .culling.shading_rate import mean_triangle_area
+from .gl.constants import VERTEX_FLOATS
+from .gpu_skinning import GpuSkin, SkinPrograms
 from .scene.assets import outer_file
 from .scene.cache import SceneCache, content_key, file_digest
 from .scene.mesh import vertex_tangents
-from .scene.types import MeshGeometry, SceneFrame, TextureRef
+from .scene.types import MeshGeometry, SceneFrame, SkinPose, TextureRef
 
-# Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = 44 bytes
+# Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = VERTEX_FLOATS floats
 VERTEX_FORMAT = "3f 3f 2f 3f"
 VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_uv", "in_color")
 CLUSTER_FIELDS = ("first", "count", "centre", "radius", "cone_axis", "cone_angle")  # Clusters, in order
@@ -41,6 +43,23 @@ class GpuGeometry:
     coarser: list[GpuGeometry] = field(default_factory=list)  # coarser levels, finest first (culling/lod.py)
     source: MeshGeometry | None = None  # kept for the tangents, made when a normal-mapped program first draws it
     tangents: moderngl.Buffer | None = None  # (V, 4) float32 in_tangent (mesh.vertex_tangents)
+    skin: GpuSkin | None = None  # skinned on the GPU: `vbo` holds the last pose's positions and normals
+    pose: SkinPose | None = None  # that pose
+    poses: int = 0  # poses written so far: what the vertex buffer holds changes with it (passes/shadow.py)
+
+    def posed(self, pose: SkinPose) -> None:
+        """Skin the vertex buffer to `pose` (once per pose), its culling bounds the pose's: one
+        cluster of every triangle without a normal cone, in the pose's bounding sphere."""
+        assert self.skin is not None
+        if pose is self.pose:
+            return
+        self.skin.pose(pose)
+        self.pose, self.poses = pose, self.poses + 1
+        lo, hi = np.asarray(pose.bounds_min, np.float64), np.asarray(pose.bounds_max, np.float64)
+        self.centre, self.radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+        self.clusters = Clusters(first=np.zeros(1, np.int64), count=np.full(1, self.triangle_count, np.int64),
+                                 centre=self.centre[None], radius=np.array([self.radius]),
+                                 cone_axis=np.array([[0.0, 1.0, 0.0]]), cone_angle=np.array([np.pi]))
 
     def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         """This geometry's vertex array for `program`; rebuilt when a released program's GL name
@@ -72,6 +91,8 @@ class GpuGeometry:
     def release(self) -> None:
         for _, vao in self.vaos.values():
             vao.release()
+        if self.skin is not None:
+            self.skin.release()
         self.vbo.release()
         if self.tangents is not None:
             self.tangents.release()
@@ -82,7 +103,8 @@ class GpuGeometry:
     @property
     def nbytes(self) -> int:
         tangent_bytes = self.tangents.size if self.tangents is not None else 0
-        return self.vbo.size + self.ibo.size + tangent_bytes + sum(level.nbytes for level in self.coarser)
+        skin_bytes = self.skin.nbytes if self.skin is not None else 0
+        return self.vbo.size + self.ibo.size + tangent_bytes + skin_bytes + sum(level.nbytes for level in self.coarser)
 
 
 def interleave(geometry: MeshGeometry) -> np.ndarray:
@@ -90,7 +112,9 @@ def interleave(geometry: MeshGeometry) -> np.ndarray:
     count = geometry.positions.shape[0]
     uvs = geometry.uvs if geometry.uvs is not None else np.zeros((count, 2), np.float32)
     colors = geometry.colors if geometry.colors is not None else np.ones((count, 3), np.float32)
-    return np.ascontiguousarray(np.hstack([geometry.positions, geometry.normals, uvs, colors]).astype(np.float32))
+    rows = np.ascontiguousarray(np.hstack([geometry.positions, geometry.normals, uvs, colors]).astype(np.float32))
+    assert rows.shape[1] == VERTEX_FLOATS  # the stride skin_vertices.comp writes
+    return rows
 
 
 def clustered(geometry: MeshGeometry, cache: SceneCache | None) -> tuple[np.ndarray, Clusters, float]:
@@ -113,17 +137,27 @@ def clustered(geometry: MeshGeometry, cache: SceneCache | None) -> tuple[np.ndar
     return indices, clusters, area
 
 
-def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneCache | None = None) -> GpuGeometry:
+def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneCache | None = None,
+                    skinning: SkinPrograms | None = None) -> GpuGeometry:
     """Buffers and culling clusters of `geometry` and of each of its coarser levels (clusters
-    from `cache` when it holds them)."""
+    from `cache` when it holds them). A skinned geometry (with `skinning`) keeps its triangle order,
+    its clusters are its pose's (GpuGeometry.posed)."""
     vertices = interleave(geometry)
-    indices, clusters, triangle_area = clustered(geometry, cache)
+    vbo = ctx.buffer(vertices.tobytes())
+    skin = None
+    if geometry.skin is not None:
+        assert skinning is not None  # GpuScene gives its programs
+        skin = GpuSkin(ctx, skinning, geometry.skin, geometry.normals, vbo)
+        indices, clusters = geometry.indices, None
+        triangle_area = mean_triangle_area(geometry.positions, geometry.indices)
+    else:
+        indices, clusters, triangle_area = clustered(geometry, cache)
     indices = np.ascontiguousarray(np.asarray(indices, np.uint32))
     lo = np.asarray(geometry.bounds_min, np.float64)
     hi = np.asarray(geometry.bounds_max, np.float64)
     return GpuGeometry(
         version=geometry.version,
-        vbo=ctx.buffer(vertices.tobytes()),
+        vbo=vbo,
         ibo=ctx.buffer(indices.tobytes()),
         triangle_count=int(indices.shape[0]),
         has_colors=geometry.colors is not None,
@@ -136,6 +170,7 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneC
         revolution_radius=geometry.revolution_radius,
         coarser=[upload_geometry(ctx, level, cache) for level in geometry.coarser],
         source=geometry,
+        skin=skin,
     )
 
 
@@ -148,9 +183,11 @@ class GpuScene:
         self.geometries: dict[str, GpuGeometry] = {}
         self.textures: dict[tuple, moderngl.Texture] = {}
         self.uploads = 0  # geometry uploads so far (static geometry counts once)
+        self.skinning = SkinPrograms(ctx)
 
     def sync(self, frame: SceneFrame) -> None:
-        """Upload new or changed geometry; release geometry no longer in the frame."""
+        """Upload new or changed geometry; release geometry no longer in the frame; skin the
+        skinned geometries to the frame's poses (each pose once)."""
         wanted = {item.geometry_key for item in frame.items}
         for key in list(self.geometries):
             if key not in frame.geometries:
@@ -163,10 +200,13 @@ class GpuScene:
             if current is not None:
                 current.release()
             self.geometries[key] = self._upload(geometry)
+        for key, pose in frame.poses.items():
+            if key in wanted:
+                self.geometries[key].posed(pose)
 
     def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
         self.uploads += 1
-        return upload_geometry(self.ctx, geometry, self.cache)
+        return upload_geometry(self.ctx, geometry, self.cache, self.skinning)
 
     def texture(self, ref: TextureRef) -> moderngl.Texture | None:
         """The texture of a UsdUVTexture, linear RGBA16F with mipmaps; None if unreadable."""
@@ -215,6 +255,7 @@ class GpuScene:
             geometry.release()
         for texture in self.textures.values():
             texture.release()
+        self.skinning.release()
         self.geometries.clear()
         self.textures.clear()
 

@@ -15,6 +15,8 @@ MAX_DRAW_PROBES = 4  # probes shading one draw (reflection_probes.glsl arrays)
 CUBE_FACES = len(Face)  # layered captures' face view-projections (u_faceViewProj)
 SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
 INSTANCE_BINDING = 0  # shader storage binding of the mesh passes' instance rows (shading/instances.py)
+VERTEX_FLOATS = 11  # floats of one interleaved vertex (gpu_scene.VERTEX_FORMAT): position, normal, uv, colour
+SKIN_GROUP_SIZE = 64  # invocations of one work group of the skinning compute shaders (local_size_x)
 # units MATERIAL + k, in order; GLSL SLOT_*
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal", "occlusion", "clearcoat",
                  "clearcoatRoughness", "specularColor")
@@ -97,16 +99,35 @@ class TextureUnit(IntEnum):
     BRDF_LUT = POINT_SHADOW + MAX_POINT_SHADOWS
 
 
+class SkinBuffer(IntEnum):
+    """Shader storage bindings of the skinning compute shaders (gpu_skinning.py, skin_*.comp)."""
+
+    REST_POINTS = 1  # vec4[P]: rest points
+    INFLUENCES = 2  # vec2[P · K]: joint index (as a float), weight
+    SHAPE_STARTS = 3  # int[P + 1]: each point's first blend-shape offset
+    SHAPE_OFFSETS = 4  # vec4[E]: offset, blend shape index (as a float)
+    JOINTS = 5  # Joint[J] each frame: point matrix, normal matrix (mat4 each)
+    SHAPE_WEIGHTS = 6  # float[B] each frame
+    SKINNED_POINTS = 7  # vec4[P]: skin_points.comp writes, skin_vertices.comp reads
+    VERTEX_POINTS = 8  # int[V]: the point of each vertex
+    POINT_TRIANGLES = 9  # int[3 T]: triangles as point indices
+    ADJACENCY_STARTS = 10  # int[P + 1]: each point's first triangle in ADJACENT
+    ADJACENT = 11  # int[Σ]: the triangles around each point
+    REST_NORMALS = 12  # vec4[V]: authored rest normals
+    VERTICES = 13  # float[V · VERTEX_FLOATS]: the vertex buffer every pass draws
+
+
 # every enum's members are GLSL names (the options' strings, spelled as identifiers)
 GLSL_ENUMS = {"CAPTURE_TARGET": CaptureTarget, "REFLECTION": ReflectionMode, "LIGHTING": LightingMode,
               "DEBUG_VIEW": DebugView, "CHANNEL": TextureChannel,
-              "WRAP": TextureWrap, "UNIT": TextureUnit}
+              "WRAP": TextureWrap, "UNIT": TextureUnit, "SKIN": SkinBuffer}
 
 
 def shader_defines() -> dict[str, int]:
     """Every shared constant as a GLSL define: MAX_LIGHTS 16, CAPTURE_TARGET_GS 1, UNIT_SKY 5, …"""
     defines = {"MAX_LIGHTS": MAX_LIGHTS, "MAX_POINT_SHADOWS": MAX_POINT_SHADOWS, "MAX_DRAW_PROBES": MAX_DRAW_PROBES,
-               "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "INSTANCE_BINDING": INSTANCE_BINDING, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS)}
+               "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "INSTANCE_BINDING": INSTANCE_BINDING, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS),
+               "VERTEX_FLOATS": VERTEX_FLOATS, "SKIN_GROUP_SIZE": SKIN_GROUP_SIZE}
     for prefix, enum in GLSL_ENUMS.items():
         defines.update({f"{prefix}_{member.name}": int(member) for member in enum})
     defines.update({f"SLOT_{glsl_name(slot)}": k for k, slot in enumerate(TEXTURE_SLOTS)})

@@ -89,15 +89,20 @@ def _define_value(value) -> str:
     return str(int(value)) if isinstance(value, int) else str(value)  # an IntEnum as its number
 
 
-def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None, geometry: str | None = None,
-                 defines: Mapping[str, object] | None = None, extensions: tuple[str, ...] = ()) -> moderngl.Program:
-    """Compile and link a program from shader files, with every shared constant defined; errors
-    name the file and line."""
+def with_shared(defines: Mapping[str, object] | None) -> dict[str, object]:
+    """A program's own defines after every shared constant; redefining one is an error."""
     shared = shader_defines()
     clash = sorted(shared.keys() & (defines or {}).keys())
     if clash:
         raise ShaderError(f"program defines redefine shared constants: {', '.join(clash)}")
-    defines = {**shared, **(defines or {})}
+    return {**shared, **(defines or {})}
+
+
+def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None, geometry: str | None = None,
+                 defines: Mapping[str, object] | None = None, extensions: tuple[str, ...] = ()) -> moderngl.Program:
+    """Compile and link a program from shader files, with every shared constant defined; errors
+    name the file and line."""
+    defines = with_shared(defines)
     stages = {"vertex_shader": vertex, "fragment_shader": fragment, "geometry_shader": geometry}
     sources = {key: ShaderSource(path, defines, extensions) for key, path in stages.items() if path}
     try:
@@ -109,3 +114,15 @@ def load_program(ctx: moderngl.Context, vertex: str, fragment: str | None = None
         files = ", ".join(path for path in stages.values() if path)
         first_line = next((line for line in message.splitlines() if "error" in line.lower()), message.strip())
         raise ShaderError(f"shader program ({files}) failed: {first_line.strip()}", problems=message.splitlines()) from exc
+
+
+def load_compute(ctx: moderngl.Context, path: str, defines: Mapping[str, object] | None = None) -> moderngl.ComputeShader:
+    """Compile a compute shader from a shader file, with every shared constant defined; errors
+    name the file and line."""
+    source = ShaderSource(path, with_shared(defines))
+    try:
+        return ctx.compute_shader(source.text)
+    except moderngl.Error as exc:
+        message = source.explain(str(exc))
+        first_line = next((line for line in message.splitlines() if "error" in line.lower()), message.strip())
+        raise ShaderError(f"compute shader ({path}) failed: {first_line.strip()}", problems=message.splitlines()) from exc

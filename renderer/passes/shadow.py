@@ -23,9 +23,10 @@ SHADOW_MAP_SIZE = 2048
 
 def kept_key(draws, *view) -> tuple:
     """What a depth render of `draws` ((item, geometry) pairs) from `view` depends on: each geometry
-    (by id: one that changes is uploaded anew, gpu_scene.py), world matrix and cutout material.
-    Whoever keeps a key keeps the geometries too, so that their ids stay theirs."""
-    return (*view, tuple(id(geometry) for _, geometry in draws),
+    (by id: one that changes is uploaded anew, gpu_scene.py; a skinned one by its pose count too),
+    world matrix and cutout material. Whoever keeps a key keeps the geometries too, so that their
+    ids stay theirs."""
+    return (*view, tuple((id(geometry), geometry.poses) for _, geometry in draws),
             np.asarray([np.asarray(item.world, np.float32) for item, _ in draws], np.float32).tobytes(),
             tuple(repr(item.material) for item, _ in draws if item.material.opacity_threshold > 0.0))
 

@@ -19,7 +19,7 @@ from .mesh import GeometryArrays, SkipGprim, build_mesh, estimated_triangles
 from .probes import automatic_probes, read_probe
 from .shapes import build_shape_levels
 from .traversal import DrawModeSource, GprimSource, InstancerSource, Subtree
-from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, SceneWarning, Sky, Warnings
+from .types import DrawItem, Light, Material, MeshGeometry, ProbeDef, SceneFrame, SceneWarning, SkinPose, Sky, Warnings
 from .xform import from_gf, invertible, transform_bounds
 
 F32 = np.float32
@@ -67,7 +67,7 @@ class GeometryStore:
             before = len(self.warnings)
             parts = self._build(gprim, time)
             warnings = list(self.warnings[before:])
-        if not gprim.animated:
+        if not gprim.animated and gprim.skin is None:  # a skin binding is not in a cache entry
             self._static[gprim.key] = (parts, warnings)
         self._entries[gprim.key] = (time, parts)
         return parts
@@ -170,6 +170,7 @@ class _Resolved:
     material: Material
     double_sided: bool
     reflection_amount: float | None
+    pose: SkinPose | None  # a part skinned on the GPU: its pose at the frame's time
 
 
 class FrameBuilder:
@@ -203,6 +204,7 @@ class FrameBuilder:
         self.items: list[DrawItem] = []
         self.lines: list[np.ndarray] = []  # (N, 6) line vertices: world position, colour
         self.geometries: dict[str, MeshGeometry] = {}
+        self.poses: dict[str, SkinPose] = {}
         self.triangles = 0
         self._resolved: dict[int, list[_Resolved]] = {}
         self._interned: dict[str, Material] = {}
@@ -241,6 +243,7 @@ class FrameBuilder:
             bounds_max=bounds_max.astype(F32),
             stage_to_world=self.stage_to_world.astype(F32),
             lines=lines,
+            poses=self.poses,
         )
 
     # -- gprims and instances --------------------------------------------------------------------
@@ -269,8 +272,9 @@ class FrameBuilder:
             double_sided = bool(UsdGeom.Gprim(gprim.prim).GetDoubleSidedAttr().Get(self.code))
             amount_attr = gprim.prim.GetAttribute("reflection:amount")
             amount = float(amount_attr.Get(self.code)) if amount_attr and amount_attr.HasValue() else None
+            pose = gprim.skin.pose(self.code) if gprim.skin is not None and parts[0].geometry.skin is not None else None
             resolved += [_Resolved(gprim=gprim, part=part, world=world, material=self._material(gprim, part),
-                                   double_sided=double_sided, reflection_amount=amount) for part in parts]
+                                   double_sided=double_sided, reflection_amount=amount, pose=pose) for part in parts]
         self._resolved[id(subtree)] = resolved
         return resolved
 
@@ -292,7 +296,7 @@ class FrameBuilder:
                 self.warnings.add(r.gprim.prim.GetPath(), "transform", "transform is singular or not finite; not drawn there")
                 continue
             path = prefix + (str(r.gprim.prim.GetPath()) if r.part.subset is None else r.gprim.subsets[r.part.subset].path)
-            self._add_item(path, r.part.geometry, world, r.material, r.double_sided, r.reflection_amount)
+            self._add_item(path, r.part.geometry, world, r.material, r.double_sided, r.reflection_amount, r.pose)
         for model in subtree.draw_modes:
             if model.purpose in self.purposes and self._visible(model.prim, root):
                 self._emit_draw_mode(model, parent @ world_of(model.prim), prefix)
@@ -302,12 +306,15 @@ class FrameBuilder:
                 self._emit_instances(source, parent @ world_of(prim), prefix + str(prim.GetPath()))
 
     def _add_item(self, path: str, geometry: MeshGeometry, world: np.ndarray, material: Material, double_sided: bool = False,
-                  reflection_amount: float | None = None) -> None:
+                  reflection_amount: float | None = None, pose: SkinPose | None = None) -> None:
         if geometry.key not in self.geometries:  # uploaded once, however many instances draw it
             self.triangles += geometry.triangle_count
             if self.max_triangles is not None and self.triangles > self.max_triangles:
                 raise TooLarge(f"the scene's geometry has over {self.max_triangles} triangles")
-        lo, hi = transform_bounds(world, geometry.bounds_min, geometry.bounds_max)
+        if pose is not None:  # skinned on the GPU: the pose's bounds, not the rest pose's
+            self.poses[geometry.key] = pose
+        bounds = (geometry.bounds_min, geometry.bounds_max) if pose is None else (pose.bounds_min, pose.bounds_max)
+        lo, hi = transform_bounds(world, *bounds)
         self.geometries[geometry.key] = geometry
         self.items.append(DrawItem(path=path, geometry_key=geometry.key, world=world.astype(F32), material=material,
                                    double_sided=double_sided, reflection_amount=reflection_amount,

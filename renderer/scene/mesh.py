@@ -7,14 +7,14 @@ share a single index buffer.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pxr import UsdGeom
 
 from .skinning import Skin
 from .subdivision import REFINE_LEVEL, CannotRefine, Step, refine
-from .types import MeshGeometry, Warnings
+from .types import MeshGeometry, SkinBinding, Warnings
 
 
 class SkipGprim(Exception):
@@ -31,6 +31,7 @@ class GeometryArrays:
     triangle_faces: np.ndarray | None = None  # (T,) the USD face of each triangle (meshes: GeomSubsets)
     segments: int = 0  # implicit round shapes: segments around the axis (shapes.py)
     revolution_radius: float = 0.0  # implicit round shapes: largest distance from the axis
+    skin: SkinBinding | None = None  # skinned on the GPU: positions and normals are the rest pose's
 
     def to_geometry(self, key: str, version: int, triangles: np.ndarray | None = None) -> MeshGeometry:
         """`triangles`: a mask of the triangles to keep (a GeomSubset's faces), with only the vertices
@@ -54,6 +55,7 @@ class GeometryArrays:
             bounds_max=used.max(axis=0).astype(np.float32),
             segments=self.segments,
             revolution_radius=self.revolution_radius,
+            skin=None if self.skin is None else replace(self.skin, vertex_points=self.skin.vertex_points[vertices]),
         )
 
 
@@ -295,17 +297,22 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
                color_primvar: str = "displayColor", skin: Skin | None = None) -> GeometryArrays:
     """Triangulated arrays of a Mesh at `time`, carrying `color_primvar` (the primvar a material
     reads, or displayColor) per vertex unless it is constant; raises SkipGprim when it cannot be
-    drawn. A skinned mesh's points are skinned (skinning.py) and its normals computed from them:
-    authored normals hold the rest pose. A catmullClark or loop mesh is refined REFINE_LEVEL times
-    (subdivision.py), its normals computed from the refined points."""
+    drawn. A skinned mesh keeps its rest points and normals and carries its SkinBinding (skinning.py;
+    skinned on the GPU at each time), unless it is refined: a catmullClark or loop mesh is refined
+    REFINE_LEVEL times (subdivision.py) after its points are skinned in numpy, its normals computed
+    from the refined points."""
     points = mesh.GetPointsAttr().Get(time)
     if points is None or len(points) == 0:
         raise SkipGprim("has no points")
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if not np.isfinite(points).all():
         raise SkipGprim("has NaN or infinite points")
-    if skin is not None:
+    scheme = subdivision_scheme(mesh)
+    binding = None
+    if skin is not None and scheme is not None:
         points = skin.points(points, time, warnings)
+    elif skin is not None:
+        binding = skin.bind(points, time, warnings)
     holes = mesh.GetHoleIndicesAttr().Get(time) or []
     left_handed = mesh.GetOrientationAttr().Get(time) == UsdGeom.Tokens.leftHanded
     topo = triangulate(
@@ -317,7 +324,8 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
     )
     where = str(mesh.GetPath())
     primvars = UsdGeom.PrimvarsAPI(mesh.GetPrim())
-    normals = read_normals(mesh, time, topo, warnings, where) if skin is None else None
+    skinned_here = skin is not None and scheme is not None  # authored normals hold the rest pose
+    normals = None if skinned_here else read_normals(mesh, time, topo, warnings, where)
     uvs = read_primvar(primvars.GetPrimvar(uv_primvar), time, topo, warnings, where)
     if uvs is None and uv_primvar != "st":
         uvs = read_primvar(primvars.GetPrimvar("st"), time, topo, warnings, where)
@@ -330,7 +338,6 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
         colors = Primvar(three, colors.interpolation) if three is not None else None
     if colors is not None and colors.interpolation == "constant":
         colors = None  # a constant primvar is the material's value (materials.py)
-    scheme = subdivision_scheme(mesh)
     if scheme is not None:
         counts = np.bincount(topo.corner_face, minlength=topo.face_count)
         edge_only = mesh.GetInterpolateBoundaryAttr().Get(time) == UsdGeom.Tokens.edgeOnly
@@ -359,6 +366,9 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
     else:
         smooth = area_weighted_normals(points, point_triangles)
         vertex_normals = smooth[topo.corner_point] if per_corner else smooth
+    if binding is not None:
+        binding = replace(binding, point_triangles=point_triangles.astype(np.int32), authored_normals=normals is not None,
+                          vertex_points=(topo.corner_point if per_corner else np.arange(len(points))).astype(np.int32))
     return GeometryArrays(
         positions=positions.astype(np.float32),
         normals=vertex_normals.astype(np.float32),
@@ -366,6 +376,7 @@ def build_mesh(mesh: UsdGeom.Mesh, time, uv_primvar: str, warnings: Warnings,
         uvs=None if uvs is None else _per_vertex(uvs, topo, per_corner).astype(np.float32),
         colors=None if colors is None else _per_vertex(colors, topo, per_corner).astype(np.float32),
         triangle_faces=topo.corner_face[topo.triangles[:, 0]],
+        skin=binding,
     )
 
 

@@ -1,21 +1,36 @@
-"""UsdSkel: a skinned mesh's points at a time code, by linear blend skinning in numpy.
+"""UsdSkel: what a skinned mesh uploads once (SkinBinding) and what it uploads at each time
+(SkinPose); gpu_skinning.py blends them on the GPU.
 
-UsdSkel (usd-core) gives the joint skinning transforms, influences and geomBindTransform; the
-blend (blend shapes, then LBS) is vectorised here, once per mesh and time. Skinned points lie in
-the skeleton's space; they are returned in the mesh's own space so that the mesh's transform
-still places them: p_mesh = p_skel · SkelToWorld · MeshToWorld⁻¹ (USD's row vectors).
+UsdSkel (usd-core) gives the joint skinning transforms, influences, blend shapes and
+geomBindTransform. Skinned points lie in the skeleton's space; SkinPose.skel_to_mesh brings them
+into the mesh's own space so that the mesh's transform still places them:
+p_mesh = p_skel · SkelToWorld · MeshToWorld⁻¹ (USD's row vectors). A refined mesh (catmullClark or
+loop) is refined after skinning, so its points are skinned here, in numpy (`points`), each time.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
-from .types import Warnings
+from .types import SkinBinding, SkinPose, Warnings
 
 TRAVERSAL = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+F32 = np.float32
+
+
+@dataclass
+class _Extent:
+    """What conservative bounds of the skinned points need, from the rest points and influences."""
+
+    rest_min: np.ndarray  # (3,) rest points' box
+    rest_max: np.ndarray
+    shape_min: np.ndarray  # (B, 3) each blend shape's offsets' box, 0 included (points it leaves)
+    shape_max: np.ndarray
+    joints: np.ndarray  # (U,) the joints some point weighs above 0
+    sums: np.ndarray  # (S, 2) the distinct (Σ positive, Σ |negative|) weights of a point
 
 
 @dataclass
@@ -25,15 +40,70 @@ class Skin:
     mesh: Usd.Prim
     skinning: UsdSkel.SkinningQuery
     skeleton: UsdSkel.SkeletonQuery
+    _extent: _Extent | None = field(default=None, repr=False)
+
+    def bind(self, points: np.ndarray, time: Usd.TimeCode, warnings: Warnings) -> SkinBinding | None:
+        """The binding of (P, 3) rest points, `vertex_points` and `point_triangles` left for the
+        caller (mesh.py) to fill; None, with a warning, where the influences do not fit the points
+        (the authored points are drawn)."""
+        if self.skinning.GetSkinningMethod() != UsdSkel.Tokens.classicLinear:
+            warnings.add(self.mesh.GetPath(), "skinning",
+                         f"skinningMethod {self.skinning.GetSkinningMethod()} approximated by classicLinear")
+        count = len(points)
+        if self.skinning.HasJointInfluences():
+            influences = self.skinning.ComputeVaryingJointInfluences(count, time)
+            if not influences:
+                warnings.add(self.mesh.GetPath(), "skinning",
+                             f"joint influences do not fit its {count} points; the authored points are drawn")
+                return None
+            k = self.skinning.GetNumInfluencesPerComponent()
+            indices = np.clip(np.asarray(influences[0], np.int64).reshape(count, k), 0, len(self.joint_transforms(time)) - 1)
+            weights = np.asarray(influences[1], np.float64).reshape(count, k)
+        else:  # blend shapes alone: one identity joint (pose)
+            indices, weights = np.zeros((count, 1), np.int64), np.ones((count, 1))
+        starts, offsets, shape_index, shape_min, shape_max = self._blend_shapes(count, warnings)
+        signed = np.stack([np.where(weights > 0, weights, 0).sum(1), np.where(weights < 0, -weights, 0).sum(1)], axis=1)
+        self._extent = _Extent(points.min(axis=0), points.max(axis=0), shape_min, shape_max,
+                               np.unique(indices[weights != 0]), np.unique(signed, axis=0))
+        empty = np.zeros(0, np.int32)
+        return SkinBinding(rest_points=points.astype(F32), joint_indices=indices.astype(np.int32),
+                           joint_weights=weights.astype(F32), shape_starts=starts, shape_offsets=offsets,
+                           shape_index=shape_index, point_triangles=empty.reshape(0, 3), vertex_points=empty,
+                           authored_normals=False)
+
+    def pose(self, time: Usd.TimeCode) -> SkinPose:
+        """The transforms and blend-shape weights at `time` (after `bind`), with conservative bounds."""
+        assert self._extent is not None, "bind before pose"
+        if self.skinning.HasJointInfluences():
+            bind = np.array(self.skinning.GetGeomBindTransform(time), np.float64)
+            joints = bind @ self.joint_transforms(time)
+            skel_world = np.array(UsdGeom.Xformable(self.skeleton.GetPrim()).ComputeLocalToWorldTransform(time), np.float64)
+            mesh_world = np.array(UsdGeom.Xformable(self.mesh).ComputeLocalToWorldTransform(time), np.float64)
+            to_mesh = skel_world @ np.linalg.inv(mesh_world)
+        else:
+            joints, to_mesh = np.eye(4)[None], np.eye(4)
+        weights = self._shape_weights(time)
+        lo, hi = self._bounds(joints, to_mesh, weights)
+        return SkinPose(joints=joints.astype(F32), joint_normals=inverse_transposes(joints[:, :3, :3]).astype(F32),
+                        skel_to_mesh=to_mesh.astype(F32), mesh_normal=inverse_transposes(to_mesh[None, :3, :3])[0].astype(F32),
+                        shape_weights=weights.astype(F32), bounds_min=lo.astype(F32), bounds_max=hi.astype(F32))
 
     def points(self, points: np.ndarray, time: Usd.TimeCode, warnings: Warnings) -> np.ndarray:
-        """(P, 3) float64 rest points -> the skinned points at `time`, in the mesh's space."""
-        points = self._blend_shapes(points, time, warnings)
-        skinned = self._lbs(points, time, warnings)
-        skel_world = np.array(UsdGeom.Xformable(self.skeleton.GetPrim()).ComputeLocalToWorldTransform(time), np.float64)
-        mesh_world = np.array(UsdGeom.Xformable(self.mesh).ComputeLocalToWorldTransform(time), np.float64)
-        to_mesh = skel_world @ np.linalg.inv(mesh_world)
-        return skinned @ to_mesh[:3, :3] + to_mesh[3, :3]
+        """(P, 3) float64 rest points -> the skinned points at `time`, in the mesh's space, in numpy
+        (for meshes refined after skinning): SkinPose's formula."""
+        binding = self.bind(points, time, warnings)
+        if binding is None:
+            return points
+        pose = self.pose(time)
+        blended = points.copy()
+        point_of = np.repeat(np.arange(len(points)), np.diff(binding.shape_starts))
+        np.add.at(blended, point_of, pose.shape_weights[binding.shape_index, None].astype(np.float64) * binding.shape_offsets)
+        homogeneous = np.concatenate([blended, np.ones((len(points), 1))], axis=1)
+        joints = pose.joints.astype(np.float64)
+        skel = np.einsum("pk,pi,pkij->pj", binding.joint_weights.astype(np.float64), homogeneous,
+                         joints[binding.joint_indices])[:, :3]
+        to_mesh = pose.skel_to_mesh.astype(np.float64)
+        return skel @ to_mesh[:3, :3] + to_mesh[3, :3]
 
     def joint_transforms(self, time: Usd.TimeCode) -> np.ndarray:
         """(J, 4, 4) row-vector skinning transforms (joint bind⁻¹ · joint skel-space) in the mesh's
@@ -48,51 +118,75 @@ class Skin:
         out[mapped >= 0] = xforms[mapped[mapped >= 0]]
         return out
 
-    def _lbs(self, points: np.ndarray, time: Usd.TimeCode, warnings: Warnings) -> np.ndarray:
-        """p_skel = Σ_k w_k · ([p, 1] · G · X_{j_k}), G the geomBindTransform, X the skinning transforms."""
-        if self.skinning.GetSkinningMethod() != UsdSkel.Tokens.classicLinear:
-            warnings.add(self.mesh.GetPath(), "skinning",
-                         f"skinningMethod {self.skinning.GetSkinningMethod()} approximated by classicLinear")
-        xforms = self.joint_transforms(time)
-        bind = np.array(self.skinning.GetGeomBindTransform(time), np.float64)
-        indices, weights = self.skinning.ComputeJointInfluences(time)
-        k = self.skinning.GetNumInfluencesPerComponent()
-        indices = np.clip(np.asarray(indices, np.int64).reshape(-1, k), 0, len(xforms) - 1)
-        weights = np.asarray(weights, np.float64).reshape(-1, k)
-        blended = np.einsum("pk,pkij->pij", weights, xforms[indices])  # (P or 1, 4, 4)
-        homogeneous = np.concatenate([points, np.ones((len(points), 1))], axis=1) @ bind
-        if self.skinning.IsRigidlyDeformed():
-            return (homogeneous @ blended[0])[:, :3]
-        if len(blended) != len(points):
-            warnings.add(self.mesh.GetPath(), "skinning",
-                         f"{len(blended)} joint influences for {len(points)} points; the authored points are drawn")
-            return homogeneous[:, :3]
-        return np.einsum("pi,pij->pj", homogeneous, blended)[:, :3]
-
-    def _blend_shapes(self, points: np.ndarray, time: Usd.TimeCode, warnings: Warnings) -> np.ndarray:
-        """p += Σ_b w_b · offsets_b (at pointIndices_b where authored), weights from the
-        SkelAnimation's blendShapeWeights; inbetween shapes are not interpolated."""
-        anim = self.skeleton.GetAnimQuery()
-        if not self.skinning.HasBlendShapes() or not anim:
-            return points
-        anim_weights = dict(zip(map(str, anim.GetBlendShapeOrder()), anim.ComputeBlendShapeWeights(time)))
-        targets = UsdSkel.BindingAPI(self.mesh).GetBlendShapeTargetsRel().GetForwardedTargets()
-        points = points.copy()
-        for name, target in zip(map(str, self.skinning.GetBlendShapeOrder()), targets):
+    def _blend_shapes(self, count: int, warnings: Warnings):
+        """The blend shapes' offsets grouped by point: (P + 1,) starts, (E, 3) offsets, (E,) shape
+        index in the mesh's blendShapes order; and each shape's (B, 3) offset box. Inbetween shapes
+        are not interpolated; normalOffsets are not applied."""
+        names = list(map(str, self.skinning.GetBlendShapeOrder() or [])) if self.skinning.HasBlendShapes() else []
+        targets = UsdSkel.BindingAPI(self.mesh).GetBlendShapeTargetsRel().GetForwardedTargets() if names else []
+        points, offsets, shapes = [np.zeros(0, np.int64)], [np.zeros((0, 3))], [np.zeros(0, np.int64)]
+        shape_min, shape_max = np.zeros((len(names), 3)), np.zeros((len(names), 3))
+        for b, (name, target) in enumerate(zip(names, targets)):
             shape = UsdSkel.BlendShape.Get(self.mesh.GetStage(), target)
-            weight = anim_weights.get(name, 0.0)
-            if not shape or weight == 0.0:
+            if not shape:
                 continue
             if shape.GetInbetweens():
                 warnings.add(self.mesh.GetPath(), "skinning", f"inbetweens of blend shape {name} are not interpolated")
-            offsets = np.asarray(shape.GetOffsetsAttr().Get() or [], np.float64).reshape(-1, 3)
+            if len(shape.GetNormalOffsetsAttr().Get() or []):
+                warnings.add(self.mesh.GetPath(), "skinning", f"normalOffsets of blend shape {name} are not applied")
+            values = np.asarray(shape.GetOffsetsAttr().Get() or [], np.float64).reshape(-1, 3)
             where = shape.GetPointIndicesAttr().Get()
-            where = np.arange(len(offsets)) if where is None or len(where) == 0 else np.asarray(where, np.int64)
-            if len(where) != len(offsets) or (where.size and where.max() >= len(points)):
+            where = np.arange(len(values)) if where is None or len(where) == 0 else np.asarray(where, np.int64)
+            if len(where) != len(values) or (where.size and (where.max() >= count or where.min() < 0)):
                 warnings.add(self.mesh.GetPath(), "skinning", f"blend shape {name} does not fit the points; ignored")
                 continue
-            np.add.at(points, where, weight * offsets)
-        return points
+            points.append(where)
+            offsets.append(values)
+            shapes.append(np.full(len(where), b))
+            if len(values):
+                shape_min[b], shape_max[b] = np.minimum(values.min(axis=0), 0), np.maximum(values.max(axis=0), 0)
+        point, offset, shape = np.concatenate(points), np.concatenate(offsets), np.concatenate(shapes)
+        order = np.argsort(point, kind="stable")
+        starts = np.concatenate([[0], np.cumsum(np.bincount(point, minlength=count))]).astype(np.int32)
+        return starts, offset[order].astype(F32), shape[order].astype(np.int32), shape_min, shape_max
+
+    def _shape_weights(self, time: Usd.TimeCode) -> np.ndarray:
+        """(B,) the SkelAnimation's weight of each of the mesh's blend shapes (0 where it has none)."""
+        names = list(map(str, self.skinning.GetBlendShapeOrder() or [])) if self.skinning.HasBlendShapes() else []
+        anim = self.skeleton.GetAnimQuery()
+        if not names or not anim:
+            return np.zeros(len(names))
+        anim_weights = dict(zip(map(str, anim.GetBlendShapeOrder()), anim.ComputeBlendShapeWeights(time)))
+        return np.array([anim_weights.get(name, 0.0) for name in names], np.float64)
+
+    def _bounds(self, joints: np.ndarray, to_mesh: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mesh-space bounds of every point the pose can give. Blended points lie in the rest box
+        grown by Σ_b v_b·(shape b's box); q_k = [p, 1]·joints[j] in the box [L, U] of that box moved
+        by every weighed joint; Σ_k w_k q_k, with Σ w⁺ = s and Σ |w⁻| = n, in [s L − n U, s U − n L]."""
+        e = self._extent
+        assert e is not None
+        grown_lo = e.rest_min + np.minimum(weights[:, None] * e.shape_min, weights[:, None] * e.shape_max).sum(axis=0)
+        grown_hi = e.rest_max + np.maximum(weights[:, None] * e.shape_min, weights[:, None] * e.shape_max).sum(axis=0)
+        corners = box_corners(grown_lo, grown_hi)
+        moved = np.einsum("ci,jik->jck", np.concatenate([corners, np.ones((8, 1))], axis=1), joints[e.joints])[..., :3]
+        low, high = (moved.min(axis=(0, 1)), moved.max(axis=(0, 1))) if moved.size else (np.zeros(3), np.zeros(3))
+        s, n = e.sums[:, :1], e.sums[:, 1:]
+        lo, hi = (s * low - n * high).min(axis=0), (s * high - n * low).max(axis=0)
+        mesh_corners = box_corners(lo, hi) @ to_mesh[:3, :3] + to_mesh[3, :3]
+        return mesh_corners.min(axis=0), mesh_corners.max(axis=0)
+
+
+def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of the box [lo, hi]."""
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])], np.float64)
+
+
+def inverse_transposes(matrices: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) (A⁻¹)ᵀ of each A: what carries normals as row vectors (n · (A⁻¹)ᵀ) where p · A
+    carries points; a singular A gives zeros (its normals then fall back, gpu_skinning.py)."""
+    singular = np.abs(np.linalg.det(matrices)) < 1e-30
+    safe = np.where(singular[:, None, None], np.eye(3), matrices)
+    return np.where(singular[:, None, None], 0.0, np.linalg.inv(safe).transpose(0, 2, 1))
 
 
 class SkinFinder:

@@ -50,7 +50,7 @@ class GprimSource:
     uv_primvar: str
     color_primvar: str  # carried per vertex (MaterialReader.vertex_primvar)
     purpose: str  # computed: default | render | proxy | guide
-    skin: Skin | None = None  # a UsdSkel skinned mesh: its points are skinned at each time
+    skin: Skin | None = None  # a UsdSkel skinned mesh: posed at each time (SkinPose), or skinned as it is built
     subsets: list[SubsetSource] = field(default_factory=list)  # meshes: faces drawn with another material
 
 
@@ -160,7 +160,8 @@ class StageScanner:
             source=source,
             key=str(source.GetPath()),
             is_mesh=is_mesh,
-            animated=skin is not None or geometry_animated(source),
+            # a refined skinned mesh is skinned while it is built (mesh.py); others keep a rest pose
+            animated=geometry_animated(source) or (skin is not None and subdivision_scheme(UsdGeom.Mesh(source)) is not None),
             material=material,
             uv_primvar=self.materials.uv_primvar(material),
             color_primvar=self.materials.vertex_primvar(material),

@@ -112,6 +112,39 @@ class Material:
 
 
 @dataclass
+class SkinBinding:
+    """What a UsdSkel-skinned mesh uploads once for skinning on the GPU (gpu_skinning.py): its rest
+    points with their joint influences and blend-shape offsets, the point of each drawn vertex, and
+    the point triangles its normals are computed from when it authors none. Shared by the parts
+    (GeomSubsets) of one mesh except for `vertex_points`."""
+
+    rest_points: np.ndarray  # (P, 3) float32, the mesh's authored points
+    joint_indices: np.ndarray  # (P, K) int32, into SkinPose.joints
+    joint_weights: np.ndarray  # (P, K) float32
+    shape_starts: np.ndarray  # (P + 1,) int32: point p's blend-shape offsets are [starts[p], starts[p + 1])
+    shape_offsets: np.ndarray  # (E, 3) float32, grouped by point
+    shape_index: np.ndarray  # (E,) int32, into SkinPose.shape_weights
+    point_triangles: np.ndarray  # (T, 3) int32, the whole mesh's triangles as point indices
+    vertex_points: np.ndarray  # (V,) int32, the point of each vertex of this geometry
+    authored_normals: bool  # MeshGeometry.normals are authored (skinned: UsdSkelSkinNormalsLBS); else computed
+
+
+@dataclass
+class SkinPose:
+    """A skinned mesh at one time: what is uploaded each frame. Row vectors, as UsdSkel's:
+    p_skel = Σ_k w_k · [p + Σ_b v_b·offset_b, 1] · joints[j_k], p_mesh = [p_skel, 1] · skel_to_mesh;
+    n_skel = Σ_k w_k · n · joint_normals[j_k], n_mesh = n_skel · mesh_normal (then normalised)."""
+
+    joints: np.ndarray  # (J, 4, 4) float32: geomBindTransform · skinning transform of joint j
+    joint_normals: np.ndarray  # (J, 3, 3) float32: the upper 3 × 3 of joints[j], inverse transposed
+    skel_to_mesh: np.ndarray  # (4, 4) float32: skeleton space -> the mesh's own space
+    mesh_normal: np.ndarray  # (3, 3) float32: skel_to_mesh's upper 3 × 3, inverse transposed
+    shape_weights: np.ndarray  # (B,) float32, the SkelAnimation's blendShapeWeights in the mesh's order
+    bounds_min: np.ndarray  # (3,) float32, mesh space: conservative (SkinFinder.bounds)
+    bounds_max: np.ndarray
+
+
+@dataclass
 class MeshGeometry:
     """Triangulated geometry in object space, one vertex per face corner where attributes are
     faceVarying (so all attributes share one index buffer).
@@ -136,6 +169,7 @@ class MeshGeometry:
     segments: int = 0  # around the axis of a round implicit gprim; 0 for meshes and flat shapes
     revolution_radius: float = 0.0  # largest distance of the surface from that axis (object space)
     coarser: list[MeshGeometry] = field(default_factory=list)  # finest first, same key and version
+    skin: SkinBinding | None = None  # skinned on the GPU: positions and normals are the rest pose's
 
     @property
     def triangle_count(self) -> int:
@@ -282,6 +316,7 @@ class SceneFrame:
     stage_to_world: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
     # (2 L, 6) float32 line vertices (world position, linear colour) of draw-mode bounds and origins
     lines: np.ndarray = field(default_factory=lambda: np.zeros((0, 6), np.float32))
+    poses: dict[str, SkinPose] = field(default_factory=dict)  # geometry key -> its pose (geometries with a skin)
 
     @property
     def triangle_count(self) -> int:

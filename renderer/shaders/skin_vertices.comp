@@ -1,0 +1,49 @@
+// The vertex buffer of a skinned mesh at this frame's pose, after skin_points.comp: each vertex's
+// position is its point's, and its normal
+//   AUTHORED_NORMALS: the authored rest normal skinned as UsdSkelSkinNormalsLBS does,
+//                     n_skel = sum_k w_k (N_k n), N_k the inverse transpose of J_k, n_mesh = N_S n_skel
+//   otherwise:        the area-weighted normal of the skinned triangles around its point,
+//                     sum cross(b - a, c - a) (as renderer/scene/mesh.py area_weighted_normals)
+// normalised ((0, 1, 0) where it has no length). Every pass of the frame then draws these vertices.
+#include "skin_buffers.glsl"
+
+layout(std430, binding = SKIN_VERTEX_POINTS) readonly buffer VertexPoints { int vertexPoints[]; };
+layout(std430, binding = SKIN_VERTICES) buffer Vertices { float vertices[]; };  // VERTEX_FLOATS each
+#if AUTHORED_NORMALS
+layout(std430, binding = SKIN_REST_NORMALS) readonly buffer RestNormals { vec4 restNormals[]; };
+uniform mat3 u_meshNormal;  // N_S, the inverse transpose of S
+#else
+layout(std430, binding = SKIN_POINT_TRIANGLES) readonly buffer PointTriangles { int pointTriangles[]; };
+layout(std430, binding = SKIN_ADJACENCY_STARTS) readonly buffer AdjacencyStarts { int adjacencyStarts[]; };
+layout(std430, binding = SKIN_ADJACENT) readonly buffer Adjacent { int adjacent[]; };
+#endif
+
+void main() {
+    int v = int(gl_GlobalInvocationID.x);
+    if (v >= u_count) return;
+    int p = vertexPoints[v];
+    vec3 position = skinnedPoints[p].xyz;
+    vec3 normal = vec3(0.0);
+#if AUTHORED_NORMALS
+    for (int k = 0; k < u_influences; ++k) {
+        vec2 influence = influences[p * u_influences + k];
+        normal += influence.y * (mat3(joints[int(influence.x)].normal) * restNormals[v].xyz);
+    }
+    normal = u_meshNormal * normal;
+#else
+    for (int a = adjacencyStarts[p]; a < adjacencyStarts[p + 1]; ++a) {
+        int t = 3 * adjacent[a];
+        vec3 corner = skinnedPoints[pointTriangles[t]].xyz;
+        normal += cross(skinnedPoints[pointTriangles[t + 1]].xyz - corner, skinnedPoints[pointTriangles[t + 2]].xyz - corner);
+    }
+#endif
+    float len = length(normal);
+    normal = len > 1e-20 ? normal / len : vec3(0.0, 1.0, 0.0);
+    int base = v * VERTEX_FLOATS;
+    vertices[base] = position.x;
+    vertices[base + 1] = position.y;
+    vertices[base + 2] = position.z;
+    vertices[base + 3] = normal.x;
+    vertices[base + 4] = normal.y;
+    vertices[base + 5] = normal.z;
+}
