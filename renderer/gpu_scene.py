@@ -81,11 +81,15 @@ class GpuGeometry:
         return vao
 
     def tangent_buffer(self, ctx: moderngl.Context) -> moderngl.Buffer:
-        """The per-vertex tangents, a buffer of their own: only normal-mapped draws read them."""
+        """The per-vertex tangents, a buffer of their own: only normal-mapped draws read them (a
+        skinned geometry's are posed from then on)."""
         if self.tangents is None:
             assert self.source is not None  # upload_geometry keeps it
             g = self.source
-            self.tangents = ctx.buffer(vertex_tangents(g.positions, g.normals, g.uvs, g.indices).tobytes())
+            rest = vertex_tangents(g.positions, g.normals, g.uvs, g.indices)
+            self.tangents = ctx.buffer(rest.tobytes())
+            if self.skin is not None:  # posed with the vertices from now on
+                self.skin.carry_tangents(rest, self.tangents)
         return self.tangents
 
     def release(self) -> None:

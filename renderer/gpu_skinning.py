@@ -23,12 +23,12 @@ class SkinPrograms:
 
     def __init__(self, ctx: moderngl.Context):
         self.ctx = ctx
-        self._shaders: dict[tuple[str, bool], moderngl.ComputeShader] = {}
+        self._shaders: dict[tuple[str, bool, bool], moderngl.ComputeShader] = {}
 
-    def get(self, name: str, authored_normals: bool = False) -> moderngl.ComputeShader:
-        key = (name, authored_normals)
+    def get(self, name: str, authored_normals: bool = False, tangents: bool = False) -> moderngl.ComputeShader:
+        key = (name, authored_normals, tangents)
         if key not in self._shaders:
-            defines = {"AUTHORED_NORMALS": authored_normals} if name == "skin_vertices.comp" else {}
+            defines = {"AUTHORED_NORMALS": authored_normals, "TANGENTS": tangents} if name == "skin_vertices.comp" else {}
             self._shaders[key] = load_compute(self.ctx, name, defines)
         return self._shaders[key]
 
@@ -85,9 +85,20 @@ class GpuSkin:
         self.buffers = {slot: ctx.buffer(np.ascontiguousarray(data).tobytes() or bytes(4)) for slot, data in static.items()}
         self.buffers[SkinBuffer.SKINNED_POINTS] = ctx.buffer(reserve=16 * max(self.points, 1))
         self.pose_buffers = {SkinBuffer.JOINTS: ctx.buffer(reserve=128), SkinBuffer.SHAPE_WEIGHTS: ctx.buffer(reserve=4)}
+        self.tangents: moderngl.Buffer | None = None  # the geometry's tangent buffer, once a draw reads it
+        self.last: SkinPose | None = None
+
+    def carry_tangents(self, rest: np.ndarray, tangents: moderngl.Buffer) -> None:
+        """From now on also write `tangents` ((V, 4) float32) from the `rest` tangents, starting
+        with the pose the vertex buffer holds."""
+        self.buffers[SkinBuffer.REST_TANGENTS] = self.ctx.buffer(np.ascontiguousarray(rest, np.float32).tobytes())
+        self.tangents = tangents
+        if self.last is not None:
+            self.pose(self.last)
 
     def pose(self, pose: SkinPose) -> None:
-        """Write the posed positions and normals into the vertex buffer."""
+        """Write the posed positions and normals (and tangents, once carried) into the vertex buffer."""
+        self.last = pose
         joints = np.zeros((len(pose.joints), 2, 4, 4), np.float32)
         joints[:, 0] = pose.joints  # row-vector matrices: as GL's column-major mat4, the column-vector one
         joints[:, 1, :3, :3] = pose.joint_normals
@@ -97,16 +108,19 @@ class GpuSkin:
         for slot, buffer in (*self.buffers.items(), *self.pose_buffers.items()):
             buffer.bind_to_storage_buffer(int(slot))
         self.vertices.bind_to_storage_buffer(int(SkinBuffer.VERTICES))
+        if self.tangents is not None:
+            self.tangents.bind_to_storage_buffer(int(SkinBuffer.TANGENTS))
         points = self.programs.get("skin_points.comp")
         points["u_count"] = self.points
         points["u_influences"] = self.influences
         points["u_skelToMesh"] = tuple(pose.skel_to_mesh.astype(float).ravel())  # row-vector S: GL's column-major S
         points.run(-(-self.points // SKIN_GROUP_SIZE))
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
-        vertices = self.programs.get("skin_vertices.comp", self.binding.authored_normals)
+        vertices = self.programs.get("skin_vertices.comp", self.binding.authored_normals, self.tangents is not None)
         vertices["u_count"] = self.vertex_count
-        if "u_influences" in vertices:
-            vertices["u_influences"] = self.influences
+        for name, value in (("u_influences", self.influences), ("u_skelToMesh", tuple(pose.skel_to_mesh.astype(float).ravel()))):
+            if name in vertices:  # the variants that skin directions read them
+                vertices[name] = value
         if self.binding.authored_normals:
             vertices["u_meshNormal"] = tuple(pose.mesh_normal.astype(float).ravel())
         vertices.run(-(-self.vertex_count // SKIN_GROUP_SIZE))

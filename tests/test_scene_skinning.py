@@ -242,3 +242,25 @@ def test_a_refined_skinned_mesh_is_skinned_before_it_is_refined(skinned, tmp_pat
         expected = open_scene(str(baked)).evaluate(time).geometries["/Root/Arm"]
         np.testing.assert_allclose(geometry.positions, expected.positions, atol=POINT_TOLERANCE)
         np.testing.assert_allclose(geometry.normals, expected.normals, atol=NORMAL_TOLERANCE)
+
+
+def test_tangents_of_a_normal_mapped_skinned_mesh_turn_with_its_joints(engine, tmp_path):
+    """The tangent buffer (made when a normal-mapped draw first reads it) is posed with the vertices:
+    st along +X at rest; at time 10 the points bound only to the bent joint (4, 5) have it turned
+    90° about Z to +Y, those bound only to the root joint (0, 1) keep it."""
+    path = tmp_path / "textured.usda"
+    path.write_text(SKINNED.replace('        uniform token subdivisionScheme = "none"\n', '''        uniform token subdivisionScheme = "none"
+        texCoord2f[] primvars:st = [(0, 0), (1, 0), (0, 0.5), (1, 0.5), (0, 1), (1, 1)] (interpolation = "vertex")
+'''))
+    loaded = engine.load(str(path))
+    read = []
+    for time in (10.0, 0.0):  # the first carries the tangents over to a pose already written
+        loaded.gpu.sync(loaded.stage.evaluate(time))
+        geometry = loaded.gpu.geometries["/Root/Arm"]
+        read.append(np.frombuffer(geometry.tangent_buffer(engine.ctx).read(), np.float32).reshape(-1, 4))
+    engine.evict(str(path))
+    bent, rest = read
+    np.testing.assert_allclose(rest[:, :3], np.tile([1.0, 0.0, 0.0], (6, 1)), atol=NORMAL_TOLERANCE)
+    np.testing.assert_allclose(bent[[0, 1], :3], [[1.0, 0.0, 0.0]] * 2, atol=NORMAL_TOLERANCE)
+    np.testing.assert_allclose(bent[[4, 5], :3], [[0.0, 1.0, 0.0]] * 2, atol=NORMAL_TOLERANCE)
+    np.testing.assert_array_equal(bent[:, 3], rest[:, 3])

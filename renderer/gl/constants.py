@@ -115,6 +115,8 @@ class SkinBuffer(IntEnum):
     ADJACENT = 11  # int[Σ]: the triangles around each point
     REST_NORMALS = 12  # vec4[V]: authored rest normals
     VERTICES = 13  # float[V · VERTEX_FLOATS]: the vertex buffer every pass draws
+    REST_TANGENTS = 14  # vec4[V]: rest tangents (normal-mapped draws only)
+    TANGENTS = 15  # vec4[V]: the tangent buffer normal-mapped draws read
 
 
 # every enum's members are GLSL names (the options' strings, spelled as identifiers)

@@ -13,3 +13,4 @@ layout(std430, binding = SKIN_SKINNED_POINTS) buffer SkinnedPoints { vec4 skinne
 
 uniform int u_count;       // invocations that do work: points or vertices
 uniform int u_influences;  // K, influences per point
+uniform mat4 u_skelToMesh;  // S

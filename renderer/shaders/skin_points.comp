@@ -9,8 +9,6 @@ layout(std430, binding = SKIN_SHAPE_STARTS) readonly buffer ShapeStarts { int sh
 layout(std430, binding = SKIN_SHAPE_OFFSETS) readonly buffer ShapeOffsets { vec4 shapeOffsets[]; };  // offset, shape
 layout(std430, binding = SKIN_SHAPE_WEIGHTS) readonly buffer ShapeWeights { float shapeWeights[]; };
 
-uniform mat4 u_skelToMesh;  // S
-
 void main() {
     int p = int(gl_GlobalInvocationID.x);
     if (p >= u_count) return;

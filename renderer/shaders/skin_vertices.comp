@@ -4,7 +4,9 @@
 //                     n_skel = sum_k w_k (N_k n), N_k the inverse transpose of J_k, n_mesh = N_S n_skel
 //   otherwise:        the area-weighted normal of the skinned triangles around its point,
 //                     sum cross(b - a, c - a) (as renderer/scene/mesh.py area_weighted_normals)
-// normalised ((0, 1, 0) where it has no length). Every pass of the frame then draws these vertices.
+// normalised ((0, 1, 0) where it has no length); with TANGENTS (a normal-mapped draw read them) its
+// tangent, a direction: t_mesh = S3 sum_k w_k (J3_k t), as mesh_transform.vert carries it by M,
+// its bitangent sign kept. Every pass of the frame then draws these vertices.
 #include "skin_buffers.glsl"
 
 layout(std430, binding = SKIN_VERTEX_POINTS) readonly buffer VertexPoints { int vertexPoints[]; };
@@ -16,6 +18,10 @@ uniform mat3 u_meshNormal;  // N_S, the inverse transpose of S
 layout(std430, binding = SKIN_POINT_TRIANGLES) readonly buffer PointTriangles { int pointTriangles[]; };
 layout(std430, binding = SKIN_ADJACENCY_STARTS) readonly buffer AdjacencyStarts { int adjacencyStarts[]; };
 layout(std430, binding = SKIN_ADJACENT) readonly buffer Adjacent { int adjacent[]; };
+#endif
+#if TANGENTS
+layout(std430, binding = SKIN_REST_TANGENTS) readonly buffer RestTangents { vec4 restTangents[]; };
+layout(std430, binding = SKIN_TANGENTS) writeonly buffer Tangents { vec4 tangents[]; };
 #endif
 
 void main() {
@@ -36,6 +42,15 @@ void main() {
         vec3 corner = skinnedPoints[pointTriangles[t]].xyz;
         normal += cross(skinnedPoints[pointTriangles[t + 1]].xyz - corner, skinnedPoints[pointTriangles[t + 2]].xyz - corner);
     }
+#endif
+#if TANGENTS
+    vec3 tangent = vec3(0.0);
+    for (int k = 0; k < u_influences; ++k) {
+        vec2 influence = influences[p * u_influences + k];
+        tangent += influence.y * (mat3(joints[int(influence.x)].point) * restTangents[v].xyz);
+    }
+    tangent = mat3(u_skelToMesh) * tangent;
+    tangents[v] = vec4(length(tangent) > 1e-20 ? normalize(tangent) : restTangents[v].xyz, restTangents[v].w);
 #endif
     float len = length(normal);
     normal = len > 1e-20 ? normal / len : vec3(0.0, 1.0, 0.0);
