@@ -215,7 +215,9 @@ class RenderEngine:
             with timer.phase("animate.evaluate", gl_pass=False):
                 frame = loaded.stage.evaluate(time_code, options.purposes)
             with timer.phase("animate.sync"):
-                loaded.gpu.sync(frame)
+                loaded.gpu.upload(frame)
+            with timer.phase("animate.skin"):
+                loaded.gpu.pose(frame)
         with timer.phase("prepare", split=True):
             with timer.phase("prepare.camera", gl_pass=False):
                 camera = self._camera(frame, options.camera)

@@ -190,8 +190,12 @@ class GpuScene:
         self.skinning = SkinPrograms(ctx)
 
     def sync(self, frame: SceneFrame) -> None:
-        """Upload new or changed geometry; release geometry no longer in the frame; skin the
-        skinned geometries to the frame's poses (each pose once)."""
+        """Bring the buffers in step with the frame: `upload`, then `pose`."""
+        self.upload(frame)
+        self.pose(frame)
+
+    def upload(self, frame: SceneFrame) -> None:
+        """Upload new or changed geometry; release geometry no longer in the frame."""
         wanted = {item.geometry_key for item in frame.items}
         for key in list(self.geometries):
             if key not in frame.geometries:
@@ -204,9 +208,11 @@ class GpuScene:
             if current is not None:
                 current.release()
             self.geometries[key] = self._upload(geometry)
+
+    def pose(self, frame: SceneFrame) -> None:
+        """Skin the skinned geometries (uploaded) to the frame's poses, each pose once."""
         for key, pose in frame.poses.items():
-            if key in wanted:
-                self.geometries[key].posed(pose)
+            self.geometries[key].posed(pose)
 
     def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
         self.uploads += 1

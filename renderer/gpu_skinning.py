@@ -2,9 +2,9 @@
 
 A skinned mesh (scene/types.py SkinBinding) uploads its rest points, joint influences, blend-shape
 offsets and, where it authors no normals, its point triangles once; each frame then uploads only
-its pose (SkinPose: one matrix pair per joint, the blend-shape weights, the skeleton -> mesh
-matrix) and two compute dispatches write the posed positions and normals into the geometry's own
-vertex buffer (skin_points.comp per point, then skin_vertices.comp per vertex), which every pass
+its pose (SkinPose: one matrix pair per joint, in a texture, the blend-shape weights, the
+skeleton -> mesh matrix) and two compute dispatches write the posed positions and normals into the geometry's own
+vertex buffer (skin_points.comp per point into an image, then skin_vertices.comp per vertex), which every pass
 of the frame (frame, shadow map, shadow cubes, probe captures) then draws unchanged.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from .gl.constants import SKIN_GROUP_SIZE, SkinBuffer
+from .gl.constants import SKIN_GROUP_SIZE, SKIN_POINTS_IMAGE, SKIN_POINTS_WIDTH, SkinBuffer, TextureUnit
 from .gl.shaders import load_compute
 from .scene.types import SkinBinding, SkinPose
 
@@ -83,8 +83,9 @@ class GpuSkin:
                            SkinBuffer.ADJACENT: adjacent})
         # an empty array still binds a buffer (GL has no zero-sized ones)
         self.buffers = {slot: ctx.buffer(np.ascontiguousarray(data).tobytes() or bytes(4)) for slot, data in static.items()}
-        self.buffers[SkinBuffer.SKINNED_POINTS] = ctx.buffer(reserve=16 * max(self.points, 1))
-        self.pose_buffers = {SkinBuffer.JOINTS: ctx.buffer(reserve=128), SkinBuffer.SHAPE_WEIGHTS: ctx.buffer(reserve=4)}
+        self.skinned = ctx.texture((SKIN_POINTS_WIDTH, -(-self.points // SKIN_POINTS_WIDTH)), 4, dtype="f4")
+        self.shape_weights = ctx.buffer(reserve=4 * max(int(binding.shape_index.max(initial=-1)) + 1, 1))
+        self.joints: moderngl.Texture | None = None  # (3 J, 2) RGBA32F, made for the first pose
         self.tangents: moderngl.Buffer | None = None  # the geometry's tangent buffer, once a draw reads it
         self.last: SkinPose | None = None
 
@@ -99,26 +100,37 @@ class GpuSkin:
     def pose(self, pose: SkinPose) -> None:
         """Write the posed positions and normals (and tangents, once carried) into the vertex buffer."""
         self.last = pose
-        joints = np.zeros((len(pose.joints), 2, 4, 4), np.float32)
-        joints[:, 0] = pose.joints  # row-vector matrices: as GL's column-major mat4, the column-vector one
-        joints[:, 1, :3, :3] = pose.joint_normals
-        joints[:, 1, 3, 3] = 1.0
-        self._write(SkinBuffer.JOINTS, joints.tobytes())
-        self._write(SkinBuffer.SHAPE_WEIGHTS, pose.shape_weights.astype(np.float32).tobytes() or bytes(4))
-        for slot, buffer in (*self.buffers.items(), *self.pose_buffers.items()):
+        count = len(pose.joints)
+        texels = np.zeros((2, count, 3, 4), np.float32)  # rows of the column-vector matrices: columns of the row-vector ones
+        texels[0] = pose.joints[:, :, :3].transpose(0, 2, 1)
+        texels[1, :, :, :3] = pose.joint_normals.transpose(0, 2, 1)
+        if self.joints is None or self.joints.width != 3 * count:
+            if self.joints is not None:
+                self.joints.release()
+            self.joints = self.ctx.texture((3 * count, 2), 4, dtype="f4")
+        self.joints.write(texels.tobytes())
+        self.joints.use(int(TextureUnit.SKIN_JOINTS))
+        if len(pose.shape_weights):
+            self.shape_weights.write(pose.shape_weights.astype(np.float32).tobytes())
+        self.shape_weights.bind_to_storage_buffer(int(SkinBuffer.SHAPE_WEIGHTS))
+        for slot, buffer in self.buffers.items():
             buffer.bind_to_storage_buffer(int(slot))
         self.vertices.bind_to_storage_buffer(int(SkinBuffer.VERTICES))
         if self.tangents is not None:
             self.tangents.bind_to_storage_buffer(int(SkinBuffer.TANGENTS))
+        self.skinned.bind_to_image(SKIN_POINTS_IMAGE, read=False, write=True)
+        self.skinned.use(int(TextureUnit.SKIN_POINTS))
         points = self.programs.get("skin_points.comp")
+        points["u_joints"] = int(TextureUnit.SKIN_JOINTS)
         points["u_count"] = self.points
         points["u_influences"] = self.influences
         points["u_skelToMesh"] = tuple(pose.skel_to_mesh.astype(float).ravel())  # row-vector S: GL's column-major S
         points.run(-(-self.points // SKIN_GROUP_SIZE))
-        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        self.ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT)
         vertices = self.programs.get("skin_vertices.comp", self.binding.authored_normals, self.tangents is not None)
         vertices["u_count"] = self.vertex_count
-        for name, value in (("u_influences", self.influences), ("u_skelToMesh", tuple(pose.skel_to_mesh.astype(float).ravel()))):
+        for name, value in (("u_influences", self.influences), ("u_skelToMesh", tuple(pose.skel_to_mesh.astype(float).ravel())),
+                            ("u_joints", int(TextureUnit.SKIN_JOINTS)), ("u_skinnedPoints", int(TextureUnit.SKIN_POINTS))):
             if name in vertices:  # the variants that skin directions read them
                 vertices[name] = value
         if self.binding.authored_normals:
@@ -126,17 +138,16 @@ class GpuSkin:
         vertices.run(-(-self.vertex_count // SKIN_GROUP_SIZE))
         self.ctx.memory_barrier(moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT | moderngl.SHADER_STORAGE_BARRIER_BIT)
 
-    def _write(self, slot: SkinBuffer, data: bytes) -> None:
-        buffer = self.pose_buffers[slot]
-        if buffer.size < len(data):
-            buffer.release()
-            buffer = self.pose_buffers[slot] = self.ctx.buffer(reserve=len(data))
-        buffer.write(data)
-
     @property
     def nbytes(self) -> int:
-        return sum(b.size for b in (*self.buffers.values(), *self.pose_buffers.values()))
+        joint_bytes = self.joints.width * 2 * 16 if self.joints is not None else 0
+        image_bytes = self.skinned.width * self.skinned.height * 16
+        return sum(b.size for b in self.buffers.values()) + self.shape_weights.size + joint_bytes + image_bytes
 
     def release(self) -> None:
-        for buffer in (*self.buffers.values(), *self.pose_buffers.values()):
+        for buffer in self.buffers.values():
             buffer.release()
+        self.shape_weights.release()
+        self.skinned.release()
+        if self.joints is not None:
+            self.joints.release()

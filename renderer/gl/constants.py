@@ -17,6 +17,8 @@ SH_COEFFICIENTS = 9  # SH9: bands 0-2, per colour channel
 INSTANCE_BINDING = 0  # shader storage binding of the mesh passes' instance rows (shading/instances.py)
 VERTEX_FLOATS = 11  # floats of one interleaved vertex (gpu_scene.VERTEX_FORMAT): position, normal, uv, colour
 SKIN_GROUP_SIZE = 64  # invocations of one work group of the skinning compute shaders (local_size_x)
+SKIN_POINTS_WIDTH = 2048  # texels a row of the skinned-points image: point p at (p % width, p / width)
+SKIN_POINTS_IMAGE = 0  # the image unit skin_points.comp writes the skinned points to
 # units MATERIAL + k, in order; GLSL SLOT_*
 TEXTURE_SLOTS = ("diffuseColor", "emissiveColor", "metallic", "roughness", "opacity", "normal", "occlusion", "clearcoat",
                  "clearcoatRoughness", "specularColor")
@@ -89,7 +91,8 @@ class TextureWrap(IntEnum):
 
 
 class TextureUnit(IntEnum):
-    """Fixed texture units: MATERIAL + slot (TEXTURE_SLOTS), PROBE + k, POINT_SHADOW + k."""
+    """Fixed texture units: MATERIAL + slot (TEXTURE_SLOTS), PROBE + k, POINT_SHADOW + k, and the
+    skinning compute shaders' SKIN_JOINTS and SKIN_POINTS."""
 
     MATERIAL = 0
     SKY = MATERIAL + len(TEXTURE_SLOTS)
@@ -97,6 +100,8 @@ class TextureUnit(IntEnum):
     PROBE = SHADOW + 1
     POINT_SHADOW = PROBE + MAX_DRAW_PROBES
     BRDF_LUT = POINT_SHADOW + MAX_POINT_SHADOWS
+    SKIN_JOINTS = BRDF_LUT + 1  # the skinning compute shaders' joint texture (gpu_skinning.py)
+    SKIN_POINTS = SKIN_JOINTS + 1  # the skinned points skin_vertices.comp reads
 
 
 class SkinBuffer(IntEnum):
@@ -106,9 +111,7 @@ class SkinBuffer(IntEnum):
     INFLUENCES = 2  # vec2[P · K]: joint index (as a float), weight
     SHAPE_STARTS = 3  # int[P + 1]: each point's first blend-shape offset
     SHAPE_OFFSETS = 4  # vec4[E]: offset, blend shape index (as a float)
-    JOINTS = 5  # Joint[J] each frame: point matrix, normal matrix (mat4 each)
     SHAPE_WEIGHTS = 6  # float[B] each frame
-    SKINNED_POINTS = 7  # vec4[P]: skin_points.comp writes, skin_vertices.comp reads
     VERTEX_POINTS = 8  # int[V]: the point of each vertex
     POINT_TRIANGLES = 9  # int[3 T]: triangles as point indices
     ADJACENCY_STARTS = 10  # int[P + 1]: each point's first triangle in ADJACENT
@@ -129,7 +132,8 @@ def shader_defines() -> dict[str, int]:
     """Every shared constant as a GLSL define: MAX_LIGHTS 16, CAPTURE_TARGET_GS 1, UNIT_SKY 5, …"""
     defines = {"MAX_LIGHTS": MAX_LIGHTS, "MAX_POINT_SHADOWS": MAX_POINT_SHADOWS, "MAX_DRAW_PROBES": MAX_DRAW_PROBES,
                "CUBE_FACES": CUBE_FACES, "SH_COEFFICIENTS": SH_COEFFICIENTS, "INSTANCE_BINDING": INSTANCE_BINDING, "TEXTURE_SLOT_COUNT": len(TEXTURE_SLOTS),
-               "VERTEX_FLOATS": VERTEX_FLOATS, "SKIN_GROUP_SIZE": SKIN_GROUP_SIZE}
+               "VERTEX_FLOATS": VERTEX_FLOATS, "SKIN_GROUP_SIZE": SKIN_GROUP_SIZE, "SKIN_POINTS_WIDTH": SKIN_POINTS_WIDTH,
+               "SKIN_POINTS_IMAGE": SKIN_POINTS_IMAGE}
     for prefix, enum in GLSL_ENUMS.items():
         defines.update({f"{prefix}_{member.name}": int(member) for member in enum})
     defines.update({f"SLOT_{glsl_name(slot)}": k for k, slot in enumerate(TEXTURE_SLOTS)})

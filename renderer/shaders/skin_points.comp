@@ -8,6 +8,7 @@ layout(std430, binding = SKIN_REST_POINTS) readonly buffer RestPoints { vec4 res
 layout(std430, binding = SKIN_SHAPE_STARTS) readonly buffer ShapeStarts { int shapeStarts[]; };
 layout(std430, binding = SKIN_SHAPE_OFFSETS) readonly buffer ShapeOffsets { vec4 shapeOffsets[]; };  // offset, shape
 layout(std430, binding = SKIN_SHAPE_WEIGHTS) readonly buffer ShapeWeights { float shapeWeights[]; };
+layout(rgba32f, binding = SKIN_POINTS_IMAGE) writeonly uniform image2D u_skinnedPoints;
 
 void main() {
     int p = int(gl_GlobalInvocationID.x);
@@ -19,7 +20,7 @@ void main() {
     vec3 skel = vec3(0.0);
     for (int k = 0; k < u_influences; ++k) {
         vec2 influence = influences[p * u_influences + k];
-        skel += influence.y * (joints[int(influence.x)].point * vec4(blended, 1.0)).xyz;
+        skel += influence.y * jointPoint(int(influence.x), blended);
     }
-    skinnedPoints[p] = u_skelToMesh * vec4(skel, 1.0);
+    imageStore(u_skinnedPoints, pointTexel(p), u_skelToMesh * vec4(skel, 1.0));
 }

@@ -11,6 +11,9 @@
 
 layout(std430, binding = SKIN_VERTEX_POINTS) readonly buffer VertexPoints { int vertexPoints[]; };
 layout(std430, binding = SKIN_VERTICES) buffer Vertices { float vertices[]; };  // VERTEX_FLOATS each
+uniform sampler2D u_skinnedPoints;
+
+vec3 skinned(int p) { return texelFetch(u_skinnedPoints, pointTexel(p), 0).xyz; }
 #if AUTHORED_NORMALS
 layout(std430, binding = SKIN_REST_NORMALS) readonly buffer RestNormals { vec4 restNormals[]; };
 uniform mat3 u_meshNormal;  // N_S, the inverse transpose of S
@@ -28,26 +31,26 @@ void main() {
     int v = int(gl_GlobalInvocationID.x);
     if (v >= u_count) return;
     int p = vertexPoints[v];
-    vec3 position = skinnedPoints[p].xyz;
+    vec3 position = skinned(p);
     vec3 normal = vec3(0.0);
 #if AUTHORED_NORMALS
     for (int k = 0; k < u_influences; ++k) {
         vec2 influence = influences[p * u_influences + k];
-        normal += influence.y * (mat3(joints[int(influence.x)].normal) * restNormals[v].xyz);
+        normal += influence.y * jointNormal(int(influence.x), restNormals[v].xyz);
     }
     normal = u_meshNormal * normal;
 #else
     for (int a = adjacencyStarts[p]; a < adjacencyStarts[p + 1]; ++a) {
         int t = 3 * adjacent[a];
-        vec3 corner = skinnedPoints[pointTriangles[t]].xyz;
-        normal += cross(skinnedPoints[pointTriangles[t + 1]].xyz - corner, skinnedPoints[pointTriangles[t + 2]].xyz - corner);
+        vec3 corner = skinned(pointTriangles[t]);
+        normal += cross(skinned(pointTriangles[t + 1]) - corner, skinned(pointTriangles[t + 2]) - corner);
     }
 #endif
 #if TANGENTS
     vec3 tangent = vec3(0.0);
     for (int k = 0; k < u_influences; ++k) {
         vec2 influence = influences[p * u_influences + k];
-        tangent += influence.y * (mat3(joints[int(influence.x)].point) * restTangents[v].xyz);
+        tangent += influence.y * jointDirection(int(influence.x), restTangents[v].xyz);
     }
     tangent = mat3(u_skelToMesh) * tangent;
     tangents[v] = vec4(length(tangent) > 1e-20 ? normalize(tangent) : restTangents[v].xyz, restTangents[v].w);
