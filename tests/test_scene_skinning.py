@@ -264,3 +264,15 @@ def test_tangents_of_a_normal_mapped_skinned_mesh_turn_with_its_joints(engine, t
     np.testing.assert_allclose(bent[[0, 1], :3], [[1.0, 0.0, 0.0]] * 2, atol=NORMAL_TOLERANCE)
     np.testing.assert_allclose(bent[[4, 5], :3], [[0.0, 1.0, 0.0]] * 2, atol=NORMAL_TOLERANCE)
     np.testing.assert_array_equal(bent[:, 3], rest[:, 3])
+
+
+def test_influences_that_do_not_fit_the_points_draw_the_authored_points_with_a_warning(tmp_path):
+    path = tmp_path / "short.usda"
+    path.write_text(SKINNED.replace("jointIndices = [0, 0, 0, 0, 0, 1, 0, 1, 1, 0, 1, 0]", "jointIndices = [0, 0, 0, 0, 0, 1, 0, 1, 1, 0]")
+                    .replace("jointWeights = [1, 0, 1, 0, 0.5, 0.5, 0.5, 0.5, 1, 0, 1, 0]", "jointWeights = [1, 0, 1, 0, 0.5, 0.5, 0.5, 0.5, 1, 0]"))
+    scene = open_scene(str(path))
+    frame = scene.evaluate(10.0)
+    assert [(w.prim, w.feature) for w in scene.warnings] == [("/Root/Arm", "skinning")]
+    assert "do not fit its 6 points" in scene.warnings[0].detail
+    assert frame.poses == {} and frame.geometries["/Root/Arm"].skin is None
+    np.testing.assert_allclose(frame.geometries["/Root/Arm"].positions[4], (0.0, 2.0, 0.0))
