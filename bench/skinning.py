@@ -38,7 +38,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdLux, UsdSkel, Vt  # noqa: E402
 
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
-from renderer.scene.skinning import SkinFinder  # noqa: E402
+from renderer.scene.skinning import Skin, SkinFinder  # noqa: E402
 from renderer.scene.types import Warnings  # noqa: E402
 
 SEGMENTS = 400  # points around the tube
@@ -111,13 +111,14 @@ def write_skinned(path: Path, points: int, joints: int, times: list[float], auth
     stage.GetRootLayer().Save()
 
 
-def write_cpu_baseline(skinned: Path, path: Path, times: list[float]) -> tuple[Usd.Stage, object, np.ndarray]:
+def write_cpu_baseline(skinned: Path, path: Path, times: list[float]) -> tuple[Usd.Stage, Skin, np.ndarray]:
     """The skinned stage with its tube's points skinned in numpy at every time and time-sampled
     into a plain mesh; returns the skinned stage (held open), the Skin and the rest points that
     skinning used."""
     stage = Usd.Stage.Open(str(skinned))
     tube_prim = stage.GetPrimAtPath("/Root/Tube")
     skin = SkinFinder().find(tube_prim)
+    assert skin is not None  # write_skinned binds it
     rest = np.asarray(UsdGeom.Mesh(tube_prim).GetPointsAttr().Get(), np.float64)
     posed = {t: skin.points(rest, Usd.TimeCode(t), Warnings()) for t in times}
     layer = Sdf.Layer.CreateNew(str(path))
