@@ -26,6 +26,7 @@ from .gl.constants import MAX_LIGHTS, MAX_POINT_SHADOWS
 from .gl.context import check_gl, collect_garbage, count_live_gl_objects, create_gl_context
 from .gl.timing import PhaseTimer, QueryPool, part
 from .gpu_scene import GpuScene
+from .gpu_skinning import SkinPrograms
 from .options import DEFAULT_PURPOSES, MAX_IMAGE_SIDE, PROBE_MODES, BakeOptions, RenderOptions, check_image_size
 from .passes.frame import FramePass
 from .passes.point_shadow import PointShadow, PointShadowPass
@@ -132,6 +133,7 @@ class RenderEngine:
         self.shadow = DistantShadowPass(self.ctx, self.dummy)
         self.point_shadows = PointShadowPass(self.ctx, self.capture)
         self.frame_pass = FramePass(self.ctx, self.forward, self.dummy, max_triangles)
+        self.skinning = SkinPrograms(self.ctx)  # every scene's skinning compute shaders
         self.queries = QueryPool(self.ctx)
         self.scenes: OrderedDict[str, LoadedScene] = OrderedDict()
         check_gl(self.ctx, "engine start-up")
@@ -158,7 +160,7 @@ class RenderEngine:
         first = stage.evaluate(None)
         sky = SkyEnvironment(self.ctx, first.sky, self.sky_programs)
         probes = ProbeSystem(self.ctx, self.capture, self.prefilter, sky.faces)
-        loaded = LoadedScene(stage, mtime, GpuScene(self.ctx, self.cache), sky, probes)
+        loaded = LoadedScene(stage, mtime, GpuScene(self.ctx, self.skinning, self.cache), sky, probes)
         self.scenes[path] = loaded
         self._enforce_cache_budget()
         check_gl(self.ctx, f"load {Path(path).name}")
@@ -466,7 +468,7 @@ class RenderEngine:
         for path in list(self.scenes):
             self.evict(path)
         for owner in (self.frame_pass, self.point_shadows, self.capture, self.shadow, self.prefilter,
-                      self.sky_programs, self.forward, self.dummy):
+                      self.sky_programs, self.forward, self.dummy, self.skinning):
             owner.release()
         collect_garbage(self.ctx)
         self.ctx.release()

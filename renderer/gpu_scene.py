@@ -181,13 +181,13 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneC
 class GpuScene:
     """Buffers and textures of one scene on one context."""
 
-    def __init__(self, ctx: moderngl.Context, cache: SceneCache | None = None):
+    def __init__(self, ctx: moderngl.Context, skinning: SkinPrograms, cache: SceneCache | None = None):
         self.ctx = ctx
+        self.skinning = skinning  # the engine's: compiled once for every scene
         self.cache = cache  # clusters and decoded textures kept on disk between processes
         self.geometries: dict[str, GpuGeometry] = {}
         self.textures: dict[tuple, moderngl.Texture] = {}
         self.uploads = 0  # geometry uploads so far (static geometry counts once)
-        self.skinning = SkinPrograms(ctx)
 
     def sync(self, frame: SceneFrame) -> None:
         """Bring the buffers in step with the frame: `upload`, then `pose`."""
@@ -265,7 +265,6 @@ class GpuScene:
             geometry.release()
         for texture in self.textures.values():
             texture.release()
-        self.skinning.release()
         self.geometries.clear()
         self.textures.clear()
 
