@@ -27,6 +27,7 @@ RIGGED = CORPUS / "test_assets" / "USDZ" / "RiggedSimple" / "RiggedSimple.usdz"
 RIGGED_MESH = "/RiggedSimple/Geom/Z_UP/Armature/Bone_3/Cylinder_2"
 POINT_TOLERANCE = 1e-5  # object units: float32 on the GPU against UsdSkel's float64 blend, meshes of size 1-10
 NORMAL_TOLERANCE = 1e-5  # per unit-normal component
+BOUNDS_SLACK = 1.5  # a skinned draw's world box against its vertices' box, per axis
 # frames: posed on the GPU against UsdSkel's points (and normals) baked into a plain mesh at that
 # time, drawn by the same passes: the same pixels up to the float rounding of positions and normals
 # (measured: bit-equal for the arm, at most 1.2e-4 for the corpus rig)
@@ -165,8 +166,10 @@ def test_the_corpus_rig_skins_points_and_authored_normals_as_usdskel(engine):
     ("rigged", RIGGED_MESH, np.linspace(1.0, 50.0, 8)),
 ])
 def test_culling_bounds_hold_every_skinned_vertex(engine, skinned, scene, key, times):
-    """The draw's world bounds (from the pose's joints, SkinFinder's bounds) contain every vertex
-    the GPU skinned: a visible skinned mesh is never culled."""
+    """The draw's world bounds (from the pose's joints: Skin._bounds) contain every vertex the GPU
+    skinned, so a visible skinned mesh is never culled; and they stay near the vertices' own box
+    (measured: up to 1.42× on an axis for the arm, whose middle points weigh both joints half and
+    carry a blend shape; 1.02× for the corpus rig)."""
     path = skinned if scene == "skinned" else str(RIGGED)
     if scene == "rigged" and not RIGGED.is_file():
         pytest.skip(f"no USD corpus at {CORPUS}")
@@ -175,6 +178,7 @@ def test_culling_bounds_hold_every_skinned_vertex(engine, skinned, scene, key, t
         world = transform_points(np.asarray(item.world, np.float64), positions.astype(np.float64))
         assert (world >= item.world_bounds_min - POINT_TOLERANCE).all(), time
         assert (world <= item.world_bounds_max + POINT_TOLERANCE).all(), time
+        assert (item.world_bounds_max - item.world_bounds_min <= BOUNDS_SLACK * np.ptp(world, axis=0) + 1e-3).all(), time
     engine.evict(path)
 
 

@@ -25,11 +25,11 @@ F32 = np.float32
 class _Extent:
     """What conservative bounds of the skinned points need, from the rest points and influences."""
 
-    rest_min: np.ndarray  # (3,) rest points' box
-    rest_max: np.ndarray
+    joints: np.ndarray  # (U,) the joints some point weighs (weight not 0)
+    joint_min: np.ndarray  # (U, 3) the box of the rest points that weigh each of them
+    joint_max: np.ndarray
     shape_min: np.ndarray  # (B, 3) each blend shape's offsets' box, 0 included (points it leaves)
     shape_max: np.ndarray
-    joints: np.ndarray  # (U,) the joints some point weighs above 0
     sums: np.ndarray  # (S, 2) the distinct (Σ positive, Σ |negative|) weights of a point
 
 
@@ -63,8 +63,12 @@ class Skin:
             indices, weights = np.zeros((count, 1), np.int64), np.ones((count, 1))
         starts, offsets, shape_index, shape_min, shape_max = self._blend_shapes(count, warnings)
         signed = np.stack([np.where(weights > 0, weights, 0).sum(1), np.where(weights < 0, -weights, 0).sum(1)], axis=1)
-        self._extent = _Extent(points.min(axis=0), points.max(axis=0), shape_min, shape_max,
-                               np.unique(indices[weights != 0]), np.unique(signed, axis=0))
+        point, influence = np.nonzero(weights)
+        joints, slot = np.unique(indices[point, influence], return_inverse=True)
+        joint_min, joint_max = np.full((len(joints), 3), np.inf), np.full((len(joints), 3), -np.inf)
+        np.minimum.at(joint_min, slot, points[point])
+        np.maximum.at(joint_max, slot, points[point])
+        self._extent = _Extent(joints, joint_min, joint_max, shape_min, shape_max, np.unique(signed, axis=0))
         empty = np.zeros(0, np.int32)
         return SkinBinding(rest_points=points.astype(F32), joint_indices=indices.astype(np.int32),
                            joint_weights=weights.astype(F32), shape_starts=starts, shape_offsets=offsets,
@@ -160,15 +164,17 @@ class Skin:
         return np.array([anim_weights.get(name, 0.0) for name in names], np.float64)
 
     def _bounds(self, joints: np.ndarray, to_mesh: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mesh-space bounds of every point the pose can give. Blended points lie in the rest box
-        grown by Σ_b v_b·(shape b's box); q_k = [p, 1]·joints[j] in the box [L, U] of that box moved
-        by every weighed joint; Σ_k w_k q_k, with Σ w⁺ = s and Σ |w⁻| = n, in [s L − n U, s U − n L]."""
+        """Mesh-space bounds of every point the pose can give. A blended point lies in its rest
+        point's box grown by g = Σ_b v_b·(shape b's box); each q_k = [p, 1]·joints[j_k] in the box
+        [L, U] of joint j's points' boxes, so grown, moved by j, over the weighed joints j; then
+        Σ_k w_k q_k, with Σ w⁺ = s and Σ |w⁻| = n, lies in [s L − n U, s U − n L]."""
         e = self._extent
         assert e is not None
-        grown_lo = e.rest_min + np.minimum(weights[:, None] * e.shape_min, weights[:, None] * e.shape_max).sum(axis=0)
-        grown_hi = e.rest_max + np.maximum(weights[:, None] * e.shape_min, weights[:, None] * e.shape_max).sum(axis=0)
-        corners = box_corners(grown_lo, grown_hi)
-        moved = np.einsum("ci,jik->jck", np.concatenate([corners, np.ones((8, 1))], axis=1), joints[e.joints])[..., :3]
+        grow_lo = np.minimum(weights[:, None] * e.shape_min, weights[:, None] * e.shape_max).sum(axis=0)
+        grow_hi = np.maximum(weights[:, None] * e.shape_min, weights[:, None] * e.shape_max).sum(axis=0)
+        corners = box_corners(e.joint_min + grow_lo, e.joint_max + grow_hi)  # (U, 8, 3)
+        moved = np.einsum("jci,jik->jck", np.concatenate([corners, np.ones(corners.shape[:2] + (1,))], axis=2),
+                          joints[e.joints])[..., :3]
         low, high = (moved.min(axis=(0, 1)), moved.max(axis=(0, 1))) if moved.size else (np.zeros(3), np.zeros(3))
         s, n = e.sums[:, :1], e.sums[:, 1:]
         lo, hi = (s * low - n * high).min(axis=0), (s * high - n * low).max(axis=0)
@@ -177,8 +183,9 @@ class Skin:
 
 
 def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(8, 3) corners of the box [lo, hi]."""
-    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])], np.float64)
+    """(..., 8, 3) corners of the boxes [lo, hi] ((..., 3) each)."""
+    pick = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)  # (8, 3): hi where True
+    return np.where(pick, np.asarray(hi, np.float64)[..., None, :], np.asarray(lo, np.float64)[..., None, :])
 
 
 def inverse_transposes(matrices: np.ndarray) -> np.ndarray:
