@@ -106,3 +106,29 @@ def test_a_chain_is_filtered_again_when_its_faces_change_and_only_then(engine):
     poisoned = poison_read_levels(engine, path, 7.0)
     engine.render(path, options)  # the same faces: their chain is kept
     assert all((chain.read_level(level) == HALF_MAX).all() for chain, level in poisoned), "filtered again"
+    engine.evict(path)  # the poison stays read while the faces do not change
+
+
+@pytest.mark.gl
+def test_a_probes_sh9_is_made_again_when_its_faces_change_and_only_then(engine):
+    path = str(SCENES / "stress.usda")
+    options = RenderOptions(time=7.0, width=96, height=54, reflections="probes", probe_size=16, lighting="lights+probes")
+    engine.evict(path)
+    first = engine.render(path, options).image
+    loaded = engine.load(path)
+    frame = loaded.stage.evaluate(7.0)
+    rough = list(probes_needing_mips(frame.items, list(frame.probes)))
+    assert rough, "no probe with a chain: nothing to check"
+    made = {p: loaded.probes.probes[p].sh[loaded.probes.current].copy() for p in rough}
+    marker = np.full((9, 3), 7.0, np.float32)
+    for p in rough:
+        loaded.probes.probes[p].sh[loaded.probes.current] = marker
+    engine.render(path, options)  # the same faces: the SH9 is kept
+    assert all(loaded.probes.probes[p].sh[loaded.probes.current] is marker for p in rough), "made again"
+    engine.render(path, replace(options, time=6.0))  # new faces: made again
+    again = engine.render(path, options).image
+    for p in rough:
+        np.testing.assert_array_equal(loaded.probes.probes[p].sh[loaded.probes.current], made[p])
+    if not np.array_equal(first, again):
+        folder = save_failure_images("sh_faces_changed", again, first)
+        pytest.fail(f"the frame at time 7 changed after one at time 6; images in {folder}")

@@ -44,7 +44,8 @@ def schedule_faces(probe: ProbeDef, frame_index: int) -> tuple[int, ...]:
 class ProbeGpu:
     """One probe's GPU state: capture targets (one per bounce set), optional prefiltered mips, SH9;
     filtered_by[k]: the Prefilter that filled filtered[k] from the faces its level 0 holds and how
-    many levels it filled (None: none yet)."""
+    many levels it filled (None: none yet); sh_sky[k]: the sky sh[k] was composited over while sh[k]
+    is the SH9 of those faces (None: not known to be)."""
 
     definition: ProbeDef
     size: int
@@ -52,6 +53,7 @@ class ProbeGpu:
     filtered: list[CubeTarget | None] = field(default_factory=list)
     filtered_by: list[tuple[Prefilter, int] | None] = field(default_factory=list)
     sh: list[np.ndarray] = field(default_factory=list)
+    sh_sky: list[np.ndarray | None] = field(default_factory=list)
     world_to_local: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
 
     def binding(self, index: int) -> ProbeBinding:
@@ -105,7 +107,7 @@ class ProbeSystem:
             if path not in self.probes:
                 targets = [CubeTarget(self.ctx, size, f"probe:{path}#{k}") for k in range(sets)]
                 self.probes[path] = ProbeGpu(definition, size, targets, [None] * sets, [None] * sets,
-                                             [np.zeros((9, 3), np.float32) for _ in range(sets)])
+                                             [np.zeros((9, 3), np.float32) for _ in range(sets)], [None] * sets)
             gpu = self.probes[path]
             gpu.definition = definition
             gpu.world_to_local = np.linalg.inv(np.asarray(definition.world, np.float64)).astype(np.float32)
@@ -153,19 +155,22 @@ class ProbeSystem:
 
     def _finish(self, gpu: ProbeGpu, index: int, roughest: float | None, need_sh: bool, timer: PhaseTimer | None) -> None:
         with part(timer, "capture.prefilter"):
-            self._prefilter(gpu, index, roughest)
-        if need_sh:
+            kept = self._prefilter(gpu, index, roughest)
+        if not kept:
+            gpu.sh_sky[index] = None
+        if need_sh and gpu.sh_sky[index] is not self.sky_faces:  # new faces or a new sky
             with part(timer, "capture.sh"):
                 gpu.sh[index] = self.sky_composited_sh(gpu, index)
+                gpu.sh_sky[index] = self.sky_faces if kept is not None else None
 
-    def _prefilter(self, gpu: ProbeGpu, index: int, roughest: float | None) -> None:
+    def _prefilter(self, gpu: ProbeGpu, index: int, roughest: float | None) -> bool | None:
         """The GGX levels read at roughness up to `roughest` (None: no mips: an earlier chain is
         dropped); the levels above them keep an earlier capture's (or the zeros of a new chain),
         which no surface weighs. A probe
         not captured every frame gets every level: later frames, with rougher receivers maybe,
         read its chain without capturing it again. Faces bit-equal to those the chain was filtered
         from (its level 0 is their copy) are not filtered again: its levels are what the filter
-        would write."""
+        would write. Returns whether the chain was kept so (None: no chain, nothing to compare)."""
         filtered = gpu.filtered[index]
         if roughest is not None:
             if filtered is None:
@@ -179,15 +184,17 @@ class ProbeSystem:
             done = gpu.filtered_by[index]
             if done is not None and done[0] is self.prefilter and done[1] >= computed \
                     and gpu.targets[index].same_faces(filtered):
-                return
+                return True
             color = gpu.targets[index].color
             assert color is not None  # probe targets have a colour cube
             self.prefilter.run(color, gpu.size, filtered, computed=computed)
             gpu.filtered_by[index] = (self.prefilter, computed)
-        elif filtered is not None:  # mips of an earlier capture would be read instead of this one
+            return False
+        if filtered is not None:  # mips of an earlier capture would be read instead of this one
             filtered.release()
             gpu.filtered[index] = None
             gpu.filtered_by[index] = None
+        return None
 
     def sky_at(self, n: int) -> np.ndarray:
         """sky_at_texels of sky_faces for n x n faces, kept while sky_faces is the same array (the
