@@ -86,8 +86,9 @@ class FramePass:
         self._target: FrameTarget | None = None
         # A depth-only pass of the opaque draws before they are shaded with depth test <= and no
         # depth writes, so each visible sample is shaded once. Off: on llvmpipe, where the
-        # front-to-back order already lets the early depth test skip hidden fragments and vertex
-        # work dominates, it made the stress scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
+        # front-to-back order already lets the early depth test skip hidden fragments and what is
+        # left is rasterisation and small triangles' 4 x 4 shading blocks, it made the stress
+        # scene's shade 1.2-1.6x slower (bench/depth_prepass.py).
         self.depth_prepass = False
         self.depth_programs = DepthPrograms(ctx)
         # Opaque draws the last frame found hidden are held back and drawn only if their boxes show
