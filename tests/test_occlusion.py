@@ -91,3 +91,14 @@ def test_boxes_at_or_around_the_eye_always_pass():
     lo = np.array([[-1, -1, -1], [-1, -1, -10], [-1, -1, -0.5]], np.float64)
     hi = np.array([[1, 1, 1], [1, 1, -5], [1, 1, 0.05]], np.float64)
     assert crosses_near_plane(lo, hi, view_projection).tolist() == [True, False, True]
+
+
+def test_a_frame_writes_colour_and_depth_whatever_masks_a_failed_one_left(engine, wall):
+    """A frame interrupted inside the box tests leaves its target's masks off; the next frame
+    still writes colour and depth (moderngl applies masks when it binds the framebuffer)."""
+    from renderer.gl.framebuffer import write_masks
+
+    options = RenderOptions(width=320, height=180, camera="/Back", reflections="none")
+    reference = engine.render(wall, options).image
+    write_masks(engine.frame_pass._target.fbo, color=False, depth=False)
+    assert_same("occlusion_masks_left_off", reference, engine.render(wall, options).image)

@@ -118,8 +118,8 @@ class FramePass:
         ctx = self.ctx
         with part(timer, "shade.setup"):
             target = self._sized_target(width, height, options.msaa)
-            target.fbo.use()
             ctx.viewport = (0, 0, *target.size)
+            write_masks(target.fbo, color=True, depth=True)  # binds it; writes all, whatever a failed frame left
             target.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             ctx.enable(moderngl.DEPTH_TEST)
             ctx.front_face = "ccw"
