@@ -100,5 +100,6 @@ def test_a_frame_writes_colour_and_depth_whatever_masks_a_failed_one_left(engine
 
     options = RenderOptions(width=320, height=180, camera="/Back", reflections="none")
     reference = engine.render(wall, options).image
+    engine.render(wall, RenderOptions(width=320, height=180, camera="/Front", reflections="none"))  # another image in the target
     write_masks(engine.frame_pass._target.fbo, color=False, depth=False)
     assert_same("occlusion_masks_left_off", reference, engine.render(wall, options).image)
