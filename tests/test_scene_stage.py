@@ -468,3 +468,37 @@ def test_asset_arrays_are_anchored_to_their_layer(outside):
     path = write(outside / "scene", 'def Xform "X"\n{\n    asset[] custom:files = [@./ok.png@]\n}\n')
     scene = open_scene(path, asset_root=str(outside / "scene"))
     assert scene.problems == [] and scene.warnings == []
+
+
+@pytest.mark.parametrize("clipped", ["/Root", "/Root/Mesh"])
+def test_points_animated_only_by_value_clips_move(tmp_path, clipped):
+    """A mesh whose points come only from value clips (authored on the mesh or on an ancestor)
+    is animated: its bounds follow the clip's samples."""
+    samples = "{0: [(0, 0, 0), (1, 0, 0), (0, 1, 0)], 1: [(0, 0, 0), (2, 0, 0), (0, 2, 0)]}"
+    write(tmp_path, f'over "Root"\n{{\n    over "Mesh"\n    {{\n        point3f[] points.timeSamples = {samples}\n    }}\n}}\n',
+          name="clip.usda")
+    write(tmp_path, 'over "Root"\n{\n    over "Mesh"\n    {\n        point3f[] points\n    }\n}\n', name="manifest.usda")
+    clips = f"""(
+    clips = {{
+        dictionary default = {{
+            asset[] assetPaths = [@./clip.usda@]
+            asset manifestAssetPath = @./manifest.usda@
+            string primPath = "{clipped}"
+            double2[] active = [(0, 0)]
+            double2[] times = [(0, 0), (1, 1)]
+        }}
+    }}
+)"""
+    on_root, on_mesh = (clips, "") if clipped == "/Root" else ("", clips)
+    path = write(tmp_path, f"""
+def Xform "Root" {on_root}
+{{
+    def Mesh "Mesh" {on_mesh}
+    {{
+        int[] faceVertexCounts = [3]
+        int[] faceVertexIndices = [0, 1, 2]
+    }}
+}}
+""", metadata="startTimeCode = 0\nendTimeCode = 1")
+    scene = open_scene(path)
+    assert [scene.evaluate(t).geometries["/Root/Mesh"].bounds_max[0] for t in (0.0, 0.5, 1.0)] == pytest.approx([1.0, 1.5, 2.0])

@@ -89,11 +89,24 @@ class Subtree:
 
 
 def geometry_animated(prim: Usd.Prim) -> bool:
+    """Some geometry attribute or primvar of `prim` may vary over time. Only an authored one can,
+    unless value clips (on the prim or an ancestor) supply attributes the prim does not author:
+    asking the authored ones alone is 2.5x faster on the stress scene."""
+    attributes = prim.GetAttributes() if under_clips(prim) else prim.GetAuthoredAttributes()
     return any(
         attr.ValueMightBeTimeVarying()
-        for attr in prim.GetAttributes()
+        for attr in attributes
         if attr.GetName() in GEOMETRY_ATTRIBUTES or attr.GetName().startswith("primvars:")
     )
+
+
+def under_clips(prim: Usd.Prim) -> bool:
+    """Value clips are authored on `prim` or one of its ancestors."""
+    while prim and not prim.IsPseudoRoot():
+        if prim.HasAuthoredMetadata("clips"):
+            return True
+        prim = prim.GetParent()
+    return False
 
 
 def purpose(prim: Usd.Prim) -> str:
