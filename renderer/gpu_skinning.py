@@ -124,12 +124,13 @@ class GpuSkin:
         points["u_joints"] = int(TextureUnit.SKIN_JOINTS)
         points["u_count"] = self.points
         points["u_influences"] = self.influences
-        points["u_skelToMesh"] = tuple(pose.skel_to_mesh.astype(float).ravel())  # row-vector S: GL's column-major S
+        skel_to_mesh = tuple(pose.skel_to_mesh.astype(float).ravel())  # row-vector S: GL's column-major S
+        points["u_skelToMesh"] = skel_to_mesh
         points.run(-(-self.points // SKIN_GROUP_SIZE))
         self.ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT)
         vertices = self.programs.get("skin_vertices.comp", self.binding.authored_normals, self.tangents is not None)
         vertices["u_count"] = self.vertex_count
-        for name, value in (("u_influences", self.influences), ("u_skelToMesh", tuple(pose.skel_to_mesh.astype(float).ravel())),
+        for name, value in (("u_influences", self.influences), ("u_skelToMesh", skel_to_mesh),
                             ("u_joints", int(TextureUnit.SKIN_JOINTS)), ("u_skinnedPoints", int(TextureUnit.SKIN_POINTS))):
             if name in vertices:  # the variants that skin directions read them
                 vertices[name] = value

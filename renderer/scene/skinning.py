@@ -16,6 +16,7 @@ import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
 from .types import SkinBinding, SkinPose, Warnings
+from .xform import box_corners
 
 TRAVERSAL = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
 F32 = np.float32
@@ -126,7 +127,7 @@ class Skin:
         """The blend shapes' offsets grouped by point: (P + 1,) starts, (E, 3) offsets, (E,) shape
         index in the mesh's blendShapes order; and each shape's (B, 3) offset box. Inbetween shapes
         are not interpolated; normalOffsets are not applied."""
-        names = list(map(str, self.skinning.GetBlendShapeOrder() or [])) if self.skinning.HasBlendShapes() else []
+        names = self._shape_names()
         targets = UsdSkel.BindingAPI(self.mesh).GetBlendShapeTargetsRel().GetForwardedTargets() if names else []
         points, offsets, shapes = [np.zeros(0, np.int64)], [np.zeros((0, 3))], [np.zeros(0, np.int64)]
         shape_min, shape_max = np.zeros((len(names), 3)), np.zeros((len(names), 3))
@@ -154,9 +155,13 @@ class Skin:
         starts = np.concatenate([[0], np.cumsum(np.bincount(point, minlength=count))]).astype(np.int32)
         return starts, offset[order].astype(F32), shape[order].astype(np.int32), shape_min, shape_max
 
+    def _shape_names(self) -> list[str]:
+        """The mesh's blend shapes (skel:blendShapes), in its order."""
+        return list(map(str, self.skinning.GetBlendShapeOrder() or [])) if self.skinning.HasBlendShapes() else []
+
     def _shape_weights(self, time: Usd.TimeCode) -> np.ndarray:
         """(B,) the SkelAnimation's weight of each of the mesh's blend shapes (0 where it has none)."""
-        names = list(map(str, self.skinning.GetBlendShapeOrder() or [])) if self.skinning.HasBlendShapes() else []
+        names = self._shape_names()
         anim = self.skeleton.GetAnimQuery()
         if not names or not anim:
             return np.zeros(len(names))
@@ -180,12 +185,6 @@ class Skin:
         lo, hi = (s * low - n * high).min(axis=0), (s * high - n * low).max(axis=0)
         mesh_corners = box_corners(lo, hi) @ to_mesh[:3, :3] + to_mesh[3, :3]
         return mesh_corners.min(axis=0), mesh_corners.max(axis=0)
-
-
-def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(..., 8, 3) corners of the boxes [lo, hi] ((..., 3) each)."""
-    pick = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)  # (8, 3): hi where True
-    return np.where(pick, np.asarray(hi, np.float64)[..., None, :], np.asarray(lo, np.float64)[..., None, :])
 
 
 def inverse_transposes(matrices: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ from functools import cached_property
 
 import numpy as np
 
+from .xform import transform_bounds
+
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
@@ -301,14 +303,7 @@ class ProbeDef:
     def influence_world_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The render-world axis-aligned bounds (lo, hi) of the influence box (bounded probes)."""
         assert self.influence_min is not None and self.influence_max is not None  # what `bounded` means
-        return oriented_box_world_bounds(self.world, self.influence_min, self.influence_max)
-
-
-def oriented_box_world_bounds(world: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The axis-aligned bounds (lo, hi) of local box [lo, hi] carried by `world` (4 x 4)."""
-    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    points = (np.asarray(world, np.float64) @ corners.T).T[:, :3]
-    return points.min(axis=0), points.max(axis=0)
+        return transform_bounds(np.asarray(self.world, np.float64), self.influence_min, self.influence_max)
 
 
 @dataclass

@@ -33,11 +33,18 @@ def transform_direction(matrix: np.ndarray, direction) -> np.ndarray:
     return d / length if length > 0 else d
 
 
+# corner k of a box takes hi on axis a where CORNER_PICKS[k, a]: x in bit 2 of k, y in bit 1, z in bit 0
+CORNER_PICKS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
+
+
+def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(..., 8, 3) float64 corners of the boxes [lo, hi] ((..., 3) each), in CORNER_PICKS order."""
+    return np.where(CORNER_PICKS, np.asarray(hi, np.float64)[..., None, :], np.asarray(lo, np.float64)[..., None, :])
+
+
 def transform_bounds(matrix: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned bounds of a transformed box (its eight corners)."""
-    lo, hi = np.asarray(box_min, np.float64), np.asarray(box_max, np.float64)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    moved = transform_points(matrix, corners)
+    moved = transform_points(matrix, box_corners(box_min, box_max))
     return moved.min(axis=0), moved.max(axis=0)
 
 

@@ -29,6 +29,7 @@ from ..gl.framebuffer import write_masks
 from ..gl.shaders import load_program
 from ..gl.uniforms import gl_matrix, uniform
 from ..scene.types import DrawItem
+from ..scene.xform import box_corners
 from .draws import CaptureDraw, is_transparent
 
 # Below this many triangles a draw costs about what its box test does: it is drawn, never tested.
@@ -38,12 +39,11 @@ OCCLUSION_MIN_TRIANGLES = 256
 OCCLUSION_BOX_MARGIN = 0.01
 OCCLUSION_BOX_MARGIN_ABS = 1e-4
 
-# the 12 triangles of a box, as indices into its corners (bit 0: x max, bit 1: y max, bit 2: z
-# max), counter-clockwise seen from outside: with back faces culled only the faces towards the eye
-# are tested (the eye is outside every tested box), half the samples
-BOX_TRIANGLES = np.array([0, 3, 1, 0, 2, 3, 4, 7, 6, 4, 5, 7, 0, 5, 4, 0, 1, 5,
-                          2, 7, 3, 2, 6, 7, 0, 6, 2, 0, 4, 6, 1, 7, 5, 1, 3, 7], np.int64)
-CORNER_BITS = ((np.arange(8)[:, None] >> np.arange(3)) & 1).astype(bool)  # (8, 3)
+# the 12 triangles of a box, as indices into its corners (scene/xform.py box_corners: x in bit 2,
+# y in bit 1, z in bit 0), counter-clockwise seen from outside: with back faces culled only the
+# faces towards the eye are tested (the eye is outside every tested box), half the samples
+BOX_TRIANGLES = np.array([0, 6, 4, 0, 2, 6, 1, 7, 3, 1, 5, 7, 0, 5, 1, 0, 4, 5,
+                          2, 7, 6, 2, 3, 7, 0, 3, 2, 0, 1, 3, 4, 7, 5, 4, 6, 7], np.int64)
 
 
 def occlusion_key(item: DrawItem) -> Hashable:
@@ -53,13 +53,12 @@ def occlusion_key(item: DrawItem) -> Hashable:
 
 def box_triangles(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(N, 36, 3) float32 triangle vertices of the boxes [lo, hi] (N, 3 each)."""
-    corners = np.where(CORNER_BITS[None], hi[:, None, :], lo[:, None, :])  # (N, 8, 3)
-    return corners[:, BOX_TRIANGLES].astype(np.float32)
+    return box_corners(lo, hi)[:, BOX_TRIANGLES].astype(np.float32)
 
 
 def crosses_near_plane(lo: np.ndarray, hi: np.ndarray, view_projection: np.ndarray) -> np.ndarray:
     """(N,) bool: some corner of box [lo, hi] lies in front of the near plane (clip z < -w)."""
-    corners = np.where(CORNER_BITS[None], hi[:, None, :], lo[:, None, :])
+    corners = box_corners(lo, hi)
     clip = np.concatenate([corners, np.ones((*corners.shape[:2], 1))], axis=2) @ np.asarray(view_projection, np.float64).T
     return np.any(clip[..., 2] < -clip[..., 3], axis=1)
 
