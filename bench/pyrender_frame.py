@@ -83,36 +83,33 @@ def export(engine: RenderEngine, options: RenderOptions, path: Path) -> None:
              light_intensity=float(max(sun.radiance)), **arrays)
 
 
-ID_VERTEX = f"""#version 430
+ID_VERTEX = """#version 430
 #extension GL_ARB_shader_draw_parameters : require
 in vec3 in_position;
-struct Instance {{ mat4 model; mat4 normalMatrix; }};
-layout(std430, binding = {INSTANCE_BINDING}) readonly buffer Instances {{ Instance instances[]; }};
+in mat4 in_model;  // the instance row as attributes, as the frame's programs read it
 uniform mat4 u_viewProj;
 flat out uint row;
-void main() {{
+void main() {
     row = uint(gl_BaseInstanceARB + gl_InstanceID);
-    gl_Position = u_viewProj * (instances[row].model * vec4(in_position, 1.0));
-}}
+    gl_Position = u_viewProj * (in_model * vec4(in_position, 1.0));
+}
 """
 ID_FRAGMENT = """#version 430
 flat in uint row;
 out uvec2 id;
 void main() { id = uvec2(row + 1u, uint(gl_PrimitiveID)); }  // 0: nothing drawn
 """
-GBUFFER_VERTEX = f"""#version 430
-#extension GL_ARB_shader_draw_parameters : require
+GBUFFER_VERTEX = """#version 430
 in vec3 in_position;
 in vec3 in_normal;
-struct Instance {{ mat4 model; mat4 normalMatrix; }};
-layout(std430, binding = {INSTANCE_BINDING}) readonly buffer Instances {{ Instance instances[]; }};
+in mat4 in_model;
+in mat3 in_normalMatrix;
 uniform mat4 u_viewProj;
 out vec3 normal;
-void main() {{
-    Instance instance = instances[gl_BaseInstanceARB + gl_InstanceID];
-    normal = mat3(instance.normalMatrix) * in_normal;
-    gl_Position = u_viewProj * (instance.model * vec4(in_position, 1.0));
-}}
+void main() {
+    normal = in_normalMatrix * in_normal;
+    gl_Position = u_viewProj * (in_model * vec4(in_position, 1.0));
+}
 """
 GBUFFER_FRAGMENT = """#version 430
 in vec3 normal;
@@ -253,7 +250,7 @@ class Floor:
         program = engine.shadow.programs.get(CaptureTarget.FRAME, None) if self.scheme == "floor" else self.id_program
         set_uniform(program, "u_viewProj", gl_matrix(self.view.view_projection))
         for index, group in enumerate(groups):
-            draws[group.first].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+            draws[group.first].geometry.vao(ctx, program, self.rows.buffer).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         if self.scheme != "floor":
             self.target.resolve_fbo.use()
@@ -272,7 +269,7 @@ class Floor:
         program = shading.bind(self.quad_item, False, textures, engine.dummy, [])
         self.rows.upload([self.quad_item])
         quad = self.quad_commands.write(instanced_commands([Group(0, 1)], [self.quad.triangle_count]).tobytes())
-        self.quad.vao(ctx, program).render_indirect(quad, moderngl.TRIANGLES, count=1, first=0)
+        self.quad.vao(ctx, program, self.rows.buffer).render_indirect(quad, moderngl.TRIANGLES, count=1, first=0)
         ctx.copy_framebuffer(self.target.resolve_fbo, self.target.fbo)
         self.target.read()
 

@@ -23,6 +23,12 @@ from .scene.types import MeshGeometry, SceneFrame, SkinPose, TextureRef
 VERTEX_FORMAT = "3f 3f 2f 3f"
 VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_uv", "in_color")
 CLUSTER_FIELDS = ("first", "count", "centre", "radius", "cone_axis", "cone_angle")  # Clusters, in order
+# A DrawItem.instance_row (two column-major mat4, 128 bytes) as the per-instance attributes (divisor
+# 1) of the programs that read them (mesh_transform.vert drawing frames, six-pass captures and shadow
+# maps): attribute -> (byte offset of its first column, columns, format of one column). The normal
+# matrix is the xyz of the second mat4's first three columns.
+INSTANCE_ROW_BYTES = 128
+INSTANCE_ATTRIBUTES = {"in_model": (0, 4, "4f"), "in_normalMatrix": (64, 3, "3f")}
 
 
 @dataclass
@@ -37,7 +43,8 @@ class GpuGeometry:
     centre: np.ndarray
     radius: float
     triangle_area: float  # mean, object space (culling/shading_rate.py)
-    vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray]]  # by program name
+    # by program name: the program, its vertex array and the instance rows its per-instance attributes read
+    vaos: dict[int, tuple[moderngl.Program, moderngl.VertexArray, moderngl.Buffer | None]]
     segments: int = 0  # round implicit gprims: segments around the axis (scene/shapes.py)
     revolution_radius: float = 0.0  # round implicit gprims: largest distance from the axis
     coarser: list[GpuGeometry] = field(default_factory=list)  # coarser levels, finest first (culling/lod.py)
@@ -61,12 +68,17 @@ class GpuGeometry:
                                  centre=self.centre[None], radius=np.array([self.radius]),
                                  cone_axis=np.array([[0.0, 1.0, 0.0]]), cone_angle=np.array([np.pi]))
 
-    def vao(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
-        """This geometry's vertex array for `program`; rebuilt when a released program's GL name
-        has passed to another (ForwardPrograms.trim)."""
+    def vao(self, ctx: moderngl.Context, program: moderngl.Program, rows: moderngl.Buffer | None = None) -> moderngl.VertexArray:
+        """This geometry's vertex array for `program`, its per-instance attributes (if it reads
+        them) reading the instance rows `rows` (shading/instances.py InstanceRows); rebuilt when a
+        released program's GL name has passed to another (ForwardPrograms.trim)."""
         cached = self.vaos.get(program.glo)
         if cached is not None and cached[0] is program:
-            return cached[1]
+            vao, attached = cached[1], cached[2]
+            if attached is not rows and "in_model" in program:
+                self._attach_rows(vao, program, rows)
+                self.vaos[program.glo] = (program, vao, rows)
+            return vao
         if cached is not None:
             cached[1].release()
         used = [name for name in VERTEX_ATTRIBUTES if name in program]
@@ -77,8 +89,22 @@ class GpuGeometry:
         if "in_tangent" in program:
             buffers.append((self.tangent_buffer(ctx), "4f", "in_tangent"))
         vao = ctx.vertex_array(program, buffers, index_buffer=self.ibo, index_element_size=4)
-        self.vaos[program.glo] = (program, vao)
+        if "in_model" in program:
+            self._attach_rows(vao, program, rows)
+        self.vaos[program.glo] = (program, vao, rows)
         return vao
+
+    @staticmethod
+    def _attach_rows(vao: moderngl.VertexArray, program: moderngl.Program, rows: moderngl.Buffer | None) -> None:
+        assert rows is not None, "a program reading instance rows as attributes draws with its pass's rows"
+        for name, (offset, columns, fmt) in INSTANCE_ATTRIBUTES.items():
+            if name not in program:  # a depth-only program reads no normals
+                continue
+            attribute = program[name]
+            assert isinstance(attribute, moderngl.Attribute)
+            location = attribute.location
+            for k in range(columns):
+                vao.bind(location + k, "f", rows, fmt, offset=offset + 16 * k, stride=INSTANCE_ROW_BYTES, divisor=1)
 
     def tangent_buffer(self, ctx: moderngl.Context) -> moderngl.Buffer:
         """The per-vertex tangents, a buffer of their own: only normal-mapped draws read them (a
@@ -93,7 +119,7 @@ class GpuGeometry:
         return self.tangents
 
     def release(self) -> None:
-        for _, vao in self.vaos.values():
+        for _, vao, _ in self.vaos.values():
             vao.release()
         if self.skin is not None:
             self.skin.release()

@@ -108,7 +108,7 @@ def test_forward_programs_stay_bounded_and_trimmed_ones_are_rebuilt(engine, monk
     np.testing.assert_array_equal(engine.render(showcase, options).image, before)
     live = {program.glo: program for program in engine.forward.live()}
     geometries = engine.scenes[str(Path(showcase).resolve())].gpu.geometries.values()
-    for program, _ in (entry for g in geometries for entry in g.vaos.values()):
+    for program, _, _ in (entry for g in geometries for entry in g.vaos.values()):
         assert live.get(program.glo, program) is program, "a vertex array of a released program was reused"
     monkeypatch.setattr(forward, "MAX_PROGRAMS", 2)
     engine.render(showcase, RenderOptions(width=64, height=36, probe_size=16, reflections="sky"))

@@ -215,7 +215,7 @@ class CubeCapture:
                 ctx.viewport = (0, 0, raster_side, raster_side)
                 set_uniform("u_viewProj", gl_matrix(view_projections[face]))
             program = bind(call.draw, CaptureTarget.INSTANCED if call.one_face else STRATEGY_TARGET[strategy])
-            draws[call.draw].geometry.vao(ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
+            draws[call.draw].geometry.vao(ctx, program, self._instances.buffer).render_indirect(commands, moderngl.TRIANGLES, count=call.count, first=call.first)
             submission.submitted(call.triangles)
             self.counts.add(0, call.triangles)
         self.counts.instances = int(np.unique(clustered[0][clustered[3] != 0]).size)

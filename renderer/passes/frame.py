@@ -63,6 +63,7 @@ class _Batch:
 
     draws: list[CaptureDraw]
     groups: list[Group]
+    rows: moderngl.Buffer  # the draws' instance rows
     commands: moderngl.Buffer
     opaque: int
 
@@ -147,7 +148,7 @@ class FramePass:
             set_draw_state(ctx, draw.item)
             program = shading.bind(draw.item, draw.geometry.has_colors, gpu.texture, self.dummy, draw.probes,
                                    shadow_inset=draw.shadow_inset)
-            vao = draw.geometry.vao(ctx, program)
+            vao = draw.geometry.vao(ctx, program, batch.rows)
             if self.occlusion_culling and index < batch.opaque:
                 with self.occlusion.observe(batch.draws[group.first:group.first + group.count]):
                     vao.render_indirect(batch.commands, moderngl.TRIANGLES, count=1, first=index)
@@ -180,7 +181,6 @@ class FramePass:
                     late = self._batch(shown, self.late_instances, self.late_commands)
                     for index in range(late.opaque):
                         render(late, index)
-                    self.instances.bind()
             with part(timer, "shade.occlusion"):
                 self.occluded = self.occlusion.conclude()
         else:
@@ -206,8 +206,9 @@ class FramePass:
         indirect command per group written to `commands`."""
         draws, groups = group_shaded(draws, self.instancing)
         rows.upload([d.item for d in draws])
+        assert rows.buffer is not None
         buffer = commands.write(instanced_commands(groups, [draws[g.first].geometry.triangle_count for g in groups]).tobytes())
-        return _Batch(draws, groups, buffer, sum(1 for g in groups if not is_transparent(draws[g.first].item)))
+        return _Batch(draws, groups, rows.buffer, buffer, sum(1 for g in groups if not is_transparent(draws[g.first].item)))
 
     def _depth_only(self, indices: list[int], batch: _Batch, textures, view: ViewSetup) -> None:
         """The depth of draw groups `indices` (same clip positions as the forward programs:
@@ -223,7 +224,7 @@ class FramePass:
             program = self.depth_programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures,
                                                self.dummy)
             set_uniform(program, "u_viewProj", view_projection)
-            draw.geometry.vao(ctx, program).render_indirect(batch.commands, moderngl.TRIANGLES, count=1, first=index)
+            draw.geometry.vao(ctx, program, batch.rows).render_indirect(batch.commands, moderngl.TRIANGLES, count=1, first=index)
         write_masks(fbo, color=True, depth=False)
         ctx.depth_func = "<="
 

@@ -89,7 +89,7 @@ class DistantShadowPass:
             draw = levels[group.first]
             program = self.programs.bind(CaptureTarget.FRAME, draw.item, draw.geometry.has_colors, textures, self.dummy)
             set_uniform(program, "u_viewProj", view_proj)
-            draw.geometry.vao(self.ctx, program).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
+            draw.geometry.vao(self.ctx, program, self.instances.buffer).render_indirect(commands, moderngl.TRIANGLES, count=1, first=index)
         return True
 
     def release(self) -> None:

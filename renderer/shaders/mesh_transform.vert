@@ -6,11 +6,13 @@
 //   CAPTURE_TARGET_INSTANCED: instanced capture (instance k draws into the k-th face of the run's
 //                      mask, gl_Layer from here), and the geometry-shader capture's runs that
 //                      reach one face
-// Every draw reads its object -> world matrix and normal matrix from the instance buffer
-// (renderer/shading/instances.py), one row per drawn instance: a frame or six-pass capture draws
-// rows baseInstance + gl_InstanceID (an instanced draw of one prototype); in layered captures each
+// Every draw reads its object -> world matrix and normal matrix from the instance rows
+// (renderer/shading/instances.py), one row per drawn instance: a frame, six-pass capture or shadow
+// map draws rows baseInstance + gl_InstanceID (an instanced draw of one prototype) as per-instance
+// vertex attributes (divisor 1: llvmpipe's vertex fetch reads them; reading a storage-buffer row
+// per vertex made the stress scene's shadow maps 1.3-1.45x slower); in layered captures each
 // indirect command's baseInstance holds its run's face mask in its low CUBE_FACES bits (bit f:
-// face f) and the row above them.
+// face f) and the row above them, read from the storage buffer.
 // With SHADE_PER_VERTEX (captures of draws whose triangles cover a few texels:
 // renderer/culling/shading_rate.py) the surface is shaded here, once per vertex, instead of once
 // per fragment.
@@ -27,6 +29,10 @@ in vec3 in_color;
 in vec4 in_tangent;     // object space; w: the bitangent's sign, B = w cross(N, T)
 #endif
 
+#if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
+in mat4 in_model;         // object -> world
+in mat3 in_normalMatrix;  // (M^-1)^T
+#else
 struct Instance {
     mat4 model;         // object -> world
     mat4 normalMatrix;  // (M^-1)^T in its upper 3 x 3
@@ -34,6 +40,7 @@ struct Instance {
 layout(std430, binding = INSTANCE_BINDING) readonly buffer Instances {
     Instance instances[];
 };
+#endif
 
 invariant gl_Position;  // the same clip position in every program drawing these vertices (the frame's depth pre-pass)
 
@@ -56,13 +63,14 @@ int nthFace(int mask, int n) {  // the face of the n-th set bit (from 0) of mask
 
 void main() {
 #if CAPTURE_TARGET == CAPTURE_TARGET_FRAME
-    Instance instance = instances[gl_BaseInstanceARB + gl_InstanceID];
+    mat4 model = in_model;
+    mat3 normalMatrix = in_normalMatrix;
 #else
     Instance instance = instances[gl_BaseInstanceARB >> CUBE_FACES];
     int mask = gl_BaseInstanceARB & ((1 << CUBE_FACES) - 1);
-#endif
     mat4 model = instance.model;
     mat3 normalMatrix = mat3(instance.normalMatrix);
+#endif
     vec4 world = model * vec4(in_position, 1.0);
 #if NORMAL_MAPPED
     // tangents carry as directions (M T); a mirroring M flips cross(N, T) against M B, so w takes det's sign

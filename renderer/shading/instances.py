@@ -3,8 +3,10 @@ probe captures in all three strategies).
 
 A pass's draws are put in an order where the draws that bind alike (one geometry at one level of
 detail, one material and draw state, one set of probes: the instances of one prototype) stand
-together, and each draw's object -> world and normal matrix become row `k` of one shader storage
-buffer, k its index in that order (mesh_transform.vert reads `instances[row]`). A group of such
+together, and each draw's object -> world and normal matrix become row `k` of one buffer, k its
+index in that order: frames, six-pass captures and shadow maps read it as per-instance vertex
+attributes (gpu_scene.py INSTANCE_ATTRIBUTES), layered captures as a shader storage buffer
+(mesh_transform.vert `instances[row]`). A group of such
 draws is then one GL call: an instanced draw of rows [first, first + n) in a frame, or one
 indirect multi-draw whose commands name their rows in baseInstance in a capture (culling/plan.py).
 """
@@ -56,11 +58,6 @@ class InstanceRows(StreamBuffer):
     def upload(self, items: Sequence[DrawItem]) -> None:
         rows = np.stack([item.instance_row for item in items]) if items else np.zeros((1, 32), np.float32)
         self.write(rows.tobytes()).bind_to_storage_buffer(INSTANCE_BINDING)
-
-    def bind(self) -> None:
-        """Bind the rows last uploaded again (after another pass's rows were bound)."""
-        assert self.buffer is not None, "upload rows before binding them"
-        self.buffer.bind_to_storage_buffer(INSTANCE_BINDING)
 
 
 @dataclass(frozen=True)
