@@ -8,7 +8,6 @@ import base64
 import io
 import json
 import os
-import time
 import zipfile
 
 import numpy as np
@@ -201,12 +200,18 @@ def test_time_slider_and_playback_change_the_frame_one_request_at_a_time(api, pa
 
     fps = api.get("/v1/scenes/reflections_showcase").json()["fps"]
     sent_before = page.traffic.sent
-    started = time.monotonic()
-    page.click("#play")
-    assert page.get_attribute("#play", "aria-pressed") == "true"
-    page.wait_for_timeout(1000)
-    page.click("#play")
-    elapsed = time.monotonic() - started
+    # play for a second and pause, timed in the page: the round trips of separate clicks would add
+    # the machine's load to the interval
+    pressed, elapsed = page.evaluate("""async () => {
+        const play = document.getElementById("play");
+        const started = performance.now();
+        play.click();
+        const pressed = play.getAttribute("aria-pressed");
+        await new Promise(resolve => setTimeout(resolve, 1000));
+        play.click();
+        return [pressed, (performance.now() - started) / 1000];
+    }""")
+    assert pressed == "true"
     assert page.get_attribute("#play", "aria-pressed") == "false"
     start, end = api.get("/v1/scenes/reflections_showcase").json()["time_range"]
     frame_count = int(end - start) + 1  # playback wraps from the last time code to the first
