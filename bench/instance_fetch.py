@@ -26,7 +26,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "bench"))
 
 import moderngl  # noqa: E402
-from pyrender_frame import Floor  # noqa: E402
+from pyrender_frame import GBUFFER_FRAGMENT, GBUFFER_VERTEX, Floor  # noqa: E402
 
 from renderer.engine import RenderEngine  # noqa: E402
 from renderer.gl.constants import INSTANCE_BINDING  # noqa: E402
@@ -34,23 +34,8 @@ from renderer.gl.uniforms import gl_matrix, set_uniform  # noqa: E402
 from renderer.options import RenderOptions  # noqa: E402
 from renderer.shading.instances import instanced_commands  # noqa: E402
 
-FRAGMENT = """#version 430
-in vec3 normal;
-out vec4 color;
-void main() { color = vec4(normalize(normal), 1.0); }
-"""
-ATTRIBUTES = """#version 430
-in vec3 in_position;
-in vec3 in_normal;
-in mat4 in_model;
-in mat3 in_normalMatrix;
-uniform mat4 u_viewProj;
-out vec3 normal;
-void main() {
-    normal = in_normalMatrix * in_normal;
-    gl_Position = u_viewProj * (in_model * vec4(in_position, 1.0));
-}
-"""
+# The row as attributes is the G-buffer bound's vertex shader (pyrender_frame.py GBUFFER_VERTEX);
+# the same math with the row from the storage buffer:
 STORAGE = f"""#version 430
 #extension GL_ARB_shader_draw_parameters : require
 in vec3 in_position;
@@ -71,8 +56,8 @@ def measure(engine: RenderEngine, width: int, height: int, repeat: int) -> dict[
     """Median ms of one pass per way of reading the rows, interleaved."""
     bound = Floor(engine, RenderOptions(width=width, height=height, reflections="none", msaa=4, time=6.0), "gbuffer")
     ctx, draws, groups = engine.ctx, bound.draws, bound.groups
-    programs = {name: ctx.program(vertex_shader=source, fragment_shader=FRAGMENT)
-                for name, source in (("attributes", ATTRIBUTES), ("storage buffer", STORAGE))}
+    programs = {name: ctx.program(vertex_shader=source, fragment_shader=GBUFFER_FRAGMENT)
+                for name, source in (("attributes", GBUFFER_VERTEX), ("storage buffer", STORAGE))}
 
     def draw(program: moderngl.Program) -> float:
         start = time.perf_counter()

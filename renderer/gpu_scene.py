@@ -147,31 +147,41 @@ def interleave(geometry: MeshGeometry) -> np.ndarray:
     return rows
 
 
-def clustered(geometry: MeshGeometry, cache: SceneCache | None) -> tuple[np.ndarray, Clusters, float]:
-    """build_clusters of the geometry and its mean_triangle_area, from `cache` under the hash of
-    its positions and indices when the entry is there (and into it when not)."""
-    if cache is None:
-        return *build_clusters(geometry.positions, geometry.indices), mean_triangle_area(geometry.positions, geometry.indices)
+Clustered = tuple[np.ndarray, Clusters, float]  # reordered indices, clusters, mean triangle area
+
+
+def clustered(geometry: MeshGeometry, cache: SceneCache | None, built: dict[str, Clustered]) -> Clustered:
+    """build_clusters of the geometry and its mean_triangle_area, under the hash of its positions
+    and indices: from `built` (what this upload made so far: meshes of one content, such as the
+    copies of a model placed by their own transforms, are clustered once), else from `cache` when
+    the entry is there, else built (and put into both). The arrays are shared, never written."""
     key = content_key("clusters", [np.ascontiguousarray(geometry.positions, np.float32).tobytes(),
                                    np.ascontiguousarray(geometry.indices, np.uint32).tobytes()])
-    entry = cache.get(key)
+    if key in built:
+        return built[key]
+    entry = cache.get(key) if cache is not None else None
     if entry is not None:
         try:
-            return entry["indices"], Clusters(*(entry[name] for name in CLUSTER_FIELDS)), float(entry["triangle_area"])
+            built[key] = entry["indices"], Clusters(*(entry[name] for name in CLUSTER_FIELDS)), float(entry["triangle_area"])
+            return built[key]
         except (KeyError, TypeError, ValueError) as error:
+            assert cache is not None
             cache.discard(key, f"{type(error).__name__}: {error}")
     indices, clusters = build_clusters(geometry.positions, geometry.indices)
     area = mean_triangle_area(geometry.positions, geometry.indices)
-    cache.put(key, {"indices": indices, "triangle_area": np.array(area),
-                    **{name: getattr(clusters, name) for name in CLUSTER_FIELDS}})
-    return indices, clusters, area
+    if cache is not None:
+        cache.put(key, {"indices": indices, "triangle_area": np.array(area),
+                        **{name: getattr(clusters, name) for name in CLUSTER_FIELDS}})
+    built[key] = indices, clusters, area
+    return built[key]
 
 
 def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneCache | None = None,
-                    skinning: SkinPrograms | None = None) -> GpuGeometry:
+                    skinning: SkinPrograms | None = None, built: dict[str, Clustered] | None = None) -> GpuGeometry:
     """Buffers and culling clusters of `geometry` and of each of its coarser levels (clusters
-    from `cache` when it holds them). A skinned geometry (with `skinning`) keeps its triangle order,
-    its clusters are its pose's (GpuGeometry.posed)."""
+    as `clustered` finds them, `built` shared by the uploads of one batch). A skinned geometry
+    (with `skinning`) keeps its triangle order, its clusters are its pose's (GpuGeometry.posed)."""
+    built = {} if built is None else built
     vertices = interleave(geometry)
     vbo = ctx.buffer(vertices.tobytes())
     skin = None
@@ -181,7 +191,7 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneC
         indices, clusters = geometry.indices, None
         triangle_area = mean_triangle_area(geometry.positions, geometry.indices)
     else:
-        indices, clusters, triangle_area = clustered(geometry, cache)
+        indices, clusters, triangle_area = clustered(geometry, cache, built)
     indices = np.ascontiguousarray(np.asarray(indices, np.uint32))
     lo = np.asarray(geometry.bounds_min, np.float64)
     hi = np.asarray(geometry.bounds_max, np.float64)
@@ -198,7 +208,7 @@ def upload_geometry(ctx: moderngl.Context, geometry: MeshGeometry, cache: SceneC
         vaos={},
         segments=geometry.segments,
         revolution_radius=geometry.revolution_radius,
-        coarser=[upload_geometry(ctx, level, cache) for level in geometry.coarser],
+        coarser=[upload_geometry(ctx, level, cache, built=built) for level in geometry.coarser],
         source=geometry,
         skin=skin,
     )
@@ -226,6 +236,7 @@ class GpuScene:
         for key in list(self.geometries):
             if key not in frame.geometries:
                 self.geometries.pop(key).release()
+        built: dict[str, Clustered] = {}  # this frame's clusters by content
         for key in wanted:
             geometry = frame.geometries[key]
             current = self.geometries.get(key)
@@ -233,16 +244,16 @@ class GpuScene:
                 continue
             if current is not None:
                 current.release()
-            self.geometries[key] = self._upload(geometry)
+            self.geometries[key] = self._upload(geometry, built)
 
     def pose(self, frame: SceneFrame) -> None:
         """Skin the skinned geometries (uploaded) to the frame's poses, each pose once."""
         for key, pose in frame.poses.items():
             self.geometries[key].posed(pose)
 
-    def _upload(self, geometry: MeshGeometry) -> GpuGeometry:
+    def _upload(self, geometry: MeshGeometry, built: dict[str, Clustered]) -> GpuGeometry:
         self.uploads += 1
-        return upload_geometry(self.ctx, geometry, self.cache, self.skinning)
+        return upload_geometry(self.ctx, geometry, self.cache, self.skinning, built)
 
     def texture(self, ref: TextureRef) -> moderngl.Texture | None:
         """The texture of a UsdUVTexture, linear RGBA16F with mipmaps; None if unreadable."""

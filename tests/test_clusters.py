@@ -128,3 +128,31 @@ def test_world_cluster_tables_are_shared_until_a_draw_moves(engine):
     first = table.draw == 0
     np.testing.assert_allclose(moved_table.centres[first] - table.centres[first], [[1.0, 2.0, 3.0]] * first.sum(), atol=1e-5)
     np.testing.assert_array_equal(moved_table.centres[~first], table.centres[~first])
+
+
+@pytest.mark.gl
+def test_meshes_of_one_content_are_clustered_once_per_upload(engine):
+    """The stress scene places copies of a few models with their own transforms: without a cache,
+    an upload clusters each content once and its copies share the result, while meshes whose
+    points or indices differ get their own."""
+    from renderer.gpu_scene import GpuScene
+
+    loaded = engine.load(str(SCENES / "stress.usda"))
+    frame = loaded.stage.evaluate(0.0)
+    scene = GpuScene(engine.ctx, engine.skinning)  # no cache
+    try:
+        scene.upload(frame)
+        keys = sorted({item.geometry_key for item in frame.items})
+        contents = {key: (frame.geometries[key].positions.tobytes(), frame.geometries[key].indices.tobytes()) for key in keys}
+        by_content: dict[tuple, set[int]] = {}
+        for key in keys:
+            by_content.setdefault(contents[key], set()).add(id(scene.geometries[key].clusters))
+        assert len(by_content) < len(keys) / 4, "the scene repeats its models"
+        assert all(len(ids) == 1 for ids in by_content.values()), "one content, one clustering"
+        assert len({i for ids in by_content.values() for i in ids}) == len(by_content), "other contents, their own"
+        for key in keys:  # what the shared result holds is this mesh's triangles, reordered
+            uploaded = np.frombuffer(scene.geometries[key].ibo.read(), np.uint32).reshape(-1, 3)
+            original = np.asarray(frame.geometries[key].indices, np.uint32).reshape(-1, 3)
+            assert sorted(map(tuple, uploaded.tolist())) == sorted(map(tuple, original.tolist()))
+    finally:
+        scene.release()
