@@ -17,17 +17,17 @@ from .gpu_skinning import GpuSkin, SkinPrograms
 from .scene.assets import outer_file
 from .scene.cache import SceneCache, content_key, file_digest
 from .scene.mesh import vertex_tangents
-from .scene.types import MeshGeometry, SceneFrame, SkinPose, TextureRef
+from .scene.types import INSTANCE_ROW_FLOATS, MeshGeometry, SceneFrame, SkinPose, TextureRef
 
 # Interleaved vertex: position (3f), normal (3f), uv (2f), displayColor (3f) = VERTEX_FLOATS floats
 VERTEX_FORMAT = "3f 3f 2f 3f"
 VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_uv", "in_color")
 CLUSTER_FIELDS = ("first", "count", "centre", "radius", "cone_axis", "cone_angle")  # Clusters, in order
-# A DrawItem.instance_row (two column-major mat4, 128 bytes) as the per-instance attributes (divisor
-# 1) of the programs that read them (mesh_transform.vert drawing frames, six-pass captures and shadow
-# maps): attribute -> (byte offset of its first column, columns, format of one column). The normal
-# matrix is the xyz of the second mat4's first three columns.
-INSTANCE_ROW_BYTES = 128
+# A DrawItem.instance_row (two column-major mat4) as the per-instance attributes (divisor 1) of the
+# programs that read them (mesh_transform.vert drawing frames, six-pass captures and shadow maps):
+# attribute -> (byte offset of its first column, columns, format of one column). The normal matrix
+# is the xyz of the second mat4's first three columns.
+INSTANCE_ROW_BYTES = 4 * INSTANCE_ROW_FLOATS
 INSTANCE_ATTRIBUTES = {"in_model": (0, 4, "4f"), "in_normalMatrix": (64, 3, "3f")}
 
 

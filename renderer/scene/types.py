@@ -18,6 +18,8 @@ from .xform import transform_bounds
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
+INSTANCE_ROW_FLOATS = 32  # DrawItem.instance_row: two mat4
+
 
 def vec3(values) -> Vec3:
     """Three Python floats from any sequence of three numbers (a Gf vector, a numpy row)."""
@@ -207,8 +209,8 @@ class DrawItem:
 
     @cached_property
     def instance_row(self) -> np.ndarray:
-        """(32,) float32: `world` and `normal_matrix` (in the upper 3 x 3 of a 4 x 4) as two GL mat4
-        (column-major), the row the mesh passes read for this item (shading/instances.py)."""
+        """(INSTANCE_ROW_FLOATS,) float32: `world` and `normal_matrix` (in the upper 3 x 3 of a 4 x 4)
+        as two GL mat4 (column-major), the row the mesh passes read for this item (shading/instances.py)."""
         normal = np.eye(4)
         normal[:3, :3] = self.normal_matrix
         return np.concatenate([np.asarray(self.world, np.float32).T.ravel(), normal.astype(np.float32).T.ravel()])

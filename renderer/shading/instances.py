@@ -21,7 +21,7 @@ import moderngl
 import numpy as np
 
 from ..gl.constants import INSTANCE_BINDING
-from ..scene.types import DrawItem
+from ..scene.types import INSTANCE_ROW_FLOATS, DrawItem
 from .draws import CaptureDraw, is_transparent
 from .programs import DepthPrograms
 
@@ -56,7 +56,7 @@ class InstanceRows(StreamBuffer):
     """The instance rows of one pass, bound at INSTANCE_BINDING."""
 
     def upload(self, items: Sequence[DrawItem]) -> None:
-        rows = np.stack([item.instance_row for item in items]) if items else np.zeros((1, 32), np.float32)
+        rows = np.stack([item.instance_row for item in items]) if items else np.zeros((1, INSTANCE_ROW_FLOATS), np.float32)
         self.write(rows.tobytes()).bind_to_storage_buffer(INSTANCE_BINDING)
 
 
