@@ -343,18 +343,26 @@ def main() -> None:
 
 def probe_figures(engine: RenderEngine, args) -> None:
     """The same frame with the scene's probe (256^2, probe reflections): how much of the frame its
-    named phases cover, and capture against the probe's six faces plus the shadow maps; then the
-    same at a new time code each frame (--time, + 1, + 2 ...: the spheres move, so the faces, the
-    shadow map and the probe's chain are made anew every frame), and the same frame with lighting
-    lights+probes (the probe's SH9 made every frame too)."""
+    named phases cover, and capture against the probe's six faces plus the shadow maps, the faces
+    captured every frame (what they hold forgotten first: ProbeSystem.forget_kept); then the same at
+    a new time code each frame (--time, + 1, + 2 ...: the spheres move, so the faces, the shadow
+    map and the probe's chain are made anew every frame), the same frame with lighting lights+probes
+    (the probe's SH9 made every frame too), and the same frame as it runs, its faces kept."""
     options = RenderOptions(width=args.width, height=args.height, reflections="probes", msaa=4, time=args.time,
                             probe_size=256, strategy="gs")
+    probes = engine.load(str(STRESS)).probes
+
+    def captured(opts: RenderOptions) -> dict:
+        probes.forget_kept()
+        return engine.render(str(STRESS), opts).stats
+
     engine.render(str(STRESS), options)  # compilation
-    still = [engine.render(str(STRESS), options).stats for _ in range(args.repeat)]
+    still = [captured(options) for _ in range(args.repeat)]
     moving = [engine.render(str(STRESS), replace(options, time=args.time + 1.0 + k)).stats for k in range(args.repeat)]
     sh_options = replace(options, lighting="lights+probes")
     engine.render(str(STRESS), sh_options)  # compilation
-    with_sh = [engine.render(str(STRESS), sh_options).stats for _ in range(args.repeat)]
+    with_sh = [captured(sh_options) for _ in range(args.repeat)]
+    kept = [engine.render(str(STRESS), options).stats for _ in range(args.repeat)]
 
     def median(runs, pick) -> float:
         return statistics.median(pick(stats) for stats in runs)
@@ -371,6 +379,8 @@ def probe_figures(engine: RenderEngine, args) -> None:
         sh = median(runs, lambda s: s["parts_ms"].get("capture.sh", 0.0))
         print(f"  {title}: capture {capture:.1f} ms / (six faces + shadow maps {faces:.1f} ms) = {capture / faces:.2f}x "
               f"(target <= 1.5; capture.prefilter {prefilter:.1f} ms, capture.sh {sh:.1f} ms of it)")
+    print(f"  the same frame, faces kept: frame {median(kept, lambda s: s['wall_ms']):.1f} ms (captured: {frame:.1f}), "
+          f"capture {median(kept, lambda s: s['phases_ms']['capture']):.1f} ms")
 
 
 if __name__ == "__main__":

@@ -235,11 +235,13 @@ class RenderEngine:
             with timer.phase("prepare.sky"):
                 self._prefilter_sky_if_needed(loaded, frame, options.reflections)
         captured: dict[str, list[str]] = {}
+        kept: dict[str, list[str]] = {}
         with timer.phase("capture", split=True):
             with timer.phase("capture.shadow_maps"):
                 shadows = self._shadows(frame, loaded, strategy)
             if options.reflections in PROBE_MODES and frame.probes:
                 captured = self._capture_probes(loaded, frame, options, strategy, shadows, timer=timer)
+                kept = loaded.probes.kept
         with timer.phase("shade", split=True):
             target = self.frame_pass.render(frame, view, width, height, options, loaded.gpu,
                                             self._environment(loaded, frame, view.eye, shadows), loaded.sky,
@@ -260,6 +262,7 @@ class RenderEngine:
             "auto_strategy_ms": {k: round(v, 3) for k, v in loaded.auto_timings.items()},
             "gl_renderer": self.gl_renderer,
             "captured_faces": captured,
+            "kept_faces": kept,  # of captured_faces, those whose capture would see what they hold
             "time": frame.time,
             "time_held": frame.time_held,
             "camera": camera.path,
@@ -362,7 +365,7 @@ class RenderEngine:
             view_projection, texel = self.shadow.fit(frame.lights[index], frame.bounds_min, frame.bounds_max)
             self.shadow.render(view_projection, texel, [(item, loaded.gpu.geometries[item.geometry_key]) for item in frame.items],
                                loaded.gpu.texture, self.capture.max_sagitta_texels)
-            shadows.distant = ShadowInfo(index, self.shadow.depth, view_projection, texel)
+            shadows.distant = ShadowInfo(index, self.shadow.depth, view_projection, texel, self.shadow.generation)
         if spheres:
             draws = [CaptureDraw(item, loaded.gpu.geometries[item.geometry_key], []) for item in frame.items]
             shadows.points = self.point_shadows.render(strategy, frame.lights, spheres, draws, loaded.gpu.texture,

@@ -28,6 +28,7 @@ class PointShadow:
     near: float
     far: float
     texel_world: float  # one texel at unit distance (2 / size): the normal offset scales with distance
+    generation: int = 0  # the cubes drawn so far by its pass: another when the cube holds another
 
 
 class PointShadowPass:
@@ -38,6 +39,7 @@ class PointShadowPass:
         self.targets: list[CubeTarget] = []
         self._drawn: list[tuple | None] = []  # per target: the kept_key of what it holds
         self._drawn_geometries: list = []  # the geometries of those keys, held so their ids stay theirs
+        self.generation = 0  # cubes drawn so far
 
     def render(self, strategy: str, lights: list[Light], indices: list[int], draws: list[CaptureDraw], textures,
                bounds_min, bounds_max) -> list[PointShadow]:
@@ -62,8 +64,9 @@ class PointShadowPass:
             if key != self._drawn[k]:  # (the strategies draw the same depth: any may keep it)
                 self.capture.capture_depth(strategy, target, position, POINT_SHADOW_NEAR, far, draws, textures)
                 self._drawn[k] = key
+                self.generation += 1
             assert target.depth is not None
-            shadows.append(PointShadow(index, target.depth, POINT_SHADOW_NEAR, far, 2.0 / self.size))
+            shadows.append(PointShadow(index, target.depth, POINT_SHADOW_NEAR, far, 2.0 / self.size, self.generation))
         self._drawn_geometries = [draw.geometry for draw in draws]
         return shadows
 

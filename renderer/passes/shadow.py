@@ -46,6 +46,7 @@ class DistantShadowPass:
         self.commands = StreamBuffer(ctx)
         self._drawn_key: tuple | None = None
         self._drawn_levels: list = []
+        self.generation = 0  # maps drawn so far: what the texture holds changes with it
 
     def fit(self, light: Light, bounds_min, bounds_max) -> tuple[np.ndarray, float]:
         """Light view-projection covering the bounding sphere, and one texel in world units."""
@@ -82,6 +83,7 @@ class DistantShadowPass:
         self.ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
         view_proj = gl_matrix(view_projection)
         self._drawn_key, self._drawn_levels = key, [d.geometry for d in levels]  # held, so their ids stay theirs
+        self.generation += 1
         levels, groups = grouped(levels, lambda d: depth_key(d, textures), lambda d: False)  # one call per group
         self.instances.upload([d.item for d in levels])
         commands = self.commands.write(instanced_commands(groups, [levels[g.first].geometry.triangle_count for g in groups]).tobytes())

@@ -3,10 +3,19 @@ prefiltered mips and SH9 (SPEC §2); which probes shade which item is selection.
 
 Bounces: round 1 captures every probe with reflective surfaces shaded as in `sky` mode; round k
 uses the probes of round k - 1 (two target sets, ping-pong); the frame uses the last round's.
+
+Kept faces: with one bounce a capture depends only on the probe (position, clipping range, size),
+its draws (geometry, pose, world matrix, material, sidedness, reflection amount), the shading
+environment (lights, sky, shadow maps and cubes as drawn) and the modes, so a face whose capture
+would see the same (`capture_key`) as the one it holds is not captured again: a camera moving
+through a still scene, or a still scene at another time code, keeps its probes. It still counts
+as captured (`captured_faces`: the schedule's faces, all up to date).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Hashable
 from dataclasses import dataclass, field
 
 import moderngl
@@ -21,7 +30,7 @@ from ..gl.framebuffer import CubeTarget
 from ..gl.timing import PhaseTimer, part
 from ..scene.types import DrawItem, ProbeDef
 from ..shading.draws import CaptureDraw, draw_order
-from ..shading.environment import ProbeBinding, debug_color
+from ..shading.environment import Environment, ProbeBinding, debug_color
 from .selection import hidden_from, shading_probes
 
 
@@ -55,6 +64,19 @@ class ProbeGpu:
     sh: list[np.ndarray] = field(default_factory=list)
     sh_sky: list[np.ndarray | None] = field(default_factory=list)
     world_to_local: np.ndarray = field(default_factory=lambda: np.eye(4, dtype=np.float32))
+    # per target set, per face: the capture_key of what the face holds (None: unknown), and what
+    # those keys name by id, held so that the ids stay theirs
+    face_keys: list[list[tuple | None]] = field(default_factory=list)
+    key_holds: list[list] = field(default_factory=list)
+
+    def remember(self, index: int, key: tuple | None, captured: tuple[int, ...], holds: list) -> None:
+        """Faces `captured` of target set `index` now hold capture `key` (None: not keyed), whose
+        ids name `holds`; the set's other faces keep their key only if it is this one (one key's
+        objects are held per set)."""
+        keys = self.face_keys[index]
+        for f in ALL_FACES:
+            keys[f] = key if key is not None and (f in captured or keys[f] == key) else None
+        self.key_holds[index] = holds if key is not None else []
 
     def binding(self, index: int) -> ProbeBinding:
         d = self.definition
@@ -92,6 +114,7 @@ class ProbeSystem:
         self.probes: dict[str, ProbeGpu] = {}
         self.current = 0  # index of the target set holding the latest round
         self.sets = 1  # target sets per probe: 2 (ping-pong) when bounces > 1
+        self.kept: dict[str, list[str]] = {}  # the last run's scheduled faces kept, not captured again, per probe
 
     def sync(self, definitions: list[ProbeDef], size_override: int | None, sets: int) -> None:
         """Create, resize or release probe targets to match the frame's probes."""
@@ -107,7 +130,9 @@ class ProbeSystem:
             if path not in self.probes:
                 targets = [CubeTarget(self.ctx, size, f"probe:{path}#{k}") for k in range(sets)]
                 self.probes[path] = ProbeGpu(definition, size, targets, [None] * sets, [None] * sets,
-                                             [np.zeros((9, 3), np.float32) for _ in range(sets)], [None] * sets)
+                                             [np.zeros((9, 3), np.float32) for _ in range(sets)], [None] * sets,
+                                             face_keys=[[None] * len(ALL_FACES) for _ in range(sets)],
+                                             key_holds=[[] for _ in range(sets)])
             gpu = self.probes[path]
             gpu.definition = definition
             gpu.world_to_local = np.linalg.inv(np.asarray(definition.world, np.float64)).astype(np.float32)
@@ -129,6 +154,7 @@ class ProbeSystem:
         that roughness reads (levels_read) after each capture; the others drop theirs. With
         `timer`, its parts capture.probe_faces, capture.prefilter and capture.sh time the work."""
         captured: dict[str, list[str]] = {}
+        self.kept = {}
         schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
         for round_index in range(bounces):
             write = round_index % self.sets
@@ -143,10 +169,18 @@ class ProbeSystem:
                     draws = [CaptureDraw(item, geometries[item.geometry_key],
                                          self.bindings_for(item, read) if round_index > 0 else [])
                              for item in items if not hidden_from(d, item)]
-                    self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far,
-                                         draw_order(draws, d.position), environment_for(d.position), textures,
-                                         round_mode, lighting, faces)
+                    environment = environment_for(d.position)
+                    stale, key = faces, None
+                    if bounces == 1:  # what a capture sees is all in its key (the module)
+                        key = capture_key(strategy, gpu, draws, environment, round_mode, lighting, self.capture)
+                        stale = tuple(f for f in faces if gpu.face_keys[write][f] != key)
+                    if stale:
+                        self.capture.capture(strategy, gpu.targets[write], d.position, d.near, d.far,
+                                             draw_order(draws, d.position), environment, textures,
+                                             round_mode, lighting, stale)
+                        gpu.remember(write, key, stale, [d.geometry for d in draws] + [environment.sky_cube])
                 captured[path] = [Face(f).name.lower() for f in faces]
+                self.kept[path] = [Face(f).name.lower() for f in faces if f not in stale]
             self.current = write
             for path, gpu in self.probes.items():
                 if schedule[path]:
@@ -209,6 +243,13 @@ class ProbeSystem:
     def sky_composited_sh(self, gpu: ProbeGpu, index: int) -> np.ndarray:
         return radiance_sh9(composite_sky(gpu.targets[index].read_faces(), self.sky_at(gpu.size)))
 
+    def forget_kept(self) -> None:
+        """Forget what every probe's faces hold, so that the next run captures every scheduled face
+        (benchmarks, tests)."""
+        for gpu in self.probes.values():
+            for index in range(len(gpu.face_keys)):
+                gpu.remember(index, None, (), [])
+
     def forget(self, path: str) -> None:
         """Release one probe's targets (an ad-hoc bake probe)."""
         gpu = self.probes.pop(path, None)
@@ -219,6 +260,45 @@ class ProbeSystem:
         for gpu in self.probes.values():
             gpu.release()
         self.probes.clear()
+
+
+def capture_key(strategy: str, gpu: ProbeGpu, draws: list[CaptureDraw], environment: Environment,
+                reflections: str, lighting: str, capture: CubeCapture) -> tuple:
+    """What a one-bounce capture of `gpu`'s probe draws (the module): equal keys, equal faces. Ids
+    name the geometries (one that changes is uploaded anew) and the sky cube; whoever keeps a key
+    holds them (ProbeGpu.key_holds)."""
+    d = gpu.definition
+    materials: dict[int, Hashable] = {}
+    for draw in draws:
+        if id(draw.item.material) not in materials:
+            materials[id(draw.item.material)] = exact_key(draw.item.material)
+    shadow = environment.shadow
+    return (
+        strategy, gpu.size, np.asarray(d.position, np.float64).tobytes(), d.near, d.far, reflections, lighting,
+        capture.vertex_shading_max_texels, capture.max_sagitta_texels,
+        tuple((id(draw.geometry), draw.geometry.poses, materials[id(draw.item.material)], draw.item.double_sided,
+               draw.item.reflection_amount) for draw in draws),
+        np.array([np.asarray(draw.item.world, np.float32) for draw in draws], np.float32).tobytes(),
+        exact_key(environment.lights), id(environment.sky_cube), environment.sky_levels,
+        np.asarray(environment.sky_sh, np.float32).tobytes(),
+        None if shadow is None else (shadow.light_index, np.asarray(shadow.view_projection, np.float32).tobytes(),
+                                     shadow.texel_world, shadow.generation),
+        tuple((s.light_index, s.near, s.far, s.generation) for s in environment.point_shadows),
+    )
+
+
+def exact_key(value) -> Hashable:
+    """A key equal exactly when the values are: dataclasses field by field, arrays by dtype, shape
+    and bytes, containers item by item (a numpy repr rounds)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return type(value).__name__, tuple(exact_key(getattr(value, f.name)) for f in dataclasses.fields(value))
+    if isinstance(value, np.ndarray):
+        return value.dtype.str, value.shape, value.tobytes()
+    if isinstance(value, dict):
+        return tuple((k, exact_key(v)) for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return tuple(exact_key(v) for v in value)
+    return value
 
 
 def sky_at_texels(sky_faces: np.ndarray, n: int) -> np.ndarray:

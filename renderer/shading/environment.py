@@ -23,6 +23,7 @@ class ShadowInfo:
     texture: moderngl.Texture
     view_projection: np.ndarray
     texel_world: float  # one shadow texel in world units
+    generation: int = 0  # the map drawn (passes/shadow.py): another when the texture holds another
 
 
 @dataclass
