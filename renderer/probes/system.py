@@ -264,9 +264,9 @@ class ProbeSystem:
 
 def capture_key(strategy: str, gpu: ProbeGpu, draws: list[CaptureDraw], environment: Environment,
                 reflections: str, lighting: str, capture: CubeCapture) -> tuple:
-    """What a one-bounce capture of `gpu`'s probe draws (the module): equal keys, equal faces. Ids
-    name the geometries (one that changes is uploaded anew) and the sky cube; whoever keeps a key
-    holds them (ProbeGpu.key_holds)."""
+    """Everything a one-bounce capture of `gpu`'s probe depends on (the module): equal keys, equal
+    faces. Ids name the geometries (one that changes is uploaded anew) and the sky cube; whoever
+    keeps a key holds them (ProbeGpu.key_holds)."""
     d = gpu.definition
     materials: dict[int, Hashable] = {}
     for draw in draws:
