@@ -123,3 +123,19 @@ def test_another_mode_strategy_or_size_gives_the_faces_a_capture_gives(engine, s
 def test_two_bounces_capture_every_frame(engine, scene):
     engine.render(scene, options(bounces=2))
     assert engine.render(scene, options(bounces=2)).stats["kept_faces"][PROBE] == []
+
+
+def test_kept_faces_keep_their_sh9_and_chain(engine, scene):
+    """Under lights+probes the probe's SH9 is made from its faces: kept faces keep it (the same
+    array, not made again), and the frame is the one a capture gives."""
+    lit = options(lighting="lights+probes")
+    engine.render(scene, lit)
+    system = engine.scenes[str(Path(scene).resolve())].probes
+    sh = system.probes[PROBE].sh[system.current]
+    result = engine.render(scene, lit)
+    assert result.stats["kept_faces"][PROBE] == FACES
+    assert system.probes[PROBE].sh[system.current] is sh
+    assert "capture.sh" not in result.stats["parts_ms"] or result.stats["parts_ms"]["capture.sh"] < 1.0
+    image, _ = captured_fresh(engine, scene, lit)
+    np.testing.assert_array_equal(result.image, image)
+    np.testing.assert_allclose(system.probes[PROBE].sh[system.current], sh, rtol=0, atol=0)

@@ -155,6 +155,7 @@ class ProbeSystem:
         `timer`, its parts capture.probe_faces, capture.prefilter and capture.sh time the work."""
         captured: dict[str, list[str]] = {}
         self.kept = {}
+        drawn: set[str] = set()  # probes with a face captured in this run
         schedule = {path: schedule_faces(gpu.definition, frame_index) for path, gpu in self.probes.items()}
         for round_index in range(bounces):
             write = round_index % self.sets
@@ -179,32 +180,38 @@ class ProbeSystem:
                                              draw_order(draws, d.position), environment, textures,
                                              round_mode, lighting, stale)
                         gpu.remember(write, key, stale, [d.geometry for d in draws] + [environment.sky_cube])
+                        drawn.add(path)
                 captured[path] = [Face(f).name.lower() for f in faces]
                 self.kept[path] = [Face(f).name.lower() for f in faces if f not in stale]
             self.current = write
             for path, gpu in self.probes.items():
                 if schedule[path]:
-                    self._finish(gpu, write, mips_for.get(path), need_sh, timer)
+                    self._finish(gpu, write, mips_for.get(path), need_sh, timer, path in drawn)
         return captured
 
-    def _finish(self, gpu: ProbeGpu, index: int, roughest: float | None, need_sh: bool, timer: PhaseTimer | None) -> None:
+    def _finish(self, gpu: ProbeGpu, index: int, roughest: float | None, need_sh: bool, timer: PhaseTimer | None,
+                drawn: bool) -> None:
+        """The chain and SH9 of target set `index` after a run; `drawn`: some face was captured (else
+        every face was kept, and what was made of them last still holds)."""
         with part(timer, "capture.prefilter"):
-            kept = self._prefilter(gpu, index, roughest)
-        if not kept:
+            kept = self._prefilter(gpu, index, roughest, drawn)
+        if drawn and not kept:
             gpu.sh_sky[index] = None
         if need_sh and gpu.sh_sky[index] is not self.sky_faces:  # new faces or a new sky
             with part(timer, "capture.sh"):
                 gpu.sh[index] = self.sky_composited_sh(gpu, index)
-                gpu.sh_sky[index] = self.sky_faces if kept is not None else None
+                gpu.sh_sky[index] = self.sky_faces  # until new faces (above) or a new sky
 
-    def _prefilter(self, gpu: ProbeGpu, index: int, roughest: float | None) -> bool | None:
+    def _prefilter(self, gpu: ProbeGpu, index: int, roughest: float | None, drawn: bool) -> bool | None:
         """The GGX levels read at roughness up to `roughest` (None: no mips: an earlier chain is
         dropped); the levels above them keep an earlier capture's (or the zeros of a new chain),
         which no surface weighs. A probe
         not captured every frame gets every level: later frames, with rougher receivers maybe,
         read its chain without capturing it again. Faces bit-equal to those the chain was filtered
         from (its level 0 is their copy) are not filtered again: its levels are what the filter
-        would write. Returns whether the chain was kept so (None: no chain, nothing to compare)."""
+        would write; faces not `drawn` (all kept) are those the chain was filtered from (every capture
+        is followed by its filtering or the chain's release), so they are not even compared. Returns
+        whether the chain was kept so (None: no chain, nothing to compare)."""
         filtered = gpu.filtered[index]
         if roughest is not None:
             if filtered is None:
@@ -217,7 +224,7 @@ class ProbeSystem:
             computed = levels_read(roughest, filtered.levels) if every_frame else filtered.levels
             done = gpu.filtered_by[index]
             if done is not None and done[0] is self.prefilter and done[1] >= computed \
-                    and gpu.targets[index].same_faces(filtered):
+                    and (not drawn or gpu.targets[index].same_faces(filtered)):
                 return True
             color = gpu.targets[index].color
             assert color is not None  # probe targets have a colour cube
