@@ -160,12 +160,11 @@ def clustered(geometry: MeshGeometry, cache: SceneCache | None, built: dict[str,
     if key in built:
         return built[key]
     entry = cache.get(key) if cache is not None else None
-    if entry is not None:
+    if cache is not None and entry is not None:
         try:
             built[key] = entry["indices"], Clusters(*(entry[name] for name in CLUSTER_FIELDS)), float(entry["triangle_area"])
             return built[key]
         except (KeyError, TypeError, ValueError) as error:
-            assert cache is not None
             cache.discard(key, f"{type(error).__name__}: {error}")
     indices, clusters = build_clusters(geometry.positions, geometry.indices)
     area = mean_triangle_area(geometry.positions, geometry.indices)

@@ -28,6 +28,7 @@ from ..cubemap.layouts import sample_cubemap
 from ..cubemap.sh import radiance_sh9
 from ..gl.framebuffer import CubeTarget
 from ..gl.timing import PhaseTimer, part
+from ..passes.shadow import kept_key
 from ..scene.types import DrawItem, ProbeDef
 from ..shading.draws import CaptureDraw, draw_order
 from ..shading.environment import Environment, ProbeBinding, debug_color
@@ -273,19 +274,14 @@ def capture_key(strategy: str, gpu: ProbeGpu, draws: list[CaptureDraw], environm
                 reflections: str, lighting: str, capture: CubeCapture) -> tuple:
     """Everything a one-bounce capture of `gpu`'s probe depends on (the module): equal keys, equal
     faces. Ids name the geometries (one that changes is uploaded anew) and the sky cube; whoever
-    keeps a key holds them (ProbeGpu.key_holds)."""
+    keeps a key holds them (ProbeGpu.key_holds). Materials are frozen and compare by value."""
     d = gpu.definition
-    materials: dict[int, Hashable] = {}
-    for draw in draws:
-        if id(draw.item.material) not in materials:
-            materials[id(draw.item.material)] = exact_key(draw.item.material)
     shadow = environment.shadow
     return (
         strategy, gpu.size, np.asarray(d.position, np.float64).tobytes(), d.near, d.far, reflections, lighting,
         capture.vertex_shading_max_texels, capture.max_sagitta_texels,
-        tuple((id(draw.geometry), draw.geometry.poses, materials[id(draw.item.material)], draw.item.double_sided,
-               draw.item.reflection_amount) for draw in draws),
-        np.array([np.asarray(draw.item.world, np.float32) for draw in draws], np.float32).tobytes(),
+        kept_key([(draw.item, draw.geometry) for draw in draws]),  # geometries, poses, world matrices
+        tuple((draw.item.material, draw.item.double_sided, draw.item.reflection_amount) for draw in draws),
         exact_key(environment.lights), id(environment.sky_cube), environment.sky_levels,
         np.asarray(environment.sky_sh, np.float32).tobytes(),
         None if shadow is None else (shadow.light_index, np.asarray(shadow.view_projection, np.float32).tobytes(),
